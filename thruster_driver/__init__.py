@@ -1,0 +1,1 @@
+"""Thruster driver: force to command map, limits, watchdog (thesis 2.4.2)."""

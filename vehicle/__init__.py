@@ -1,0 +1,1 @@
+"""Eelume vehicle descriptions, Pinocchio model, kinematics and dynamics terms (thesis Ch. 2)."""
