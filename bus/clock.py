@@ -1,0 +1,142 @@
+"""Clocks: one interface, two sources (DESIGN §8). Pure logic, no Zenoh.
+
+A node's code is the same under both: the runner asks the clock for the next tick, calls ``on_tick(tick, t,
+inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.
+
+- `LockstepClock`: sim time. The plant owns it and advances tick k -> k+1 only when tick k's actuator command
+  has arrived; every other node's tick k happens when its gating inputs for k have arrived. The clock itself
+  never waits (the runner waits on the gates); stamps are sim time ``k * period_ns``, so a run is a function
+  of its inputs and seed only.
+- `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns`` on CLOCK_MONOTONIC (shared by all processes
+  of one Linux machine; the start event carries the common ``start_ns``). It sleeps until the deadline, then
+  spins for the last `spin_s`. When a tick's work overruns, the ticks whose deadlines have passed are skipped
+  and counted, never queued: the latest due tick runs at once (late), so there is no catch-up burst and no
+  drift.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+
+
+def _period_ns(period_s: float) -> int:
+    if not isinstance(period_s, int | float) or not math.isfinite(period_s) or period_s <= 0:
+        raise ValueError(f"clock period_s must be a positive finite number, got {period_s!r}")
+    return round(period_s * 1e9)
+
+
+class Clock(ABC):
+    """Common interface: `begin(start_ns)`, then `next()` per tick; `t(tick)` and `stamp_ns(tick)`."""
+
+    lockstep: bool
+
+    def __init__(self, period_s: float):
+        self.period_ns = _period_ns(period_s)
+        self.period_s = self.period_ns * 1e-9
+        self.tick = -1
+        self.skipped = 0
+        self.start_ns = 0
+
+    def t(self, tick: int) -> float:
+        """Sim/scheduled time of `tick` [s] since the start: tick * period."""
+        return tick * self.period_s
+
+    @abstractmethod
+    def begin(self, start_ns: int) -> None:
+        """Fix the common start instant (CLOCK_MONOTONIC ns; ignored by lockstep)."""
+
+    @abstractmethod
+    def next(self, stop=None) -> int | None:
+        """The next tick to run (waiting for it in real time); None if `stop()` became true while waiting."""
+
+    @abstractmethod
+    def stamp_ns(self, tick: int) -> int:
+        """The header stamp of a message published at `tick`."""
+
+    @abstractmethod
+    def now_ns(self) -> int:
+        """This clock's current time in the units of `stamp_ns` (for input ages)."""
+
+
+class LockstepClock(Clock):
+    """Sim time in steps of `period_s`; tick k is t_k = k * period. `every` > 1 runs only ticks divisible by
+    it (a node whose rate divides the tick rate)."""
+
+    lockstep = True
+
+    def __init__(self, period_s: float, every: int = 1):
+        super().__init__(period_s)
+        if not isinstance(every, int) or every < 1:
+            raise ValueError(f"clock every must be a positive integer, got {every!r}")
+        self.every = every
+
+    def begin(self, start_ns: int) -> None:
+        self.start_ns = int(start_ns)
+        self.tick = -1
+
+    def next(self, stop=None) -> int | None:
+        self.tick = self.tick + 1 if self.tick < 0 else self.tick + self.every
+        if self.tick % self.every:
+            self.tick += self.every - self.tick % self.every
+        return self.tick
+
+    def stamp_ns(self, tick: int) -> int:
+        return tick * self.period_ns
+
+    def now_ns(self) -> int:
+        return max(self.tick, 0) * self.period_ns
+
+
+class RealTimeClock(Clock):
+    """Absolute deadlines on CLOCK_MONOTONIC: tick k is due at start_ns + k * period_ns."""
+
+    lockstep = False
+
+    def __init__(self, period_s: float, spin_s: float = 0.0002, poll_s: float = 0.05,
+                 monotonic_ns=time.monotonic_ns, sleep=time.sleep):
+        super().__init__(period_s)
+        if not math.isfinite(spin_s) or spin_s < 0:
+            raise ValueError(f"clock spin_s must be >= 0, got {spin_s!r}")
+        self.spin_ns = round(spin_s * 1e9)
+        self.poll_ns = max(round(poll_s * 1e9), 1)
+        self._mono = monotonic_ns
+        self._sleep = sleep
+        self.lateness_ns: list[int] = []
+
+    def begin(self, start_ns: int) -> None:
+        self.start_ns = int(start_ns)
+        self.tick = -1
+        self.skipped = 0
+        self.lateness_ns = []
+
+    def deadline_ns(self, tick: int) -> int:
+        return self.start_ns + tick * self.period_ns
+
+    def next(self, stop=None) -> int | None:
+        now = self._mono()
+        k = self.tick + 1
+        due = (now - self.start_ns) // self.period_ns  # latest tick whose deadline has passed
+        if due > k:
+            self.skipped += due - k
+            k = due
+        deadline = self.deadline_ns(k)
+        while True:
+            remaining = deadline - self._mono()
+            if remaining <= self.spin_ns:
+                break
+            if stop is not None and stop():
+                return None
+            self._sleep(min(remaining - self.spin_ns, self.poll_ns) * 1e-9)
+        while self._mono() < deadline:
+            pass
+        self.lateness_ns.append(self._mono() - deadline)
+        self.tick = k
+        return k
+
+    def stamp_ns(self, tick: int) -> int:
+        return self._mono()
+
+    def now_ns(self) -> int:
+        return self._mono()

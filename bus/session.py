@@ -1,0 +1,128 @@
+"""Zenoh session configuration (DESIGN §8, §11): peer mode, multicast scouting off, explicit endpoints.
+
+`BusConfig` is the scenario's ``[bus]`` section. Defaults keep everything on 127.0.0.1; every endpoint can be
+overridden by the scenario or, last and strongest, by the environment (so one process can be moved to another
+host without editing the scenario):
+
+- ``AIAUV_ZENOH_LISTEN``  comma-separated listen endpoints, e.g. ``tcp/0.0.0.0:7447``
+- ``AIAUV_ZENOH_CONNECT`` comma-separated connect endpoints, e.g. ``tcp/10.0.0.2:7447``
+
+How the processes of a run find each other (measured, see docs/bus.md "Discovery"): the launcher listens on
+one free port; every node connects to it and listens on ``tcp/127.0.0.1:0``; Zenoh's gossip then gives a
+direct peer-to-peer mesh, which keeps working when the launcher's session is gone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import zenoh
+
+from bus.config import ConfigError, field, from_mapping
+
+ENV_LISTEN = "AIAUV_ZENOH_LISTEN"
+ENV_CONNECT = "AIAUV_ZENOH_CONNECT"
+_PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws")
+
+
+def _check_endpoint(endpoint: str, key: str) -> str:
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or proto not in _PROTOCOLS or not rest:
+        known = ", ".join(_PROTOCOLS)
+        raise ConfigError(key, f"endpoint {endpoint!r} is not '<protocol>/<address>' ({known})")
+    if proto in ("tcp", "udp", "tls", "quic", "ws"):
+        host, colon, port = rest.split("#")[0].rpartition(":")
+        if not colon or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise ConfigError(key, f"endpoint {endpoint!r} needs '<host>:<port>' (port 0..65535)")
+    return endpoint
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a process joins the bus. Loaded from the scenario's ``[bus]`` section with `from_mapping`."""
+
+    listen: tuple[str, ...] = field(("tcp/127.0.0.1:0",), doc="endpoints this process listens on")
+    connect: tuple[str, ...] = field((), doc="endpoints this process connects to (the launcher's listener)")
+    mode: str = field("peer", choices=("peer", "client"), doc="Zenoh mode")
+    multicast_scouting: bool = field(False, doc="multicast discovery (off: the lab network is not ours)")
+    gossip: bool = field(True, doc="gossip scouting: peers learn each other through the first connection")
+    lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
+    start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
+
+    def __post_init__(self):
+        for name in ("listen", "connect"):
+            for i, ep in enumerate(getattr(self, name)):
+                if not isinstance(ep, str):
+                    raise ConfigError(f"bus.{name}[{i}]", f"expected a string, got {ep!r}")
+                _check_endpoint(ep, f"bus.{name}[{i}]")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any] | None, prefix: str = "bus") -> BusConfig:
+        """The ``[bus]`` section (None or {} gives the defaults); ConfigError naming ``bus.<key>``."""
+        return from_mapping(cls, data or {}, prefix)
+
+    from_dict = from_mapping
+
+    def with_env(self, env: Mapping[str, str] | None = None) -> BusConfig:
+        """This config with ``AIAUV_ZENOH_LISTEN`` / ``AIAUV_ZENOH_CONNECT`` applied (when set and non-empty).
+        """
+        env = os.environ if env is None else env
+        changes = {}
+        for var, name in ((ENV_LISTEN, "listen"), (ENV_CONNECT, "connect")):
+            value = env.get(var, "").strip()
+            if value:
+                eps = tuple(e.strip() for e in value.split(",") if e.strip())
+                for i, ep in enumerate(eps):
+                    _check_endpoint(ep, f"{var}[{i}]")
+                changes[name] = eps
+        return replace(self, **changes) if changes else self
+
+    def zenoh_config(self) -> zenoh.Config:
+        """The zenoh.Config of this BusConfig."""
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps(self.mode))
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        cfg.insert_json5("scouting/gossip/enabled", json.dumps(self.gossip))
+        if self.mode == "peer" or self.listen:
+            cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        return cfg
+
+
+def resolve(section: Mapping[str, Any] | None = None, env: Mapping[str, str] | None = None) -> BusConfig:
+    """The effective BusConfig of a process: scenario ``[bus]`` section, then the environment."""
+    return BusConfig.from_mapping(section).with_env(env)
+
+
+def open_session(config: BusConfig | None = None) -> zenoh.Session:
+    """A Zenoh session for `config` (defaults + environment when None). Close it explicitly (or use `with`).
+    """
+    config = resolve() if config is None else config
+    return zenoh.open(config.zenoh_config())
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free on `host` right now (for the launcher's listener)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def launcher_configs(port: int | None = None, host: str = "127.0.0.1",
+                     base: BusConfig | None = None) -> tuple[BusConfig, BusConfig]:
+    """(launcher's config, every node's config) for one run on `host`: the launcher listens on `port` (a free
+    one when None); nodes connect to it and listen on an ephemeral port of `host`."""
+    base = base or BusConfig()
+    port = free_port(host) if port is None else port
+    hub = f"tcp/{host}:{port}"
+    return replace(base, listen=(hub,), connect=()), replace(base, listen=(f"tcp/{host}:0",), connect=(hub,))
+
+
+def env_for(config: BusConfig) -> dict[str, str]:
+    """Environment variables that make a child process use `config`'s endpoints."""
+    return {ENV_LISTEN: ",".join(config.listen), ENV_CONNECT: ",".join(config.connect)}
