@@ -1,0 +1,128 @@
+"""Thruster allocation: generalized force tau (14) -> thruster forces and joint torques, thesis (2.2).
+
+tau = [T(q) tau_thr ; tau_q] (2.2): the base wrench (first 6 entries, base body frame) is distributed onto
+the m thrusters through the thruster configuration matrix T(q) (6 x m, vehicle.thrust_matrix); the joint
+torques are passed through and limited to +-torque_limit.
+
+Method: a damped least-squares inverse of T from its SVD, with the damping switched on only for singular
+values below `sigma_eps` (the roll direction of the straight robot, whose thrusters all act through the link
+axis, has a zero singular value: that part of the request is not distributed, which is exactly what the
+thesis says the I-shape allocation should have done, Section 2.3.3). Thrust limits: thrusters whose force
+exceeds their limit are fixed at the limit and the remaining wrench is re-solved over the free thrusters
+(pseudo-inverse redistribution), at most `iterations` times, then clipped. The achieved wrench T f and the
+error requested - achieved (Figure 4.4) are returned for logging.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class AllocationParams:
+    """f_max: per-thruster limit [N]; torque_limit [Nm]; sigma_eps (N/N or Nm/N); lambda_max; saturation."""
+
+    f_max: tuple[float, ...]
+    torque_limit: float = 16.0
+    sigma_eps: float = 0.05
+    lambda_max: float = 0.05
+    rank_tol: float = 1e-9
+    saturation: str = "redistribute"  # "redistribute" | "clip" | "scale"
+    iterations: int = 4
+
+    def __post_init__(self):
+        f = np.asarray(self.f_max, dtype=float)
+        if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+            raise ValueError(f"AllocationParams.f_max must be positive numbers, got {self.f_max!r}")
+        for name in ("torque_limit", "sigma_eps", "lambda_max", "rank_tol"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"AllocationParams.{name} must be finite and >= 0, got {v!r}")
+        if self.saturation not in ("redistribute", "clip", "scale"):
+            raise ValueError(
+                f"AllocationParams.saturation must be redistribute|clip|scale, got {self.saturation!r}"
+            )
+        object.__setattr__(self, "f_max", tuple(float(x) for x in f))
+
+    @classmethod
+    def from_description(cls, desc, **overrides) -> AllocationParams:
+        """Limits from a vehicle.Description (per-thruster maximum thrust, joint torque limit)."""
+        f_max = tuple(float(th.max_thrust) for th in desc.thrusters)
+        kw = {"f_max": f_max, "torque_limit": float(desc.joint_torque_limit)}
+        kw.update(overrides)
+        return cls(**kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class Allocation:
+    """Result of `allocate`: everything a tick logs."""
+
+    thrust: np.ndarray  # (m,) N
+    joint_torque: np.ndarray  # (n-1,) Nm, limited
+    wrench: np.ndarray  # (6,) achieved T f
+    wrench_error: np.ndarray  # (6,) requested - achieved (Figure 4.4)
+    saturated: np.ndarray  # (m,) bool: thruster at its limit
+    torque_limited: np.ndarray  # (n-1,) bool
+
+
+def damped_inverse(T: np.ndarray, params: AllocationParams) -> np.ndarray:
+    """T^+ (m x 6) = V diag(s/(s^2 + l_i^2)) U^T, l_i^2 = (1 - (s_i/eps)^2) lambda_max^2 for s_i < eps."""
+    U, s, Vt = np.linalg.svd(T, full_matrices=False)
+    lam2 = np.where(s < params.sigma_eps, (1.0 - (s / params.sigma_eps) ** 2) * params.lambda_max**2, 0.0)
+    den = s * s + lam2
+    inv = np.where((s > params.rank_tol) & (den > 0), s / np.where(den > 0, den, 1.0), 0.0)
+    return (Vt.T * inv) @ U.T
+
+
+def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams) -> Allocation:
+    """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2)."""
+    tau = np.asarray(tau, dtype=float)
+    T = np.asarray(T, dtype=float)
+    f_max = np.asarray(params.f_max)
+    m = f_max.size
+    if T.shape != (6, m):
+        raise ValueError(f"allocate: T has shape {T.shape}, expected (6, {m})")
+    if tau.ndim != 1 or tau.size < 6:
+        raise ValueError(f"allocate: tau must be a vector of 6 + n-1 entries, got shape {tau.shape}")
+    if not np.all(np.isfinite(tau)):
+        raise ValueError(f"allocate: tau is not finite: {tau}")
+    if not np.all(np.isfinite(T)):
+        raise ValueError("allocate: T is not finite")
+    w = tau[:6]
+    f = damped_inverse(T, params) @ w
+    fixed = np.zeros(m, dtype=bool)
+    if params.saturation == "redistribute":
+        for _ in range(params.iterations):
+            over = (np.abs(f) > f_max * (1 + 1e-12)) & ~fixed
+            if not over.any():
+                break
+            fixed |= over
+            f[over] = np.sign(f[over]) * f_max[over]
+            free = ~fixed
+            if not free.any():
+                break
+            residual = w - T[:, fixed] @ f[fixed]
+            f[free] = damped_inverse(T[:, free], params) @ residual
+    elif params.saturation == "scale":
+        r = np.max(np.abs(f) / f_max)
+        if r > 1.0:
+            f = f / r
+    f = np.clip(f, -f_max, f_max)
+    tq_lim = params.torque_limit
+    tq = np.clip(tau[6:], -tq_lim, tq_lim)
+    achieved = T @ f
+    return Allocation(
+        thrust=f,
+        joint_torque=tq,
+        wrench=achieved,
+        wrench_error=w - achieved,
+        saturated=np.abs(f) >= f_max * (1 - 1e-9),
+        torque_limited=np.abs(tau[6:]) > tq_lim,
+    )
+
+
+def thrust_to_command(thrust: np.ndarray, f_max: np.ndarray) -> np.ndarray:
+    """The driver's linear map of Section 2.4.2: command = 100 f / f_max, clipped to [-100, 100]."""
+    return np.clip(100.0 * np.asarray(thrust) / np.asarray(f_max), -100.0, 100.0)

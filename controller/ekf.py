@@ -1,0 +1,255 @@
+"""Extended Kalman filter on the kinematic model (2.6), as in the 2020 rig (Section 2.4.2).
+
+Inputs: mocap position of the base link (Qualisys), base-link orientation and joint angles (Eelume Suite).
+Output: the configuration x = [eta_1, p, q] (15) and the velocity zeta = [v, omega, q_dot] (14) of (2.3).
+
+Model (constant velocity, zeta a random walk driven by white acceleration noise):
+
+    eta_1_dot = R(p) v,   p_dot = J_{k,oq}(p) omega,   q_dot = q_dot,   zeta_dot = w   (2.6)
+
+Orientation is handled as an *error-state* (multiplicative) filter: the nominal orientation is a unit
+quaternion, renormalised after every step; the filter's 28-dim error state is
+[d_eta_1 (inertial), d_theta (body rotation vector, R_true = R Exp(d_theta)), d_q, d_zeta]; after each update
+the error is injected into the nominal state and reset to zero (the small reset Jacobian is neglected).
+
+Measurements are applied when they arrive (predict every tick, update with what came): each group is gated
+with its Mahalanobis distance d^2 = r^T S^-1 r against a chi-square threshold, and rejections are counted.
+After `max_rejections` consecutive rejections of one group the next measurement of that group is accepted
+with that group's covariance re-initialised (re-acquisition after a real jump, so one bad patch cannot
+lock the filter out). The mocap position may be older than the filter time (its exposure instant): with
+`latency_compensation` the predicted measurement is eta_1 - age R v (first order), and its Jacobian includes
+the orientation and velocity columns.
+
+Why not filterpy's ExtendedKalmanFilter: gating needs S before the update is committed, the error-state reset
+needs the update outside the filter, and its generic dense Joseph update over 28 states costs several times
+the sparse update here (measured in benchmarks/bench_controller.py). filterpy is used where it fits: the
+discrete white-noise process covariance blocks (filterpy.common.Q_discrete_white_noise).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+
+from controller.so3 import exp3, log3, quat_exp_step, quat_to_matrix, skew
+
+GROUPS = ("position", "orientation", "joints")
+
+
+@dataclasses.dataclass(frozen=True)
+class EkfParams:
+    """Noise levels (1-sigma, SI units) and gates. Defaults: mm-level mocap, the 2020 robot's sensors."""
+
+    position_std_m: float = 0.002
+    orientation_std_rad: float = 0.005
+    joint_std_rad: float = 0.002
+    linear_accel_std: float = 0.5  # m/s^2, white acceleration driving v
+    angular_accel_std: float = 0.5  # rad/s^2, driving omega
+    joint_accel_std: float = 1.0  # rad/s^2, driving q_dot
+    initial_velocity_std: float = 0.05
+    gate_position: float = 16.27  # chi-square, 3 dof, p = 0.999
+    gate_orientation: float = 16.27  # 3 dof
+    gate_joints: float = 26.12  # 8 dof
+    gate: bool = True
+    max_rejections: int = 50
+    latency_compensation: bool = True
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool):
+                continue
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"EkfParams.{f.name} must be finite and > 0, got {v!r}")
+
+
+class Ekf:
+    """Mutable filter state beside immutable EkfParams. n_joints = n - 1."""
+
+    def __init__(self, params: EkfParams = EkfParams(), n_joints: int = 8):
+        self.params = params
+        self.nq = n_joints
+        self.nv = 6 + n_joints
+        self.ne = 6 + n_joints + self.nv  # error-state dimension (28 for n = 9)
+        self._ip = slice(0, 3)
+        self._ith = slice(3, 6)
+        self._iq = slice(6, 6 + n_joints)
+        self._iz = slice(6 + n_joints, self.ne)
+        p = params
+        self._R_pos = np.eye(3) * p.position_std_m**2
+        self._R_ori = np.eye(3) * p.orientation_std_rad**2
+        self._R_q = np.eye(n_joints) * p.joint_std_rad**2
+        self.reset(np.concatenate([np.zeros(3), [0, 0, 0, 1.0], np.zeros(n_joints)]))
+
+    # --- state -----------------------------------------------------------------------------------------
+
+    def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
+        """Start at configuration x0 (15) with velocity zeta0 (default zero) and a matching covariance."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (7 + self.nq,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"Ekf.reset: x0 must be finite with shape ({7 + self.nq},), got {x0.shape}")
+        self.position = x0[:3].copy()
+        self.quaternion = x0[3:7] / np.linalg.norm(x0[3:7])
+        self.q = x0[7:].copy()
+        self.zeta = np.zeros(self.nv) if zeta0 is None else np.array(zeta0, dtype=float)
+        if self.zeta.shape != (self.nv,):
+            raise ValueError(f"Ekf.reset: zeta0 must have shape ({self.nv},)")
+        p = self.params
+        d = np.concatenate(
+            [
+                np.full(3, p.position_std_m**2),
+                np.full(3, p.orientation_std_rad**2),
+                np.full(self.nq, p.joint_std_rad**2),
+                np.full(self.nv, p.initial_velocity_std**2),
+            ]
+        )
+        self.P = np.diag(d)
+        self.t = float(t)
+        self.rejected = dict.fromkeys(GROUPS, 0)
+        self.accepted = dict.fromkeys(GROUPS, 0)
+        self._streak = dict.fromkeys(GROUPS, 0)
+        self.last_d2 = dict.fromkeys(GROUPS, 0.0)
+
+    @property
+    def x(self) -> np.ndarray:
+        """Configuration estimate [eta_1, p, q] (15)."""
+        return np.concatenate([self.position, self.quaternion, self.q])
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return quat_to_matrix(self.quaternion)
+
+    # --- predict ---------------------------------------------------------------------------------------
+
+    def predict(self, dt: float):
+        """Propagate the nominal state through (2.6) with constant zeta and the covariance through F, Q."""
+        if not (dt > 0 and np.isfinite(dt)):
+            raise ValueError(f"Ekf.predict: dt must be finite and > 0, got {dt!r}")
+        v, w, qd = self.zeta[:3], self.zeta[3:6], self.zeta[6:]
+        R = quat_to_matrix(self.quaternion)
+        R_mid = R @ exp3(0.5 * dt * w)
+        self.position = self.position + dt * (R_mid @ v)
+        self.quaternion = quat_exp_step(self.quaternion, dt * w)
+        self.q = self.q + dt * qd
+        # error-state transition
+        F = np.eye(self.ne)
+        ip, ith, iq, iz = self._ip, self._ith, self._iq, self._iz
+        F[ip, ith] = -dt * (R @ skew(v))
+        F[ip, iz.start : iz.start + 3] = dt * R
+        F[ith, ith] = exp3(-dt * w)
+        F[ith, iz.start + 3 : iz.start + 6] = dt * np.eye(3)
+        F[iq, iz.start + 6 : iz.stop] = dt * np.eye(self.nq)
+        self.P = F @ self.P @ F.T + self._Q(dt, R)
+        self.t += dt
+
+    def _Q(self, dt: float, R: np.ndarray) -> np.ndarray:
+        """White-acceleration process noise: 2x2 blocks [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per coordinate."""
+        if getattr(self, "_q_dt", None) != dt:
+            self._k = Q_discrete_white_noise(dim=2, dt=dt, var=1.0)
+            self._q_dt = dt
+        k = self._k
+        p = self.params
+        Q = np.zeros((self.ne, self.ne))
+        z0 = self._iz.start
+        blocks = (
+            (self._ip, slice(z0, z0 + 3), p.linear_accel_std**2, R),
+            (self._ith, slice(z0 + 3, z0 + 6), p.angular_accel_std**2, None),
+            (self._iq, slice(z0 + 6, self.ne), p.joint_accel_std**2, None),
+        )
+        for ia, ib, var, rot in blocks:
+            nb = ia.stop - ia.start
+            eye = np.eye(nb)
+            Q[ia, ia] = k[0, 0] * var * eye
+            cross = k[0, 1] * var * (eye if rot is None else rot)
+            Q[ia, ib] = cross
+            Q[ib, ia] = cross.T
+            Q[ib, ib] = k[1, 1] * var * eye
+        return Q
+
+    # --- updates ---------------------------------------------------------------------------------------
+
+    def update_position(self, position: np.ndarray, age: float = 0.0) -> bool:
+        """Mocap position of the base link, exposed `age` seconds before the filter time. True if accepted."""
+        z = _vector(position, 3, "Ekf.update_position: position")
+        if not (np.isfinite(age) and age >= 0):
+            raise ValueError(f"Ekf.update_position: age must be finite and >= 0, got {age!r}")
+        H = np.zeros((3, self.ne))
+        H[:, self._ip] = np.eye(3)
+        h = self.position
+        if self.params.latency_compensation and age > 0:
+            R = quat_to_matrix(self.quaternion)
+            v = self.zeta[:3]
+            h = self.position - age * (R @ v)
+            H[:, self._ith] = age * (R @ skew(v))
+            z0 = self._iz.start
+            H[:, z0 : z0 + 3] = -age * R
+        return self._update("position", z - h, H, self._R_pos, self.params.gate_position, self._ip)
+
+    def update_orientation(self, quaternion: np.ndarray) -> bool:
+        """Base-link orientation [x, y, z, w] from the robot. Residual Log(R_hat^T R_meas) (body frame)."""
+        pq = _vector(quaternion, 4, "Ekf.update_orientation: quaternion")
+        nrm = np.linalg.norm(pq)
+        if abs(nrm - 1.0) > 0.1:
+            raise ValueError(f"Ekf.update_orientation: quaternion norm {nrm:.3f} is not ~1")
+        r = log3(quat_to_matrix(self.quaternion).T @ quat_to_matrix(pq))
+        H = np.zeros((3, self.ne))
+        H[:, self._ith] = np.eye(3)
+        return self._update("orientation", r, H, self._R_ori, self.params.gate_orientation, self._ith)
+
+    def update_joints(self, q: np.ndarray) -> bool:
+        """Joint angles from the robot."""
+        z = _vector(q, self.nq, "Ekf.update_joints: q")
+        H = np.zeros((self.nq, self.ne))
+        H[:, self._iq] = np.eye(self.nq)
+        return self._update("joints", z - self.q, H, self._R_q, self.params.gate_joints, self._iq)
+
+    def _update(self, group: str, r, H, Rm, gate: float, idx: slice) -> bool:
+        if self.params.gate and self._streak[group] >= self.params.max_rejections:
+            # re-acquisition: forget what the filter believed about this group, then accept
+            self.P[idx, :] = 0.0
+            self.P[:, idx] = 0.0
+            self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
+        PHt = self.P @ H.T
+        S = H @ PHt + Rm
+        S_inv_r = np.linalg.solve(S, r)
+        d2 = float(r @ S_inv_r)
+        self.last_d2[group] = d2
+        if self.params.gate and d2 > gate and self._streak[group] < self.params.max_rejections:
+            self.rejected[group] += 1
+            self._streak[group] += 1
+            return False
+        self._streak[group] = 0
+        self.accepted[group] += 1
+        K = np.linalg.solve(S, PHt.T).T  # P H^T S^-1 (S symmetric)
+        dx = PHt @ S_inv_r
+        IKH = np.eye(self.ne) - K @ H
+        self.P = IKH @ self.P @ IKH.T + K @ Rm @ K.T  # Joseph form: stays symmetric positive definite
+        self._inject(dx)
+        return True
+
+    def _inject(self, dx: np.ndarray):
+        self.position = self.position + dx[self._ip]
+        self.quaternion = quat_exp_step(self.quaternion, dx[self._ith])
+        self.q = self.q + dx[self._iq]
+        self.zeta = self.zeta + dx[self._iz]
+
+    def step(self, dt: float, position=None, position_age: float = 0.0, quaternion=None, q=None) -> None:
+        """One tick: predict by dt, then update with whichever measurements arrived (None = missing)."""
+        self.predict(dt)
+        if quaternion is not None:
+            self.update_orientation(quaternion)
+        if q is not None:
+            self.update_joints(q)
+        if position is not None:
+            self.update_position(position, position_age)
+
+
+def _vector(a, n: int, what: str) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} is not finite: {a}")
+    return a
