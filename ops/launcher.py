@@ -1,0 +1,532 @@
+"""The launcher and supervisor of one run (issue 5): start the process set, wait until every node is alive,
+arm, supervise to the end, stop in a safe order, leave a run directory.
+
+- Each node is a `NodeSpec` started with ``subprocess.Popen`` in its own process group (``start_new_session``),
+  stdout+stderr to ``RUN/logs/<node>.log``, with the bus endpoints in its environment (``bus.session.env_for``:
+  the launcher listens on one free loopback port, every node connects to it).
+- The supervisor loop (every `POLL_S`) ends the run as *failed*, with the reason, when a child dies (non-zero
+  exit, or any exit before the run's end), when a node reports ``stall``/``error`` on ``ops/events``, or when the
+  run stops answering: no clock progress for ``scenario.stall_timeout_s`` of wall time.
+- Stop order (`STOP_RANKS`): a ``disarm`` event, then controller and thruster driver (thrust goes to zero), then
+  plant and mocap bridge, then the monitor, the recorder last; each rank gets SIGTERM, then SIGKILL after its
+  grace time. Ctrl-C (SIGINT) in the launcher takes the same path and keeps the log.
+- Scheduled faults (``[[faults.events]]``) of kind ``kill``/``pause`` are applied here to the node's process
+  group at their sim time; the others are announced as ``ops/events`` kind ``fault`` (text: the fault as JSON).
+
+`Supervisor` is the logic and is driven by a `RunLink` (the launcher's view of the bus); `BusLink` is the one
+on Zenoh, through ``bus`` only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import msgspec
+import numpy as np
+
+POLL_S = 0.02
+STOP_RANKS = {"controller": 0, "thruster_driver": 0, "plant_emulator": 1, "mocap_bridge": 1, "monitor": 2,
+              "recorder": 3}
+GRACE_S = {"normal": (2.0, 2.0, 3.0, 5.0), "failed": (0.25, 0.25, 0.3, 0.8)}
+"""SIGTERM -> SIGKILL grace per stop rank; a failed run stops fast (the issue: exit within 2 s)."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One child process: `name` (also its liveliness token ``alive/<name>``), its command line."""
+
+    name: str
+    argv: tuple[str, ...]
+    alive_token: bool = True
+    """Whether the start barrier waits for its token (every node of the rig declares one)."""
+    exits_at_end: bool = True
+    """Whether it stops by itself at the run's end (the rig nodes do; the recorder and monitor are stopped)."""
+
+    @property
+    def rank(self) -> int:
+        return STOP_RANKS.get(self.name, 1)
+
+
+@dataclass
+class Outcome:
+    """How a run ended; written to ``RUN/status.json``."""
+
+    ok: bool = False
+    reason: str = ""
+    failed_node: str = ""
+    interrupted: bool = False
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    ticks: int = 0
+    exit_codes: dict[str, int | None] = field(default_factory=dict)
+
+    @property
+    def exit_code(self) -> int:
+        if self.ok:
+            return 0
+        return 130 if self.interrupted else 1
+
+
+class RunLink(Protocol):
+    """The launcher's side of the bus for one run."""
+
+    def wait_alive(self, names: Sequence[str], timeout_s: float, abort: Callable[[], str]) -> list[str]:
+        """Wait for the liveliness tokens of `names`; the names still missing (empty: all alive). Returns early
+        (with the missing names) when `abort()` gives a reason."""
+
+    def start(self) -> None:
+        """Publish the start event (the common start instant)."""
+
+    def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
+        """Publish an OpsEvent."""
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        """Messages received since the last call: (key suffix, payload)."""
+
+    def close(self) -> None: ...
+
+
+class _Clock(msgspec.Struct):
+    tick: int = 0
+    sim_ns: int = 0
+
+
+class _Event(msgspec.Struct):
+    kind: str = ""
+    node: str = ""
+    text: str = ""
+
+
+class _Truth(msgspec.Struct):
+    tick: int = 0
+    position: list[float] = []
+    quaternion: list[float] = []
+
+
+class _Tele(msgspec.Struct):
+    tick: int = 0
+    position_d: list[float] = []
+    quaternion_d: list[float] = []
+
+
+_dec_clock = msgspec.json.Decoder(_Clock)
+_dec_event = msgspec.json.Decoder(_Event)
+_dec_truth = msgspec.json.Decoder(_Truth)
+_dec_tele = msgspec.json.Decoder(_Tele)
+
+
+def quaternion_angle(q1: Sequence[float], q2: Sequence[float]) -> float:
+    """The rotation angle [rad] between two unit quaternions [x, y, z, w]: 2 acos |<q1, q2>|."""
+    d = abs(float(np.dot(np.asarray(q1, float), np.asarray(q2, float))))
+    return 2.0 * math.acos(min(1.0, d))
+
+
+class Progress:
+    """Run progress from the stream: sim time, real-time factor, position/orientation error of truth against
+    the controller's reference at the same tick (both sampled, not decoded per message)."""
+
+    def __init__(self, duration_s: float):
+        self.duration_s = duration_s
+        self.sim_s = 0.0
+        self.ticks = 0
+        self.last_progress_wall = time.monotonic()
+        self.started_wall: float | None = None
+        self.truth: dict[int, bytes] = {}
+        self.tele: dict[int, bytes] = {}
+        self.position_error_m = math.nan
+        self.orientation_error_deg = math.nan
+        self.events: list[_Event] = []
+        self.messages = 0
+
+    def feed(self, suffix: str, payload: bytes) -> None:
+        self.messages += 1
+        if suffix == "clock":
+            try:
+                c = _dec_clock.decode(payload)
+            except msgspec.DecodeError:
+                return
+            sim = c.sim_ns * 1e-9
+            if sim > self.sim_s or c.tick > self.ticks:
+                self.last_progress_wall = time.monotonic()
+            self.sim_s = max(self.sim_s, sim)
+            self.ticks = max(self.ticks, c.tick)
+        elif suffix == "plant/truth":
+            self._keep(self.truth, payload)
+        elif suffix == "controller/telemetry":
+            self._keep(self.tele, payload)
+        elif suffix == "ops/events":
+            try:
+                self.events.append(_dec_event.decode(payload))
+            except msgspec.DecodeError:
+                pass
+
+    @staticmethod
+    def _keep(store: dict[int, bytes], payload: bytes) -> None:
+        # the tick is read cheaply from the last '"tick":' in the JSON; decoded only when displayed
+        i = payload.rfind(b'"tick":')
+        if i < 0:
+            return
+        j = i + 7
+        k = j
+        while k < len(payload) and payload[k:k + 1].isdigit():
+            k += 1
+        if k == j:
+            return
+        store[int(payload[j:k])] = payload
+        if len(store) > 256:
+            for t in sorted(store)[:128]:
+                del store[t]
+
+    def update_errors(self) -> None:
+        common = set(self.truth) & set(self.tele)
+        if not common:
+            return
+        t = max(common)
+        try:
+            tr, te = _dec_truth.decode(self.truth[t]), _dec_tele.decode(self.tele[t])
+        except msgspec.DecodeError:
+            return
+        if len(tr.position) == 3 and len(te.position_d) == 3:
+            self.position_error_m = float(np.linalg.norm(np.subtract(tr.position, te.position_d)))
+        if len(tr.quaternion) == 4 and len(te.quaternion_d) == 4:
+            self.orientation_error_deg = math.degrees(quaternion_angle(tr.quaternion, te.quaternion_d))
+
+    def line(self, width: int = 24) -> str:
+        frac = min(1.0, self.sim_s / self.duration_s) if self.duration_s > 0 else 1.0
+        n = int(frac * width)
+        wall = time.monotonic() - self.started_wall if self.started_wall else 0.0
+        rtf = self.sim_s / wall if wall > 0 else 0.0
+        err = ""
+        if not math.isnan(self.position_error_m):
+            err = f"  |e_p| {self.position_error_m * 100:6.2f} cm"
+        if not math.isnan(self.orientation_error_deg):
+            err += f"  |e_o| {self.orientation_error_deg:5.2f} deg"
+        return (f"[{'#' * n}{'.' * (width - n)}] {self.sim_s:7.2f}/{self.duration_s:g} s  "
+                f"RTF {rtf:5.2f}x{err}")
+
+
+class Supervisor:
+    """Runs the process set `specs` for one run (see module docstring)."""
+
+    def __init__(self, specs: Sequence[NodeSpec], run_dir: Path, *, duration_s: float, period_s: float,
+                 env: dict[str, str] | None = None, start_timeout_s: float = 30.0, stall_timeout_s: float = 5.0,
+                 faults: Sequence[Any] = (), progress: bool = True, out=None):
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"node names must be unique, got {names}")
+        self.specs = list(specs)
+        self.run_dir = Path(run_dir)
+        self.duration_s = float(duration_s)
+        self.period_s = float(period_s)
+        self.env = {**os.environ, **(env or {})}
+        self.start_timeout_s = start_timeout_s
+        self.stall_timeout_s = stall_timeout_s
+        self.faults = sorted(faults, key=lambda f: f.at_s)
+        self.show_progress = progress
+        self.out = out or sys.stderr
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Any] = {}
+        self.progress = Progress(duration_s)
+        self.outcome = Outcome()
+        self._paused: dict[str, float] = {}
+        self._t0 = time.monotonic()
+
+    # -- processes --------------------------------------------------------------------------------------
+    def spawn(self) -> None:
+        (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        for spec in self.specs:
+            log = open(self.run_dir / "logs" / f"{spec.name}.log", "wb")  # noqa: SIM115 - closed in _close_logs
+            self.logs[spec.name] = log
+            self.procs[spec.name] = subprocess.Popen(
+                list(spec.argv), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                env=self.env, start_new_session=True, cwd=os.getcwd())
+        self._write_processes()
+
+    def _write_processes(self) -> None:
+        info = {s.name: {"pid": self.procs[s.name].pid, "argv": list(s.argv),
+                         "log": f"logs/{s.name}.log"} for s in self.specs if s.name in self.procs}
+        (self.run_dir / "processes.json").write_text(json.dumps(info, indent=2) + "\n")
+
+    def _signal(self, name: str, sig: int) -> None:
+        proc = self.procs[name]
+        if proc.poll() is not None:
+            return
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    def dead_child(self, started: bool) -> tuple[str, str] | None:
+        """(node, reason) for the first child that died in a way that fails the run."""
+        for spec in self.specs:
+            rc = self.procs[spec.name].poll()
+            if rc is None:
+                continue
+            if rc != 0:
+                how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
+                return spec.name, f"{spec.name} {how} (log: logs/{spec.name}.log)"
+            near_end = started and self.progress.sim_s >= self.duration_s - 1.5 * self.period_s
+            if not (spec.exits_at_end and near_end):
+                return spec.name, f"{spec.name} exited early (code 0) at sim time {self.progress.sim_s:.2f} s"
+        return None
+
+    def stop(self, failed: bool) -> None:
+        """Stop every child in rank order: SIGTERM, then SIGKILL after the rank's grace time."""
+        grace = GRACE_S["failed" if failed else "normal"]
+        for name in list(self._paused):
+            self._signal(name, signal.SIGCONT)
+        for rank in sorted({s.rank for s in self.specs}):
+            group = [s.name for s in self.specs if s.rank == rank]
+            for name in group:
+                self._signal(name, signal.SIGTERM)
+            deadline = time.monotonic() + grace[min(rank, len(grace) - 1)]
+            for name in group:
+                try:
+                    self.procs[name].wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    self._signal(name, signal.SIGKILL)
+                    self.procs[name].wait(timeout=5.0)
+        self.outcome.exit_codes = {n: p.returncode for n, p in self.procs.items()}
+
+    def _close_logs(self) -> None:
+        for log in self.logs.values():
+            log.close()
+
+    # -- faults -----------------------------------------------------------------------------------------
+    def _apply_faults(self, link: RunLink) -> None:
+        now = time.monotonic()
+        for name, until in list(self._paused.items()):
+            if now >= until:
+                self._signal(name, signal.SIGCONT)
+                del self._paused[name]
+        while self.faults and self.progress.sim_s >= self.faults[0].at_s:
+            fault = self.faults.pop(0)
+            text = json.dumps(dataclasses.asdict(fault) if dataclasses.is_dataclass(fault) else dict(fault))
+            link.event("fault", fault.node, text, self.progress.ticks)
+            if fault.kind == "kill" and fault.node in self.procs:
+                self._signal(fault.node, signal.SIGKILL)
+            elif fault.kind == "pause" and fault.node in self.procs:
+                self._signal(fault.node, signal.SIGSTOP)
+                self._paused[fault.node] = now + fault.duration_s
+
+    # -- the run ----------------------------------------------------------------------------------------
+    def _pump(self, link: RunLink) -> str:
+        """Feed the progress from the bus; a failure reason from a node's event, or ''."""
+        for suffix, payload in link.drain():
+            self.progress.feed(suffix, payload)
+        while self.progress.events:
+            ev = self.progress.events.pop(0)
+            if ev.kind in ("stall", "error"):
+                self.outcome.failed_node = ev.node
+                return f"{ev.node or 'a node'} reported {ev.kind}: {ev.text}"
+        return ""
+
+    def _print(self, text: str, end: str = "\n") -> None:
+        if self.show_progress:
+            self.out.write("\r" + text + "\x1b[K" + end)
+            self.out.flush()
+
+    def run(self, link_factory: Callable[[], RunLink]) -> Outcome:
+        """Start, supervise, stop. Never raises for a failed run: the reason is in the outcome."""
+        out = self.outcome
+        link = None
+        failed = True
+        try:
+            link = link_factory()
+            self.spawn()
+
+            def abort() -> str:
+                d = self.dead_child(started=False)
+                return d[1] if d else ""
+
+            waiting = [s.name for s in self.specs if s.alive_token]
+            missing = link.wait_alive(waiting, self.start_timeout_s, abort)
+            dead = self.dead_child(started=False)
+            if dead:
+                out.failed_node, out.reason = dead
+                return out
+            if missing:
+                out.failed_node = missing[0]
+                out.reason = (f"not alive after {self.start_timeout_s:g} s: {', '.join(missing)} "
+                              f"(see logs/{missing[0]}.log)")
+                return out
+            link.start()
+            link.event("arm", "thruster_driver")
+            self.progress.started_wall = time.monotonic()
+            self.progress.last_progress_wall = time.monotonic()
+            last_draw = 0.0
+            while True:
+                reason = self._pump(link)
+                if reason:
+                    out.reason = reason
+                    return out
+                dead = self.dead_child(started=True)
+                if dead and self.procs[dead[0]].returncode == 0:
+                    time.sleep(0.1)  # a clean exit at the end may be ahead of the last clock messages
+                    reason = self._pump(link)
+                    dead = self.dead_child(started=True)
+                if dead:
+                    out.failed_node, out.reason = dead
+                    return out
+                self._apply_faults(link)
+                rig = [s for s in self.specs if s.exits_at_end]
+                if rig and all(self.procs[s.name].poll() == 0 for s in rig):
+                    out.ok = True
+                    out.reason = "completed"
+                    failed = False
+                    return out
+                if not self._paused and time.monotonic() - self.progress.last_progress_wall > self.stall_timeout_s:
+                    out.reason = (f"the run stopped answering: no clock progress for {self.stall_timeout_s:g} s "
+                                  f"(last sim time {self.progress.sim_s:.2f} s, tick {self.progress.ticks})")
+                    return out
+                now = time.monotonic()
+                if now - last_draw > 0.1:
+                    self.progress.update_errors()
+                    self._print(self.progress.line(), end="")
+                    last_draw = now
+                time.sleep(POLL_S)
+        except KeyboardInterrupt:
+            out.interrupted = True
+            out.reason = f"interrupted by the operator (Ctrl-C) at sim time {self.progress.sim_s:.2f} s"
+            return out
+        finally:
+            # a second Ctrl-C must not leave orphans: ignore SIGINT while stopping
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+            try:
+                if link is not None:
+                    try:
+                        link.event("disarm", "thruster_driver", out.reason)
+                    except Exception:  # noqa: BLE001 - the bus may be the thing that failed
+                        pass
+                if self.procs:
+                    self.stop(failed=failed)
+                if link is not None:
+                    try:
+                        for suffix, payload in link.drain():
+                            self.progress.feed(suffix, payload)
+                    except Exception:  # noqa: BLE001
+                        pass
+                    link.close()
+                self._close_logs()
+                out.sim_time_s = self.progress.sim_s
+                out.ticks = self.progress.ticks
+                out.wall_time_s = time.monotonic() - self._t0
+                self.progress.update_errors()
+                self._print(self.progress.line())
+                status = {**dataclasses.asdict(out), "exit_code": out.exit_code}
+                (self.run_dir / "status.json").write_text(json.dumps(status, indent=2) + "\n")
+            finally:
+                if old is not None:
+                    signal.signal(signal.SIGINT, old)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+class BusLink:
+    """`RunLink` on Zenoh: the launcher's `bus.lifecycle.Control` (listening on the run's hub endpoint) and a
+    passive subscription to ``aiauv/<run>/**`` for progress, events and clock."""
+
+    def __init__(self, run_id: str, config: Any):
+        from bus import keys
+        from bus.lifecycle import Control, PassiveSubscriber
+
+        self.run_id = run_id
+        self.control = Control(run_id, config)
+        self.sub = PassiveSubscriber(self.control.session, run_id)
+        self._prefix = keys.run_prefix(run_id) + "/"
+        self._nodes: list[str] = []
+
+    def wait_alive(self, names: Sequence[str], timeout_s: float, abort: Callable[[], str]) -> list[str]:
+        want = set(names)
+        self._nodes = sorted(want)
+        end = time.monotonic() + timeout_s
+        while True:
+            if self.control.liveliness.wait(lambda alive: want <= alive, 0.1):
+                return []
+            if abort() or time.monotonic() > end:
+                return sorted(want - self.control.alive())
+
+    def start(self) -> None:
+        self.control.start(self._nodes)
+
+    def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
+        self.control.event(kind, node=node, text=text, tick=tick)
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        n = len(self._prefix)
+        return [(key[n:], payload) for key, payload, _ in self.sub.drain() if key.startswith(self._prefix)]
+
+    def close(self) -> None:
+        try:
+            self.sub.close()
+        finally:
+            self.control.close()
+
+
+RIG = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+MCAP_NAME = "run.mcap"
+
+
+def new_run_id(name: str) -> str:
+    """``<scenario>-<YYYYmmdd-HHMMSS>-<4 hex>``: a valid key chunk, unique per launch."""
+    import secrets
+
+    return f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
+
+
+def plan(run_id: str, run_dir: Path, resolved: Path, rerun: str = "off", rerun_target: str = "",
+         python: str = sys.executable) -> list[NodeSpec]:
+    """The process set of a run: the four rig processes, the recorder, and the monitor when Rerun is on
+    (``rerun`` in spawn | connect | save | off; `rerun_target` the URL for connect, the .rrd path for save)."""
+    common = ("--scenario", str(resolved), "--run-id", run_id)
+    specs = [NodeSpec(name, (python, "-m", name, *common)) for name in RIG]
+    specs.append(NodeSpec("recorder", (python, "-m", "ops.recorder", "--run-id", run_id, "--out",
+                                       str(Path(run_dir) / MCAP_NAME), "--scenario", str(resolved)),
+                          exits_at_end=False))
+    if rerun != "off":
+        if rerun == "save" and not rerun_target:
+            rerun_target = str(Path(run_dir) / "run.rrd")
+        argv = [python, "-m", "ops.monitor", "--run-id", run_id, "--scenario", str(resolved), "--rerun", rerun]
+        if rerun_target:
+            argv.append(rerun_target)
+        specs.append(NodeSpec("monitor", tuple(argv), alive_token=False, exits_at_end=False))
+    return specs
+
+
+def run_scenario(scenario: Any, out_dir: Path, *, rerun: str = "off", rerun_target: str = "",
+                 progress: bool = True, out=None) -> tuple[Outcome, Path]:
+    """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
+    processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
+    import shutil
+
+    from bus.session import BusConfig, env_for, launcher_configs
+
+    run_id = new_run_id(scenario.name)
+    run_dir = Path(out_dir) / run_id
+    resolved = scenario.write(run_dir)
+    if scenario.path is not None and Path(scenario.path).suffix == ".toml":
+        shutil.copyfile(scenario.path, run_dir / "scenario.toml")
+    base = scenario.configs.get("bus") or BusConfig()
+    hub, node_cfg = launcher_configs(base=base)
+    env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
+    s = scenario.scenario
+    sup = Supervisor(plan(run_id, run_dir, resolved, rerun, rerun_target), run_dir, duration_s=s.duration_s,
+                     period_s=scenario.rates.period_s, env=env, start_timeout_s=s.start_timeout_s,
+                     stall_timeout_s=s.stall_timeout_s, faults=scenario.faults.events, progress=progress, out=out)
+    outcome = sup.run(lambda: BusLink(run_id, hub))
+    return outcome, run_dir

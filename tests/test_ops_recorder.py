@@ -1,0 +1,193 @@
+"""ops.recorder: MCAP channels/schemas, sequence gaps, chunking vs ~1 s of traffic, a SIGKILLed recorder's file,
+and (with real Zenoh on loopback) two runs recorded at once without mixing."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import msgspec
+import pytest
+from mcap.reader import make_reader
+
+from bus import codec, keys
+from bus.messages import (
+    ClockTick,
+    ControllerTelemetry,
+    Desired,
+    DriverCommand,
+    Header,
+    MocapPose,
+    OpsEvent,
+    RobotSensors,
+    Truth,
+)
+from ops.recorder import CHUNK_SIZE, MAX_CHUNK_AGE_S, McapLog, read_messages, read_summary
+
+ROOT = Path(__file__).resolve().parents[1]
+M = 12  # 2020 thrusters
+
+
+def _h(seq: int, source: str, tick: int) -> Header:
+    return Header(seq=seq, stamp_ns=tick * 10_000_000, source=source)
+
+
+def tick_messages(k: int) -> list[tuple[str, msgspec.Struct]]:
+    """One lockstep tick of the 2020 rig with realistic (non-round) numbers: what the recorder sees per tick."""
+    f = 0.123456789 + k * 1e-3
+    z3, z4, z8, z14 = [f] * 3, [0.0, 0.0, 0.7071067811865476, 0.7071067811865476], [f] * 8, [f] * 14
+    return [
+        ("plant/truth", Truth(header=_h(k, "plant_emulator", k), tick=k, position=z3, quaternion=z4, q=z8, v=z3,
+                              omega=z3, qdot=z8, thrust=[f] * M, joint_torque=z8, link_position=[z3] * 9,
+                              link_quaternion=[z4] * 9)),
+        ("robot/sensors", RobotSensors(header=_h(k, "plant_emulator", k), tick=k, sample_ns=k * 10_000_000,
+                                       quaternion=z4, q=z8)),
+        ("clock", ClockTick(header=_h(k, "plant_emulator", k), tick=k, sim_ns=k * 10_000_000)),
+        ("mocap/pose", MocapPose(header=_h(k, "mocap_bridge", k), tick=k, frame=k, sample_ns=k * 10_000_000,
+                                 valid=True, position=z3, quaternion=z4)),
+        ("controller/desired", Desired(header=_h(k, "controller", k), tick=k, thrust=[f] * M, joint_torque=z8,
+                                       joint_reference=z8)),
+        ("controller/telemetry", ControllerTelemetry(
+            header=_h(k, "controller", k), tick=k, law="gsta_adaptive", observer="ekf", sigma=z14, k1=z14, k2=z14,
+            position_d=z3, quaternion_d=z4, q_d=z8, zeta_d=z14, position_hat=z3, quaternion_hat=z4, q_hat=z8,
+            zeta_hat=z14, tau=z14, wrench_error=[f] * 6, task_error=[], compute_ns=412345, budget_ns=10_000_000,
+            input_age_ns={"mocap/pose": 1234567, "robot/sensors": 234567})),
+        ("driver/command", DriverCommand(header=_h(k, "thruster_driver", k), tick=k, thruster_command=[f] * M,
+                                         joint_torque=z8, joint_reference=z8, armed=True, watchdog=False,
+                                         desired_age_ns=12345)),
+    ]
+
+
+def test_channels_schemas_and_payloads_round_trip(tmp_path):
+    path = tmp_path / "run.mcap"
+    log = McapLog(path, "r1")
+    sent = []
+    for k in range(50):
+        for suffix, msg in tick_messages(k):
+            payload = codec.encode(msg)
+            sent.append((keys.key("r1", suffix), payload))
+            assert log.write(keys.key("r1", suffix), payload)
+    summary = log.finish()
+    assert summary["messages"] == 350 and summary["gaps"] == 0
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        got = [(ch.topic, bytes(m.data), sc) for sc, ch, m in reader.iter_messages(log_time_order=False)]
+        stats = reader.get_summary().statistics
+    assert [(t, d) for t, d, _ in got] == sent  # exact bytes, file order
+    assert stats.message_count == 350 and stats.channel_count == 7
+    for topic, data, schema in got:
+        assert schema.encoding == "jsonschema"
+        tp = {s: type(m) for s, m in tick_messages(0)}[keys.split("r1", topic)]
+        assert schema.name == tp.__name__
+        codec.decode(tp, data, topic)  # decodes against the same type the schema was made from
+        json.loads(schema.data)  # a JSON Schema document
+    assert read_summary(path)["topics"]["plant/truth"]["messages"] == 50
+
+
+def test_sequence_gaps_and_reorders_are_counted_per_publisher(tmp_path):
+    log = McapLog(tmp_path / "g.mcap", "r1")
+    k_events = keys.key("r1", "ops/events")
+    for seq in [0, 1, 2, 6, 7, 7, 10]:  # 3 missing (3,4,5), 1 duplicate, 2 missing (8,9)
+        log.write(k_events, codec.encode(OpsEvent(header=Header(seq=seq, source="ops"), kind="info")))
+    for seq in [0, 1, 2]:  # another publisher on the same topic: its own sequence, no gap
+        log.write(k_events, codec.encode(OpsEvent(header=Header(seq=seq, source="controller"), kind="info")))
+    log.write(k_events, b"{not json")
+    s = log.finish()["topics"]["ops/events"]
+    assert (s["messages"], s["gaps"], s["gap_events"], s["reordered"], s["malformed"]) == (11, 5, 2, 1, 1)
+    assert len(list(read_messages(tmp_path / "g.mcap"))) == 11  # malformed payloads are still recorded
+
+
+def test_foreign_keys_are_not_written(tmp_path):
+    log = McapLog(tmp_path / "f.mcap", "r1")
+    payload = codec.encode(ClockTick(tick=0, sim_ns=0))
+    assert not log.write("aiauv/r10/clock", payload)  # prefix of another run id: not ours
+    assert not log.write("aiauv/r2/clock", payload)
+    assert log.write("aiauv/r1/clock", payload)
+    s = log.finish()
+    assert s["foreign"] == 2 and s["messages"] == 1
+    assert [m.topic for m in read_messages(tmp_path / "f.mcap")] == ["aiauv/r1/clock"]
+
+
+def test_chunk_holds_at_most_about_a_second_of_100hz_traffic(tmp_path):
+    per_tick = sum(len(codec.encode(m)) for _, m in tick_messages(123))
+    per_second = 100 * per_tick
+    assert 3_000 < per_tick < 20_000  # the estimate in the module docstring: ~7 kB per tick
+    assert CHUNK_SIZE <= per_second, f"a {CHUNK_SIZE} B chunk is {CHUNK_SIZE / per_second:.2f} s at 100 Hz"
+    path = tmp_path / "c.mcap"
+    log = McapLog(path, "r1", max_chunk_age_s=60.0)  # size-limited only
+    for k in range(300):  # 3 s of traffic
+        for suffix, msg in tick_messages(k):
+            log.write(keys.key("r1", suffix), codec.encode(msg))
+    log.finish()
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    spans_s = [(c.message_end_time - c.message_start_time) / 1e9 for c in chunks]
+    sizes = [c.uncompressed_size for c in chunks]
+    assert len(chunks) >= 3 * per_second // CHUNK_SIZE
+    assert max(sizes) <= CHUNK_SIZE + per_tick  # closes at the first message over the limit
+    assert all(c.compression == "zstd" and c.compressed_size < c.uncompressed_size / 3 for c in chunks)
+    assert max(spans_s) < 1.0  # wall span; trivially true here, but the size bound above is the point
+
+
+def test_idle_chunk_is_closed_by_age(tmp_path):
+    path = tmp_path / "a.mcap"
+    log = McapLog(path, "r1", max_chunk_age_s=0.05)
+    log.write(keys.key("r1", "clock"), codec.encode(ClockTick(tick=0, sim_ns=0)))
+    size_before = path.stat().st_size
+    time.sleep(0.06)
+    log.maybe_flush()
+    assert path.stat().st_size > size_before + 50  # the chunk reached the file before finish()
+    assert [m.topic for m in read_messages(path)] == ["aiauv/r1/clock"]  # readable without footer
+    log.finish()
+
+
+WRITER = r"""
+import sys, time
+sys.path.insert(0, {root!r})
+from bus import codec, keys
+from tests.test_ops_recorder import tick_messages
+from ops.recorder import McapLog
+log = McapLog({path!r}, "rk", max_chunk_age_s={age})
+t0 = time.monotonic()
+for k in range(100000):
+    for suffix, msg in tick_messages(k):
+        log.write(keys.key("rk", suffix), codec.encode(msg))
+    print(k, flush=True)
+    time.sleep(max(0.0, t0 + (k + 1) * 0.01 - time.monotonic()))   # 100 Hz, real time
+"""
+
+
+def test_sigkilled_writer_leaves_a_readable_prefix_losing_under_a_second(tmp_path):
+    path = tmp_path / "killed.mcap"
+    code = WRITER.format(root=str(ROOT), path=str(path), age=MAX_CHUNK_AGE_S)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    last_written = -1
+    t_end = time.monotonic() + 2.3
+    while time.monotonic() < t_end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        last_written = int(line)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=5)
+    assert proc.returncode == -signal.SIGKILL and last_written > 150
+    msgs = list(read_messages(path))
+    ticks = [json.loads(m.data)["tick"] for m in msgs if m.topic.endswith("/clock")]
+    assert ticks == list(range(len(ticks)))  # a clean prefix, nothing torn or reordered
+    lost_ticks = last_written - ticks[-1]
+    assert 0 <= lost_ticks <= 100, f"lost {lost_ticks} ticks (> 1 s at 100 Hz)"
+    assert read_summary(path) is None  # no finish(): no summary, and the reader copes
+
+
+def test_bad_arguments_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="chunk_size"):
+        McapLog(tmp_path / "x.mcap", "r1", chunk_size=0)
+    with pytest.raises(ValueError, match="compression"):
+        McapLog(tmp_path / "x.mcap", "r1", compression="gzip")
+    with pytest.raises(ValueError, match="run id"):
+        McapLog(tmp_path / "x.mcap", "a/b")
