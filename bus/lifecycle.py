@@ -1,0 +1,241 @@
+"""Lifecycle on the bus: publishing with headers, liveliness, the start barrier, the passive subscription.
+
+- `Outlet`: per-topic Zenoh publishers (reliable, blocking congestion control, express) that fill each
+  message's header (seq per topic from 0, stamp_ns, source) and encode it with `bus.codec`.
+- `Liveliness`: the set of node tokens ``aiauv/<run>/alive/<node>`` currently alive, tracked by a liveliness
+  subscriber with history (its callback only updates a set under a lock).
+- `Control`: the launcher's side: wait for N nodes, publish ``OpsEvent(kind="start", start_ns, nodes)``,
+  arm/disarm/stop.
+- `PassiveSubscriber`: every sample under ``aiauv/<run>/**`` as (key, payload bytes, receive time ns) into an
+  unbounded queue, never dropped (for the recorder, the monitor, `python -m bus.echo`).
+
+Zenoh callbacks run on Zenoh's threads: here they only append to a queue or a set, never block or call Zenoh
+(DESIGN §11).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Iterable
+
+import msgspec
+import zenoh
+
+from bus import keys
+from bus.codec import encode
+from bus.messages import Header, OpsEvent, type_for
+from bus.session import BusConfig, open_session
+
+
+def _publisher(session: zenoh.Session, key_expr: str) -> zenoh.Publisher:
+    return session.declare_publisher(
+        key_expr,
+        encoding=zenoh.Encoding.APPLICATION_JSON,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        reliability=zenoh.Reliability.RELIABLE,
+        express=True,
+    )
+
+
+class Outlet:
+    """Publishes messages of one source on a run: fills the header, checks the type, encodes, puts."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, source: str, suffixes: Iterable[str] = ()):
+        self.session, self.run_id, self.source = session, keys.check_run_id(run_id), source
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._types: dict[str, type] = {}
+        self.seq: dict[str, int] = {}
+        for s in suffixes:
+            self.declare(s)
+
+    def declare(self, suffix: str, tp: type | None = None) -> None:
+        if suffix in self._pubs:
+            return
+        expected = type_for(suffix)
+        if tp is not None and tp is not expected:
+            raise ValueError(f"topic {suffix!r} carries {expected.__name__}, not {tp.__name__}")
+        self._types[suffix] = expected
+        self._pubs[suffix] = _publisher(self.session, keys.key(self.run_id, suffix))
+        self.seq[suffix] = 0
+
+    def publish(self, suffix: str, msg: msgspec.Struct, stamp_ns: int) -> bytes:
+        """Fill `msg.header` and put it on ``aiauv/<run>/<suffix>``; returns the bytes sent."""
+        if suffix not in self._pubs:
+            self.declare(suffix)
+        if type(msg) is not self._types[suffix]:
+            raise ValueError(f"topic {suffix!r} carries {self._types[suffix].__name__}, "
+                             f"got {type(msg).__name__}")
+        seq = self.seq[suffix]
+        msg.header = Header(seq=seq, stamp_ns=int(stamp_ns), source=self.source)
+        data = encode(msg)
+        self._pubs[suffix].put(data)
+        self.seq[suffix] = seq + 1
+        return data
+
+    def close(self) -> None:
+        for pub in self._pubs.values():
+            pub.undeclare()
+        self._pubs.clear()
+
+
+class Liveliness:
+    """Names of the nodes of a run whose liveliness tokens are alive now (history included)."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, on_change=None):
+        self._lock = threading.Lock()
+        self._alive: set[str] = set()
+        self._changed = threading.Condition(self._lock)
+        self._on_change = on_change
+        prefix = keys.run_prefix(run_id) + "/alive/"
+
+        def callback(sample: zenoh.Sample) -> None:
+            name = str(sample.key_expr)[len(prefix):]
+            with self._lock:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    self._alive.add(name)
+                else:
+                    self._alive.discard(name)
+                self._changed.notify_all()
+            if self._on_change is not None:
+                self._on_change()
+
+        self._sub = session.liveliness().declare_subscriber(keys.alive_all(run_id), callback, history=True)
+
+    def alive(self) -> set[str]:
+        with self._lock:
+            return set(self._alive)
+
+    def wait(self, predicate, timeout_s: float) -> bool:
+        """Wait (at most `timeout_s`) until predicate(alive set) is true; returns whether it became true."""
+        end = time.monotonic() + timeout_s
+        with self._lock:
+            while not predicate(self._alive):
+                remaining = end - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._changed.wait(min(remaining, 0.1))
+            return True
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+class PassiveSubscriber:
+    """Every sample of a run, as (key, payload bytes, CLOCK_MONOTONIC receive ns), in an unbounded FIFO."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, key_expr: str | None = None):
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        put, mono = self.queue.put, time.monotonic_ns
+
+        def callback(sample: zenoh.Sample) -> None:
+            put((str(sample.key_expr), sample.payload.to_bytes(), mono()))
+
+        self._sub = session.declare_subscriber(key_expr or keys.run_all(run_id), callback)
+
+    def get(self, timeout_s: float | None = None):
+        """The next (key, payload, recv_ns), or None after `timeout_s` with nothing."""
+        try:
+            return self.queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def drain(self) -> list:
+        out = []
+        while True:
+            try:
+                out.append(self.queue.get_nowait())
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+class Control:
+    """The launcher's end of a run: its own session, node liveliness, start/stop/arm events.
+
+    >>> with Control("run1", hub_config) as ctl:      # doctest: +SKIP
+    ...     ctl.wait_for(["plant", "controller"], timeout_s=10)
+    ...     ctl.start(["plant", "controller"])
+    """
+
+    def __init__(self, run_id: str, config: BusConfig | None = None, session: zenoh.Session | None = None,
+                 source: str = "ops"):
+        self.run_id = keys.check_run_id(run_id)
+        self._own = session is None
+        self.session = open_session(config) if session is None else session
+        self.outlet = Outlet(self.session, run_id, source, ["ops/events"])
+        self.liveliness = Liveliness(self.session, run_id)
+
+    def alive(self) -> set[str]:
+        return self.liveliness.alive()
+
+    def wait_for(self, nodes: Iterable[str] | int, timeout_s: float = 30.0) -> set[str]:
+        """Wait until the named nodes (or any `nodes` nodes, given an int) are alive; TimeoutError naming the
+        missing ones otherwise. Returns the alive set."""
+        if isinstance(nodes, int):
+            ok = self.liveliness.wait(lambda a: len(a) >= nodes, timeout_s)
+            missing = f"{nodes - len(self.alive())} of {nodes} nodes"
+        else:
+            want = set(nodes)
+            ok = self.liveliness.wait(lambda a: want <= a, timeout_s)
+            missing = ", ".join(sorted(want - self.alive()))
+        if not ok:
+            raise TimeoutError(f"run {self.run_id}: not alive after {timeout_s} s: {missing}")
+        return self.alive()
+
+    def wait_gone(self, nodes: Iterable[str], timeout_s: float = 10.0) -> bool:
+        want = set(nodes)
+        return self.liveliness.wait(lambda a: not (want & a), timeout_s)
+
+    def event(self, kind: str, node: str = "", text: str = "", tick: int = 0, **fields) -> OpsEvent:
+        msg = OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields)
+        self.outlet.publish("ops/events", msg, time.monotonic_ns())
+        return msg
+
+    def start(self, nodes: Iterable[str] = (), delay_s: float = 0.1) -> int:
+        """Publish the start event; every node's real-time clock counts from the returned CLOCK_MONOTONIC
+        instant, `delay_s` from now (so that every node gets the event before its first deadline)."""
+        start_ns = time.monotonic_ns() + round(delay_s * 1e9)
+        self.event("start", start_ns=start_ns, nodes=sorted(nodes))
+        return start_ns
+
+    def stop(self, node: str = "", text: str = "") -> None:
+        """Ask one node (or every node, node="") to stop cleanly."""
+        self.event("stop", node=node, text=text)
+
+    def arm(self, node: str = "", tick: int = 0) -> None:
+        self.event("arm", node=node, tick=tick)
+
+    def disarm(self, node: str = "", tick: int = 0) -> None:
+        self.event("disarm", node=node, tick=tick)
+
+    def close(self) -> None:
+        self.liveliness.close()
+        self.outlet.close()
+        if self._own:
+            self.session.close()
+
+    def __enter__(self) -> Control:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def wait_for_nodes(control: Control, nodes: Iterable[str] | int, timeout_s: float = 30.0) -> set[str]:
+    """Functional form of `Control.wait_for`."""
+    return control.wait_for(nodes, timeout_s)
+
+
+def start_run(control: Control, nodes: Iterable[str], timeout_s: float = 30.0, delay_s: float = 0.1) -> int:
+    """The start barrier, launcher side: wait until every node is alive, then publish start."""
+    nodes = list(nodes)
+    control.wait_for(nodes, timeout_s)
+    return control.start(nodes, delay_s)
+
+
+def stop_run(control: Control, node: str = "") -> None:
+    control.stop(node)

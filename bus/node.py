@@ -1,0 +1,385 @@
+"""The node runner (dora-rs-like: a node is a loop over events; DESIGN §8, docs/ARCHITECTURE.md lockstep).
+
+A node's logic is a plain object that declares, up front:
+
+- ``name``: str; ``rate_hz``: float;
+- ``subscriptions``: {suffix: MsgType}; ``publications``: {suffix: MsgType};
+- ``gates``: lockstep gates, a list of ``(suffix, tick_offset)`` or ``(suffix, tick_offset, every)``: tick k
+  waits for the message of tick ``j = k + tick_offset`` on `suffix` when ``j >= 0`` and ``j % every == 0``
+  (e.g. the plant gates on ("driver/command", -1), so tick 0 runs unconditionally);
+- ``on_tick(tick, t, inputs) -> {suffix: msg or [msgs]}`` (None for nothing);
+- optionally ``on_start(start_ns)`` and ``on_stop()``.
+
+The `Runner` owns everything else: the session; subscriptions (callbacks only enqueue bytes) and decoding
+(malformed input is counted and reported once per topic on ops/events, never a crash); headers (seq, stamp_ns,
+source); the clock; per-node perf counters; the liveliness token; the start barrier; the stop conditions
+(``duration_ticks``, OpsEvent kind="stop", SIGINT/SIGTERM); a clean close.
+
+In lockstep, a message whose ``tick`` is ahead of the node's tick is held back until the node reaches that
+tick, so what on_tick sees depends only on the tick-stamped messages (a run is deterministic given its seed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from array import array
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bus import keys
+from bus.clock import Clock, LockstepClock, RealTimeClock
+from bus.codec import DecodeError, decode
+from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
+from bus.messages import TOPICS, OpsEvent
+from bus.session import BusConfig, open_session
+
+EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
+
+
+@dataclass(slots=True)
+class Received:
+    """One decoded input: the message, its CLOCK_MONOTONIC arrival, and its age at the tick (clock units: sim
+    ns in lockstep, wall ns in real time: now - header.stamp_ns)."""
+
+    msg: object
+    recv_ns: int
+    age_ns: int = 0
+    stale: bool = False
+
+
+@dataclass
+class Perf:
+    """Per-node counters. Deadline miss: real time, a tick's work ended after the next deadline; lockstep, a
+    tick's compute took longer than the node's period (it would have missed in real time)."""
+
+    ticks: int = 0
+    deadline_misses: int = 0
+    ticks_skipped: int = 0
+    malformed: int = 0
+    stale: int = 0
+    last_compute_ns: int = 0
+    compute_ns: array = field(default_factory=lambda: array("q"))
+
+    def summary(self) -> dict:
+        c = np.frombuffer(self.compute_ns, dtype=np.int64) if len(self.compute_ns) else np.zeros(1, np.int64)
+        return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
+                "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
+                "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
+                "malformed": self.malformed, "stale": self.stale}
+
+
+class Inputs:
+    """What on_tick sees: ``latest[suffix]`` (a `Received` or absent), ``new[suffix]`` (every message received
+    since the previous tick, oldest first), `perf`. ``inputs[suffix]`` is the latest message or None."""
+
+    __slots__ = ("latest", "new", "perf", "tick")
+
+    def __init__(self, latest, new, perf, tick):
+        self.latest, self.new, self.perf, self.tick = latest, new, perf, tick
+
+    def __getitem__(self, suffix: str):
+        r = self.latest.get(suffix)
+        return None if r is None else r.msg
+
+    def get(self, suffix: str, default=None):
+        r = self.latest.get(suffix)
+        return default if r is None else r.msg
+
+    def age_s(self, suffix: str) -> float | None:
+        r = self.latest.get(suffix)
+        return None if r is None else r.age_ns * 1e-9
+
+
+class Stall(RuntimeError):
+    pass
+
+
+class Runner:
+    """Runs one node on the bus. `mode` "lockstep" or "realtime"; `tick_hz` the run's tick rate in lockstep
+    (default the node's rate; the node's rate must divide it)."""
+
+    def __init__(self, node, run_id: str, mode: str = "lockstep", *, tick_hz: float | None = None,
+                 bus: BusConfig | None = None, duration_ticks: int | None = None, wait_start: bool = True,
+                 max_input_age_s: float | None = None, clock: Clock | None = None):
+        self.node, self.run_id, self.name = node, keys.check_run_id(run_id), str(node.name)
+        keys.alive_key(run_id, self.name)
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be 'lockstep' or 'realtime', got {mode!r}")
+        self.bus = bus or BusConfig().with_env()
+        self.duration_ticks, self.wait_start = duration_ticks, wait_start
+        self.max_age_ns = None if max_input_age_s is None else round(max_input_age_s * 1e9)
+        self.subs = dict(getattr(node, "subscriptions", {}))
+        self.pubs = dict(getattr(node, "publications", {}))
+        for what, table in (("subscription", self.subs), ("publication", self.pubs)):
+            for suffix, tp in table.items():
+                if TOPICS.get(suffix) is not tp:
+                    raise ValueError(f"node {self.name}: {what} {suffix!r} must carry "
+                                     f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}")
+        self.gates = [self._gate(g) for g in getattr(node, "gates", ())]
+        rate = float(node.rate_hz)
+        if not math.isfinite(rate) or rate <= 0:
+            raise ValueError(f"node {self.name}: rate_hz must be positive, got {node.rate_hz!r}")
+        if clock is None:
+            if mode == "lockstep":
+                tick_hz = rate if tick_hz is None else float(tick_hz)
+                every = tick_hz / rate
+                if abs(every - round(every)) > 1e-9:
+                    raise ValueError(f"node {self.name}: rate_hz {rate} must divide the tick rate {tick_hz}")
+                clock = LockstepClock(1.0 / tick_hz, every=round(every))
+            else:
+                clock = RealTimeClock(1.0 / rate)
+        self.clock, self.lockstep = clock, clock.lockstep
+        self.budget_ns = round(1e9 / rate)
+        self.perf = Perf()
+        self.q: queue.SimpleQueue = queue.SimpleQueue()
+        self.latest: dict[str, Received] = {}
+        self.new: dict[str, list[Received]] = {s: [] for s in self.subs}
+        self.max_tick: dict[str, int] = {}
+        self.held: list[tuple[int, str, Received]] = []
+        self.reported: set[str] = set()
+        self.start_event: OpsEvent | None = None
+        self.stop_requested = False
+        self.stop_reason = ""
+        self.session = None
+
+    def _gate(self, g):
+        suffix, offset, every = (tuple(g) + (1,))[:3]
+        if suffix not in self.subs:
+            raise ValueError(f"node {self.name}: gate {suffix!r} is not a subscription")
+        if not isinstance(offset, int) or not isinstance(every, int) or every < 1:
+            raise ValueError(f"node {self.name}: gate {g!r} needs an integer offset and every >= 1")
+        return suffix, offset, every
+
+    # --- setup -----------------------------------------------------------------------------------------
+    def open(self) -> None:
+        """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8)."""
+        self.session = open_session(self.bus)
+        prefix = keys.run_prefix(self.run_id) + "/"
+        topics = set(self.subs) | {"ops/events"}
+        self._subs = []
+        put, mono = self.q.put, time.monotonic_ns
+        for suffix in sorted(topics):
+            def callback(sample, suffix=suffix):
+                put((suffix, sample.payload.to_bytes(), mono()))
+            self._subs.append(self.session.declare_subscriber(prefix + suffix, callback))
+        self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"])
+        self.liveliness = Liveliness(self.session, self.run_id)
+        self.token = self.session.liveliness().declare_token(keys.alive_key(self.run_id, self.name))
+
+    def close(self) -> None:
+        """Undeclare the token and everything else, close the session."""
+        if self.session is None:
+            return
+        try:
+            self.token.undeclare()
+            self.liveliness.close()
+            for s in self._subs:
+                s.undeclare()
+            self.outlet.close()
+        finally:
+            self.session.close()
+            self.session = None
+
+    # --- events ------------------------------------------------------------------------------------------
+    def event(self, kind: str, text: str = "", tick: int = 0, node: str | None = None) -> None:
+        msg = OpsEvent(kind=kind, node=self.name if node is None else node, text=text, tick=max(tick, 0))
+        self.outlet.publish("ops/events", msg, time.monotonic_ns())
+
+    def _ingest(self, item) -> None:
+        suffix, payload, recv_ns = item
+        tp = OpsEvent if suffix == "ops/events" else self.subs[suffix]
+        try:
+            msg = decode(tp, payload, keys.key(self.run_id, suffix))
+        except DecodeError as exc:
+            self.perf.malformed += 1
+            if suffix not in self.reported:
+                self.reported.add(suffix)
+                self.event("error", f"malformed input on {exc.topic}: {exc.reason}"
+                                    + (f" at {exc.field}" if exc.field else ""))
+            return
+        if suffix == "ops/events":
+            if msg.node in ("", self.name):
+                if msg.kind == "start" and self.start_event is None:
+                    self.start_event = msg
+                elif msg.kind == "stop":
+                    self.stop_requested, self.stop_reason = True, msg.text or "stop event"
+            if suffix not in self.subs:
+                return
+        r = Received(msg, recv_ns)
+        tick = getattr(msg, "tick", 0)
+        if self.lockstep and tick > self.clock.tick >= 0 or self.clock.tick < 0:
+            self.held.append((tick, suffix, r))
+        else:
+            self._deliver(suffix, r, tick)
+
+    def _deliver(self, suffix: str, r: Received, tick: int) -> None:
+        self.latest[suffix] = r
+        self.new[suffix].append(r)
+        if tick > self.max_tick.get(suffix, -1):
+            self.max_tick[suffix] = tick
+
+    def _release(self, k: int) -> None:
+        if self.held:
+            keep = []
+            for tick, suffix, r in self.held:
+                if not self.lockstep or tick <= k:
+                    self._deliver(suffix, r, tick)
+                else:
+                    keep.append((tick, suffix, r))
+            self.held = keep
+
+    def _drain(self) -> None:
+        get = self.q.get_nowait
+        while True:
+            try:
+                self._ingest(get())
+            except queue.Empty:
+                return
+
+    def _missing(self, k: int) -> list[tuple[str, int]]:
+        out = []
+        for suffix, offset, every in self.gates:
+            j = k + offset
+            if j >= 0 and j % every == 0 and self.max_tick.get(suffix, -1) < j:
+                out.append((suffix, j))
+        return out
+
+    def _wait_gates(self, k: int) -> None:
+        self._drain()
+        self._release(k)
+        missing = self._missing(k)
+        if not missing:
+            return
+        end = time.monotonic() + self.bus.lockstep_timeout_s
+        while missing and not self.stop_requested:
+            remaining = end - time.monotonic()
+            if remaining <= 0:
+                raise Stall(", ".join(f"{s} tick {j}" for s, j in missing))
+            try:
+                self._ingest(self.q.get(timeout=min(remaining, 0.1)))
+            except queue.Empty:
+                continue
+            self._drain()
+            self._release(k)
+            missing = self._missing(k)
+
+    def _wait_start(self) -> None:
+        end = time.monotonic() + self.bus.start_timeout_s
+        while self.start_event is None and not self.stop_requested:
+            remaining = end - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError(f"no start event after {self.bus.start_timeout_s} s")
+            try:
+                self._ingest(self.q.get(timeout=min(remaining, 0.1)))
+            except queue.Empty:
+                pass
+        if self.stop_requested:
+            return
+        want = set(self.start_event.nodes)
+        if want and not self.liveliness.wait(lambda a: want <= a, max(end - time.monotonic(), 0.0)):
+            raise TimeoutError(f"nodes not visible: {', '.join(sorted(want - self.liveliness.alive()))}")
+
+    # --- the loop ------------------------------------------------------------------------------------------
+    def _tick(self, k: int) -> None:
+        now = self.clock.now_ns()
+        for r in self.latest.values():
+            r.age_ns = now - r.msg.header.stamp_ns
+            if self.max_age_ns is not None and r.age_ns > self.max_age_ns and not r.stale:
+                r.stale = True
+                self.perf.stale += 1
+        inputs = Inputs(self.latest, self.new, self.perf, k)
+        t0 = time.perf_counter_ns()
+        out = self.node.on_tick(k, self.clock.t(k), inputs)
+        dt = time.perf_counter_ns() - t0
+        self.perf.compute_ns.append(dt)
+        self.perf.last_compute_ns = dt
+        self.perf.ticks += 1
+        self.new = {s: [] for s in self.subs}
+        stamp = self.clock.stamp_ns(k)
+        for suffix, msgs in (out or {}).items():
+            if suffix not in self.pubs and suffix != "ops/events":
+                raise ValueError(f"node {self.name}: on_tick returned {suffix!r}, not a declared publication")
+            for msg in msgs if isinstance(msgs, list | tuple) else (msgs,):
+                self.outlet.publish(suffix, msg, stamp)
+        if self.lockstep:
+            if dt > self.budget_ns:
+                self.perf.deadline_misses += 1
+        elif time.monotonic_ns() > self.clock.deadline_ns(k + 1):
+            self.perf.deadline_misses += 1
+
+    def loop(self) -> None:
+        stop = lambda: self.stop_requested  # noqa: E731
+        while not self.stop_requested:
+            k = self.clock.next(stop)
+            if k is None or (self.duration_ticks is not None and k >= self.duration_ticks):
+                break
+            if self.lockstep:
+                self._wait_gates(k)
+                if self.stop_requested:
+                    break
+            else:
+                self._drain()
+                self._release(k)
+            self._tick(k)
+            self.perf.ticks_skipped = self.clock.skipped
+
+    def run(self) -> int:
+        """Open, wait for start, loop until a stop condition, close. Returns the process exit code."""
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            def on_signal(signum, frame):
+                self.stop_requested, self.stop_reason = True, signal.Signals(signum).name
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handlers[sig] = signal.signal(sig, on_signal)
+        code = EXIT_OK
+        try:
+            self.open()
+            if self.wait_start:
+                try:
+                    self._wait_start()
+                except TimeoutError as exc:
+                    self.event("error", str(exc))
+                    print(f"{self.name}: {exc}", file=sys.stderr)
+                    return EXIT_NO_START
+                start_ns = self.start_event.start_ns if self.start_event else time.monotonic_ns()
+            else:
+                start_ns = time.monotonic_ns()
+            self.clock.begin(start_ns)
+            if hasattr(self.node, "on_start"):
+                self.node.on_start(start_ns)
+            try:
+                self.loop()
+            except Stall as exc:
+                text = f"waited more than {self.bus.lockstep_timeout_s} s at tick {self.clock.tick} for {exc}"
+                self.event("stall", text, self.clock.tick)
+                print(f"{self.name}: stall: {text}", file=sys.stderr)
+                code = EXIT_STALL
+            except Exception as exc:
+                self.event("error", f"{type(exc).__name__}: {exc}", self.clock.tick)
+                raise
+            finally:
+                if hasattr(self.node, "on_stop"):
+                    self.node.on_stop()
+                if self.session is not None:
+                    summary = json.dumps(self.perf.summary(), sort_keys=True)
+                    self.event("info", summary, max(self.clock.tick, 0))
+        finally:
+            self.close()
+            for sig, h in handlers.items():
+                signal.signal(sig, h)
+        return code
+
+
+def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:
+    """Run `node` (see `Runner`) and exit the process with the runner's exit code."""
+    sys.exit(Runner(node, run_id, mode, **kwargs).run())
+
+
+__all__ = ["Inputs", "PassiveSubscriber", "Perf", "Received", "Runner", "run_node"]
