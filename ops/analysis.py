@@ -1,0 +1,454 @@
+"""Metrics of a run from its MCAP log alone (DESIGN §9; thesis Tables 5.2-5.10, 6.5-6.8, 7.6-7.13).
+
+Definitions, stated once (docs/analysis.md repeats them):
+
+- **Tracking error** of a group (position [m], orientation [rad], joints [rad]) is truth (``plant/truth``)
+  minus the controller's reference (``controller/telemetry``: ``position_d``, ``quaternion_d``, ``q_d``),
+  matched by tick in lockstep, by nearest stamp otherwise. Orientation errors are differences of the zyx
+  Euler angles (phi, theta, psi), R = Rz(psi) Ry(theta) Rx(phi) (thesis Section 2.2), wrapped to [-pi, pi).
+- **RMSE** of a group = sqrt(mean(e**2)) over *all samples and all components* of the group;
+  **maximum error** = max |e| over all samples and components.
+- **RMS** of tau_thr (``controller/desired`` ``thrust``, N) and tau_q (``joint_torque``, Nm) likewise over all
+  samples and components; tau_dot by finite differences between consecutive samples over their stamp interval
+  (the tick period in lockstep).
+- SRMTP task errors (chapter 7) come from the controller's ``task_error`` (the log carries no task reference):
+  a 6-vector per task is read as [position (3); orientation (3)].
+
+Reading copes with a log whose writer was killed (no summary, a torn last chunk): records are read in order
+with the non-seeking `mcap.stream_reader.StreamReader`; reading stops at the first damaged record, and the
+count of messages read and the reason are reported. Angles are radians in the code; the metrics'
+``*_deg`` fields are for reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgspec
+import numpy as np
+from mcap.records import Channel, Message, Metadata
+from mcap.stream_reader import StreamReader
+from scipy.spatial.transform import Rotation
+
+TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
+MOCAP, DRIVER, CLOCK, EVENTS = "mocap/pose", "driver/command", "clock", "ops/events"
+
+
+@dataclass
+class RunLog:
+    """Decoded contents of one MCAP: ``topics[suffix]`` holds the messages (dicts) of ``aiauv/<run>/<suffix>``
+    in file order."""
+
+    path: Path
+    run_id: str = ""
+    topics: dict[str, list[dict]] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    messages_read: int = 0
+    decode_errors: int = 0
+    complete: bool = False
+    stop_reason: str = ""
+
+    def get(self, suffix: str) -> list[dict]:
+        return self.topics.get(suffix, [])
+
+
+def _split_topic(topic: str) -> tuple[str, str]:
+    parts = topic.split("/", 2)
+    if len(parts) == 3 and parts[0] == "aiauv":
+        return parts[1], parts[2]
+    return "", topic
+
+
+def read_mcap(path: str | Path) -> RunLog:
+    """Read every message of an MCAP file in order, without seeking (works on a killed writer's file)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"MCAP file {str(path)!r} does not exist")
+    log = RunLog(path=path)
+    channels: dict[int, tuple[str, str]] = {}
+    decoder = msgspec.json.Decoder()
+    with open(path, "rb") as f:
+        reader = StreamReader(f, validate_crcs=False)
+        try:
+            for record in reader.records:
+                if isinstance(record, Channel):
+                    channels[record.id] = _split_topic(record.topic)
+                elif isinstance(record, Message):
+                    run_id, suffix = channels.get(record.channel_id, ("", f"channel{record.channel_id}"))
+                    log.run_id = log.run_id or run_id
+                    try:
+                        msg = decoder.decode(record.data)
+                    except msgspec.DecodeError:
+                        log.decode_errors += 1
+                        continue
+                    log.topics.setdefault(suffix, []).append(msg)
+                    log.messages_read += 1
+                elif isinstance(record, Metadata):
+                    log.metadata[record.name] = dict(record.metadata)
+            log.complete = True
+        except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
+            log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    if log.messages_read == 0 and not log.complete:
+        raise ValueError(f"{path}: no message could be read ({log.stop_reason})")
+    return log
+
+
+# ---------------------------------------------------------------- numeric helpers
+
+
+def rmse(e: np.ndarray) -> float:
+    """sqrt(mean(e**2)) over all samples and all components."""
+    e = np.asarray(e, dtype=float)
+    return float(np.sqrt(np.mean(e**2))) if e.size else math.nan
+
+
+def max_abs(e: np.ndarray) -> float:
+    e = np.asarray(e, dtype=float)
+    return float(np.max(np.abs(e))) if e.size else math.nan
+
+
+rms = rmse
+
+
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def euler_zyx(quaternion: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions [x, y, z, w] -> (N, 3) zyx Euler angles [phi, theta, psi]:
+    R = Rz(psi) Ry(theta) Rx(phi)."""
+    quaternion = np.atleast_2d(np.asarray(quaternion, dtype=float))
+    return Rotation.from_quat(quaternion).as_euler("ZYX")[:, ::-1]
+
+
+def finite_rate(values: np.ndarray, stamps_s: np.ndarray) -> np.ndarray:
+    """Finite differences (x[k+1] - x[k]) / (t[k+1] - t[k]); pairs with a non-positive interval left out."""
+    values, stamps_s = np.asarray(values, dtype=float), np.asarray(stamps_s, dtype=float)
+    if len(values) < 2:
+        return np.empty((0,) + values.shape[1:])
+    dt = np.diff(stamps_s)
+    ok = dt > 0
+    return np.diff(values, axis=0)[ok] / dt[ok].reshape((-1,) + (1,) * (values.ndim - 1))
+
+
+def _stack(msgs: list[dict], name: str) -> np.ndarray:
+    return np.asarray([m[name] for m in msgs], dtype=float)
+
+
+def _stamps(msgs: list[dict]) -> np.ndarray:
+    return np.asarray([m["header"]["stamp_ns"] for m in msgs], dtype=np.int64)
+
+
+def _by_tick(msgs: list[dict]) -> list[dict]:
+    """Messages sorted by tick, one per tick (the first received)."""
+    seen: dict[int, dict] = {}
+    for m in msgs:
+        seen.setdefault(int(m["tick"]), m)
+    return [seen[k] for k in sorted(seen)]
+
+
+def match(truth: list[dict], telemetry: list[dict], how: str = "auto") -> tuple[list[dict], list[dict], str]:
+    """Pairs (truth, telemetry) of the same instant: by tick ("tick"), by nearest stamp ("stamp"), or "auto":
+    by tick when the matched stamps agree (lockstep), else by stamp (real time: per-publisher tick counts)."""
+    if how not in ("auto", "tick", "stamp"):
+        raise ValueError(f"match method {how!r} is not one of auto, tick, stamp")
+    truth, telemetry = _by_tick(truth), _by_tick(telemetry)
+    if not truth or not telemetry:
+        return [], [], how
+    if how in ("auto", "tick"):
+        index = {int(m["tick"]): m for m in truth}
+        pairs = [(index[int(c["tick"])], c) for c in telemetry if int(c["tick"]) in index]
+        agree = pairs and all(a["header"]["stamp_ns"] == b["header"]["stamp_ns"] for a, b in pairs)
+        if how == "tick" or agree:
+            return [a for a, _ in pairs], [b for _, b in pairs], "tick"
+    ts = _stamps(truth)
+    order = np.argsort(ts, kind="stable")
+    ts = ts[order]
+    tc = _stamps(telemetry)
+    j = np.clip(np.searchsorted(ts, tc), 1, len(ts) - 1) if len(ts) > 1 else np.zeros(len(tc), int)
+    if len(ts) > 1:
+        j = np.where(np.abs(ts[j - 1] - tc) <= np.abs(ts[j] - tc), j - 1, j)
+    return [truth[order[i]] for i in j], telemetry, "stamp"
+
+
+def _group(e: np.ndarray, unit: str, angle: bool = False) -> dict:
+    out = {"rmse": rmse(e), "max": max_abs(e), "samples": int(e.shape[0]) if e.ndim else 0, "unit": unit}
+    if angle:
+        out["rmse_deg"], out["max_deg"] = math.degrees(out["rmse"]), math.degrees(out["max"])
+    return out
+
+
+def _percentiles(x: np.ndarray, scale: float) -> dict:
+    if not len(x):
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan}
+    p50, p99 = np.percentile(x, [50, 99])
+    return {"p50": float(p50) * scale, "p99": float(p99) * scale, "max": float(np.max(x)) * scale}
+
+
+def _counter_total(x: list[int]) -> int:
+    """A per-tick count reported as a running counter (non-decreasing) or per tick: its total over the run."""
+    if not x:
+        return 0
+    a = np.asarray(x)
+    return int(a[-1]) if np.all(np.diff(a) >= 0) else int(a.sum())
+
+
+def _seq_gaps(msgs: list[dict]) -> tuple[int, int]:
+    """(missing sequence numbers, out-of-order or repeated ones), per publishing source."""
+    by_source: dict[str, list[int]] = {}
+    for m in msgs:
+        h = m.get("header", {})
+        by_source.setdefault(h.get("source", ""), []).append(int(h.get("seq", 0)))
+    gaps = disorder = 0
+    for seqs in by_source.values():
+        d = np.diff(np.asarray(seqs))
+        gaps += int(np.sum(d[d > 1] - 1))
+        disorder += int(np.sum(d <= 0))
+    return gaps, disorder
+
+
+def period_s(log: RunLog) -> float:
+    """The tick period: from ``clock`` (sim_ns against tick), else the median stamp step per tick of truth."""
+    for suffix, stamp in ((CLOCK, lambda m: m["sim_ns"]), (TRUTH, lambda m: m["header"]["stamp_ns"])):
+        msgs = _by_tick(log.get(suffix))
+        if len(msgs) >= 2:
+            ticks = np.asarray([m["tick"] for m in msgs], float)
+            ns = np.asarray([stamp(m) for m in msgs], float)
+            ratio = np.diff(ns) / np.diff(ticks)
+            if np.all(np.isfinite(ratio)) and np.median(ratio) > 0:
+                return float(np.median(ratio)) * 1e-9
+    return math.nan
+
+
+def _in_window(msgs: list[dict], t0_ns: int, window: tuple[float, float] | None) -> list[dict]:
+    if window is None:
+        return msgs
+    lo, hi = t0_ns + int(window[0] * 1e9), t0_ns + int(window[1] * 1e9)
+    return [m for m in msgs if lo <= m["header"]["stamp_ns"] <= hi]
+
+
+def start_ns(log: RunLog) -> int:
+    """The first stamp of the run (clock, else truth, else any topic): time zero of plots and windows."""
+    for suffix in (CLOCK, TRUTH, TELEMETRY, DESIRED):
+        if log.get(suffix):
+            return int(min(_stamps(log.get(suffix))))
+    return 0
+
+
+def tracking_errors(truth: list[dict], telemetry: list[dict]) -> dict[str, np.ndarray]:
+    """Error arrays (N, k) per group from matched (truth, telemetry) lists: position, orientation, joints."""
+    if not truth:
+        return {"position": np.empty((0, 3)), "orientation": np.empty((0, 3)), "joints": np.empty((0, 8))}
+    return {
+        "position": _stack(truth, "position") - _stack(telemetry, "position_d"),
+        "orientation": wrap(
+            euler_zyx(_stack(truth, "quaternion")) - euler_zyx(_stack(telemetry, "quaternion_d"))
+        ),
+        "joints": _stack(truth, "q") - _stack(telemetry, "q_d"),
+    }
+
+
+def _task_groups(telemetry: list[dict]) -> list[dict]:
+    rows = [m.get("task_error") or [] for m in telemetry]
+    n_tasks = max((len(r) for r in rows), default=0)
+    tasks = []
+    for i in range(n_tasks):
+        e = [r[i] for r in rows if len(r) > i]
+        widths = {len(x) for x in e}
+        if len(widths) != 1:
+            raise ValueError(
+                f"controller/telemetry task_error[{i}] changes length during the run: {sorted(widths)}"
+            )
+        e = np.asarray(e, dtype=float)
+        if e.shape[1] == 6:
+            tasks.append(
+                {"position": _group(e[:, :3], "m"), "orientation": _group(wrap(e[:, 3:]), "rad", True)}
+            )
+        else:
+            tasks.append({"error": _group(e, "task units")})
+    return tasks
+
+
+def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how: str = "auto") -> dict:
+    """Every figure of a run (see the module docstring for the definitions). `window` = (start, end) in
+    seconds from the run's first stamp restricts the samples used for tracking and inputs."""
+    t0 = start_ns(log)
+    tel_all = log.get(TELEMETRY)
+    truth, tel, used = match(_in_window(log.get(TRUTH), t0, window), _in_window(tel_all, t0, window), how)
+    errors = tracking_errors(truth, tel)
+    tracking = {"position": _group(errors["position"], "m"),
+                "orientation": _group(errors["orientation"], "rad", True),
+                "joints": _group(errors["joints"], "rad", True)}
+    tasks = _task_groups(tel)
+    if tasks:
+        tracking["tasks"] = tasks
+    integrity = _integrity(log)
+    integrity.update(matched_samples=len(truth), match=used)
+    first = tel_all[0] if tel_all else {}
+    last_ns = max((int(m["header"]["stamp_ns"]) for msgs in log.topics.values() for m in msgs), default=t0)
+    return {
+        "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
+                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors},
+        "run": {"run_id": log.run_id, "law": first.get("law", ""), "observer": first.get("observer", ""),
+                "period_s": period_s(log), "duration_s": (last_ns - t0) * 1e-9,
+                "window_s": list(window) if window else None},
+        "tracking": tracking,
+        "inputs": _inputs(_by_tick(_in_window(log.get(DESIRED), t0, window))),
+        "timing": _timing(tel_all),
+        "integrity": integrity,
+        "recorder": log.metadata,
+    }
+
+
+def _inputs(desired: list[dict]) -> dict:
+    """RMS of tau_thr, tau_q and of their finite-difference rates (Tables 5.3, 6.6, 6.8, 7.7, 7.13)."""
+    inputs = {}
+    if desired:
+        stamps = _stamps(desired) * 1e-9
+        for name, unit in (("thrust", "N"), ("joint_torque", "Nm")):
+            x = _stack(desired, name)
+            inputs[name] = {"rms": rms(x), "max": max_abs(x), "unit": unit}
+            inputs[name + "_rate"] = {"rms": rms(finite_rate(x, stamps)), "unit": unit + "/s"}
+    return inputs
+
+
+def _timing(tel: list[dict]) -> dict:
+    """Controller compute time, deadline misses, skipped ticks, input ages and stale inputs (DESIGN §7)."""
+    if not tel:
+        return {}
+    ages: dict[str, list[int]] = {}
+    stale: dict[str, int] = {}
+    for m in tel:
+        for k, v in (m.get("input_age_ns") or {}).items():
+            ages.setdefault(k, []).append(v)
+        for k in m.get("stale") or []:
+            stale[k] = stale.get(k, 0) + 1
+    return {
+        "compute_ms": _percentiles(np.asarray([m.get("compute_ns", 0) for m in tel], float), 1e-6),
+        "budget_ms": float(np.median([m.get("budget_ns", 0) for m in tel])) * 1e-6,
+        "deadline_misses": _counter_total([m.get("deadline_misses", 0) for m in tel]),
+        "ticks_skipped": _counter_total([m.get("ticks_skipped", 0) for m in tel]),
+        "input_age_ms": {k: _percentiles(np.asarray(v, float), 1e-6) for k, v in sorted(ages.items())},
+        "stale_inputs": dict(sorted(stale.items())),
+    }
+
+
+def _integrity(log: RunLog) -> dict:
+    """Per topic: messages, sequence gaps, missing ticks; mocap validity; driver watchdog; fault events."""
+    topics = {}
+    for suffix, msgs in sorted(log.topics.items()):
+        gaps, disorder = _seq_gaps(msgs)
+        entry = {"messages": len(msgs), "seq_gaps": gaps, "seq_disorder": disorder}
+        ticks = sorted({int(m["tick"]) for m in msgs if "tick" in m})
+        if ticks and suffix != EVENTS:
+            entry.update(first_tick=ticks[0], last_tick=ticks[-1],
+                         missing_ticks=ticks[-1] - ticks[0] + 1 - len(ticks))
+        topics[suffix] = entry
+    out: dict = {"topics": topics}
+    mocap = log.get(MOCAP)
+    if mocap:
+        valid = np.asarray([bool(m.get("valid")) for m in mocap])
+        reasons: dict[str, int] = {}
+        for m in mocap:
+            if not m.get("valid"):
+                reasons[m.get("reason") or "unknown"] = reasons.get(m.get("reason") or "unknown", 0) + 1
+        edges = np.flatnonzero(np.diff(np.r_[1, valid.astype(int), 1]) != 0)
+        outages = np.diff(edges)[::2] if (~valid).any() else []
+        out["mocap"] = {"frames": len(mocap), "valid": int(valid.sum()),
+                        "valid_fraction": float(valid.mean()),
+                        "reasons": reasons, "longest_outage_frames": int(max(outages, default=0))}
+    driver = log.get(DRIVER)
+    if driver:
+        out["driver"] = {"commands": len(driver),
+                         "watchdog": int(sum(bool(m.get("watchdog")) for m in driver)),
+                         "disarmed": int(sum(not m.get("armed", True) for m in driver))}
+    out["events"] = [{"kind": m.get("kind"), "node": m.get("node", ""), "text": m.get("text", "")[:200]}
+                     for m in log.get(EVENTS) if m.get("kind") in ("stall", "error", "fault")]
+    return out
+
+
+def _json_safe(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def write_metrics(metrics: dict, path: str | Path) -> Path:
+    """metrics.json (non-finite numbers as null)."""
+    path = Path(path)
+    path.write_text(json.dumps(_json_safe(metrics), indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def find_mcap(run: str | Path) -> Path:
+    """A run directory (its one ``*.mcap``) or an MCAP file."""
+    run = Path(run)
+    if run.is_dir():
+        found = sorted(run.glob("*.mcap"))
+        if len(found) != 1:
+            raise ValueError(f"run directory {str(run)!r} holds {len(found)} .mcap files, expected one")
+        return found[0]
+    if run.suffix != ".mcap" or not run.is_file():
+        raise ValueError(f"{str(run)!r} is neither a run directory nor an .mcap file")
+    return run
+
+
+def analyze(run: str | Path, report: bool = True, window=None) -> dict:
+    """Read one run, write RUN/metrics.json and (with `report`) RUN/report/report.md with its plots."""
+    mcap = find_mcap(run)
+    log = read_mcap(mcap)
+    metrics = compute_metrics(log, window=window)
+    run_dir = mcap.parent
+    write_metrics(metrics, run_dir / "metrics.json")
+    if report:
+        from ops import report as report_mod
+
+        report_mod.write_report(log, metrics, run_dir / "report")
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ops analyze RUN... [--thesis TABLE] [--window START END] [--no-report] [--out FILE.md]``."""
+    from ops import report as report_mod
+    from ops import thesis_tables
+
+    p = argparse.ArgumentParser(prog="ops analyze", description="Metrics, report, comparison from MCAP logs.")
+    p.add_argument("runs", nargs="+", help="run directories or .mcap files")
+    p.add_argument("--thesis", action="append", default=[], metavar="TABLE",
+                   help="put the thesis's numbers beside ours: a table number (6.7, 6.8, 7.6, ...), "
+                        "optionally with a case after '@' (5.2@C-shape); repeatable")
+    p.add_argument("--window", nargs=2, type=float, metavar=("START", "END"), help="seconds from run start")
+    p.add_argument("--no-report", action="store_true", help="only metrics.json and the terminal table")
+    p.add_argument("--out", help="also write the comparison table (Markdown) to this file")
+    p.add_argument("--angles", choices=("deg", "rad"), default="deg", help="angle unit of the comparison")
+    args = p.parse_args(argv)
+    try:
+        tables = [thesis_tables.parse_ref(t) for t in args.thesis]
+        results = []
+        for run in args.runs:
+            m = analyze(run, report=not args.no_report, window=tuple(args.window) if args.window else None)
+            results.append((report_mod.run_label(m, run), m))
+            print(report_mod.terminal_summary(m, title=str(run)))
+    except ValueError as exc:
+        print(f"ops analyze: {exc}", file=sys.stderr)
+        return 2
+    if len(results) > 1 or tables:
+        text = report_mod.comparison_markdown(results, tables, angles=args.angles)
+        print(text)
+        if args.out:
+            Path(args.out).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
