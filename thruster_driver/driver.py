@@ -1,0 +1,108 @@
+"""The driver layer in front of the robot (pure logic; thesis 2.4.2, DESIGN §1).
+
+`Driver` turns the controller's desired thrust [N], joint torques [Nm] and joint references [rad] into what
+the robot is sent:
+
+- thrust → command in ±100 by the linear map (`mapping.force_to_command`), joint torques clamped to the limit,
+  joint references passed through (position-mode joints of the 2016 robot);
+- a desired message with a non-finite value or a wrong length is rejected and counted; the last good desired
+  is held (and keeps ageing, so the watchdog still runs);
+- the watchdog zeroes thrust and joint torque when the latest good desired is older than the timeout, and
+  re-arms when fresh desired commands return (joint references are held: the 2016 joints keep their shape);
+- disarmed → zero thrust and zero joint torque (references held as well).
+
+Before the first desired is accepted the age counts from the first `output` call (as if a zero command had
+arrived then), so the watchdog is tripped from the start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import DriverConfig
+from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, clamp_torque, force_to_command
+from .watchdog import Watchdog
+
+
+@dataclass(frozen=True)
+class DriverOutput:
+    thruster_command: np.ndarray  # (m,) in [-100, 100]
+    joint_torque: np.ndarray  # (nq,) [Nm]
+    joint_reference: np.ndarray  # (nq,) [rad]
+    armed: bool
+    watchdog: bool  # True when the watchdog zeroed the output
+    desired_age_s: float
+    event: str  # the watchdog's transition on this output: "tripped" | "rearmed" | ""
+
+
+class Driver:
+    """Mutable driver state beside its immutable DriverConfig."""
+
+    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None):
+        if m < 1 or nq < 0:
+            raise ValueError(f"Driver: expected m >= 1 thrusters and nq >= 0 joints, got m={m}, nq={nq}")
+        self.config = config
+        self.m, self.nq = int(m), int(nq)
+        f = config.f_max_n if config.f_max_n is not None else (F_MAX_2020_N if f_max is None else f_max)
+        self.f_max = np.broadcast_to(np.asarray(f, dtype=float), (self.m,)).copy()
+        lim = config.torque_limit_nm
+        self.torque_limit = float(lim if lim is not None else (TORQUE_LIMIT_2020_NM if torque_limit is None
+                                                                 else torque_limit))
+        self.watchdog = Watchdog(config.watchdog_timeout_s)
+        self.armed = bool(config.armed_on_start)
+        self.accepted = 0
+        self.rejected = 0
+        self.last_rejection = ""
+        self._thrust = np.zeros(self.m)
+        self._torque = np.zeros(self.nq)
+        self._reference = np.zeros(self.nq)
+        self._t_desired: float | None = None
+        self._t_first: float | None = None
+
+    def arm(self) -> None:
+        self.armed = True
+
+    def disarm(self) -> None:
+        self.armed = False
+
+    def accept(self, t: float, thrust, joint_torque, joint_reference) -> bool:
+        """Take a desired command that arrived at t [s]; False (rejected, counted, reason kept) if bad."""
+        problem = ""
+        arrays = []
+        for name, value, n in (("thrust", thrust, self.m), ("joint_torque", joint_torque, self.nq),
+                               ("joint_reference", joint_reference, self.nq)):
+            a = np.asarray(value, dtype=float)
+            if a.shape != (n,):
+                problem = f"{name}: expected {n} values, got shape {a.shape}"
+                break
+            bad = np.flatnonzero(~np.isfinite(a))
+            if bad.size:
+                problem = f"{name}[{int(bad[0])}] is not finite ({a[bad[0]]!r})"
+                break
+            arrays.append(a)
+        if problem:
+            self.rejected += 1
+            self.last_rejection = problem
+            return False
+        self._thrust, self._torque, self._reference = (a.copy() for a in arrays)
+        self._t_desired = float(t)
+        self.accepted += 1
+        return True
+
+    def output(self, t: float) -> DriverOutput:
+        """What is sent to the robot at t [s] (see the module docstring)."""
+        if self._t_first is None:
+            self._t_first = float(t)
+        since = self._t_desired if self._t_desired is not None else self._t_first
+        age = max(float(t) - since, 0.0)
+        stale = self.watchdog.check(age if self._t_desired is not None else None)
+        live = self.armed and not stale
+        if live:
+            command = force_to_command(self._thrust, self.f_max)
+            torque = clamp_torque(self._torque, self.torque_limit)
+        else:
+            command, torque = np.zeros(self.m), np.zeros(self.nq)
+        return DriverOutput(command, torque, self._reference.copy(), self.armed, bool(stale), age,
+                            self.watchdog.event)
