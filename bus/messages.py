@@ -14,8 +14,6 @@ Every Struct is keyword-only; ``header`` is filled by the node runner (seq, stam
 builds messages without it.
 """
 
-from __future__ import annotations
-
 from typing import Annotated, Literal
 
 import msgspec
@@ -27,7 +25,6 @@ N_LINKS = 9
 NQ = N_LINKS - 1
 N_ZETA = 6 + NQ
 
-Float = float
 Vec3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3, description="[x, y, z]")]
 Quat = Annotated[
     list[float], msgspec.Meta(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]")
@@ -42,9 +39,13 @@ Gen = Annotated[
 Wrench = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6, description="[force; moment]")]
 PerThruster = Annotated[list[float], msgspec.Meta(description="one per thruster (m = 12 or 7)")]
 Command = Annotated[float, msgspec.Meta(ge=-100.0, le=100.0)]
-Nanos = Annotated[int, msgspec.Meta(description="nanoseconds")]
-Tick = Annotated[int, msgspec.Meta(ge=0, description="lockstep tick (t_k = k * period); in real time the "
+Tick = Annotated[int, msgspec.Meta(ge=0, description="lockstep tick k (t_k = k * period); in real time the "
                                                      "publisher's own tick counter")]
+
+
+def D(tp, text: str):
+    """`tp` with a description in its JSON schema (units in brackets)."""
+    return Annotated[tp, msgspec.Meta(description=text)]
 
 
 class Header(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -52,10 +53,10 @@ class Header(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     time (sim time in lockstep, CLOCK_MONOTONIC in real time), ``source`` the node name, ``v`` the schema
     version."""
 
-    seq: Annotated[int, msgspec.Meta(ge=0)] = 0
-    stamp_ns: Nanos = 0
-    source: str = ""
-    v: int = SCHEMA_VERSION
+    seq: D(Annotated[int, msgspec.Meta(ge=0)], "per publisher and topic, from 0, +1 per message") = 0
+    stamp_ns: D(int, "[ns] sim time (lockstep) or CLOCK_MONOTONIC (real time) at publication") = 0
+    source: D(str, "name of the publishing node") = ""
+    v: D(int, "schema version (SCHEMA_VERSION)") = SCHEMA_VERSION
 
 
 def _header() -> Header:
@@ -70,7 +71,7 @@ class ClockTick(_Msg):
     """``clock``: the plant's sim time per tick (lockstep) or the operator's wall tick (real time)."""
 
     tick: Tick
-    sim_ns: Nanos
+    sim_ns: D(int, "[ns] sim time of the tick, tick * period")
 
 
 class Truth(_Msg):
@@ -79,16 +80,18 @@ class Truth(_Msg):
     applied torques [Nm]; ``link_position``/``link_quaternion`` are the 9 link centres (inertial frame)."""
 
     tick: Tick
-    position: Vec3
-    quaternion: Quat
-    q: Joints
-    v: Vec3
-    omega: Vec3
-    qdot: Joints
-    thrust: PerThruster
-    joint_torque: Joints
-    link_position: Annotated[list[Vec3], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)]
-    link_quaternion: Annotated[list[Quat], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)]
+    position: D(Vec3, "[m] base link centre, inertial frame (z up, surface z = 0)")
+    quaternion: D(Quat, "base link orientation, body -> inertial, [x, y, z, w]")
+    q: D(Joints, "[rad] joint angles q_1..q_8")
+    v: D(Vec3, "[m/s] base linear velocity, base body frame")
+    omega: D(Vec3, "[rad/s] base angular velocity, base body frame")
+    qdot: D(Joints, "[rad/s] joint rates")
+    thrust: D(PerThruster, "[N] thrust actually produced, per thruster")
+    joint_torque: D(Joints, "[Nm] joint torque actually applied")
+    link_position: D(Annotated[list[Vec3], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
+                     "[m] centres of links 1..9, inertial frame")
+    link_quaternion: D(Annotated[list[Quat], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
+                       "orientations of links 1..9, body -> inertial, [x, y, z, w]")
 
 
 class RobotSensors(_Msg):
@@ -96,9 +99,9 @@ class RobotSensors(_Msg):
     joint angles [rad], sampled at ``sample_ns``."""
 
     tick: Tick
-    sample_ns: Nanos
-    quaternion: Quat
-    q: Joints
+    sample_ns: D(int, "[ns] sampling instant (sim time in lockstep)")
+    quaternion: D(Quat, "base link orientation, body -> inertial, [x, y, z, w]")
+    q: D(Joints, "[rad] joint angles q_1..q_8")
 
 
 class MocapPose(_Msg):
@@ -107,12 +110,12 @@ class MocapPose(_Msg):
     carry the last value or zeros and must be ignored)."""
 
     tick: Tick
-    frame: Annotated[int, msgspec.Meta(ge=0)]
-    sample_ns: Nanos
-    valid: bool
-    position: Vec3
-    quaternion: Quat
-    reason: Literal["", "dropout", "volume", "surface"] = ""
+    frame: D(Annotated[int, msgspec.Meta(ge=0)], "mocap frame counter")
+    sample_ns: D(int, "[ns] exposure instant of the frame")
+    valid: D(bool, "false when the frame was lost: ignore the pose")
+    position: D(Vec3, "[m] base link centre, inertial frame")
+    quaternion: D(Quat, "base link orientation, body -> inertial, [x, y, z, w]")
+    reason: D(Literal["", "dropout", "volume", "surface"], "why the frame is invalid (\"\" when valid)") = ""
 
 
 class Desired(_Msg):
@@ -120,9 +123,9 @@ class Desired(_Msg):
     joint angle references [rad]."""
 
     tick: Tick
-    thrust: PerThruster
-    joint_torque: Joints
-    joint_reference: Joints
+    thrust: D(PerThruster, "[N] desired thrust per thruster")
+    joint_torque: D(Joints, "[Nm] desired joint torques")
+    joint_reference: D(Joints, "[rad] joint angle references (position-mode joints, 2016)")
 
 
 class ControllerTelemetry(_Msg):
@@ -133,29 +136,32 @@ class ControllerTelemetry(_Msg):
     input [ns] and the inputs dropped as stale this tick."""
 
     tick: Tick
-    law: str
-    observer: str
-    sigma: Gen
-    k1: list[float]
-    k2: list[float]
-    position_d: Vec3
-    quaternion_d: Quat
-    q_d: Joints
-    zeta_d: Gen
-    position_hat: Vec3
-    quaternion_hat: Quat
-    q_hat: Joints
-    zeta_hat: Gen
-    tau: Gen
-    wrench_error: Wrench
-    task_error: list[list[float]] = msgspec.field(default_factory=list)
-    compute_ns: Nanos = 0
-    budget_ns: Nanos = 0
-    deadline_misses: int = 0
-    ticks_skipped: int = 0
-    input_age_ns: dict[str, int] = msgspec.field(default_factory=dict)
-    stale: list[str] = msgspec.field(default_factory=list)
-    mocap_valid: bool = True
+    law: D(str, "control law name")
+    observer: D(str, "observer name (ekf, hosmo, truth-velocity)")
+    sigma: D(Gen, "sliding variable (14)")
+    k1: D(list[float], "adaptive gains k1 (14), empty when the law has none")
+    k2: D(list[float], "adaptive gains k2 (14), empty when the law has none")
+    position_d: D(Vec3, "[m] reference base position, inertial")
+    quaternion_d: D(Quat, "reference base orientation [x, y, z, w]")
+    q_d: D(Joints, "[rad] reference joint angles")
+    zeta_d: D(Gen, "reference velocity [v (m/s); omega (rad/s); qdot (rad/s)], body frame")
+    position_hat: D(Vec3, "[m] estimated base position, inertial")
+    quaternion_hat: D(Quat, "estimated base orientation [x, y, z, w]")
+    q_hat: D(Joints, "[rad] estimated joint angles")
+    zeta_hat: D(Gen, "estimated velocity [v; omega; qdot], body frame")
+    tau: D(Gen, "commanded generalized force [force (N); moment (Nm); joint torques (Nm)]")
+    wrench_error: D(Wrench, "allocation residual, requested - achieved base wrench [N; Nm]")
+    task_error: D(list[list[float]], "SRMTP task errors, one list per task") = msgspec.field(
+        default_factory=list)
+    compute_ns: D(int, "[ns] compute time of this tick") = 0
+    budget_ns: D(int, "[ns] per-tick time budget") = 0
+    deadline_misses: D(int, "deadline misses so far") = 0
+    ticks_skipped: D(int, "ticks skipped so far") = 0
+    input_age_ns: D(dict[str, int], "[ns] age of each input (topic suffix -> age)") = msgspec.field(
+        default_factory=dict)
+    stale: D(list[str], "inputs dropped as stale this tick (topic suffixes)") = msgspec.field(
+        default_factory=list)
+    mocap_valid: D(bool, "the mocap frame used this tick was valid") = True
 
 
 class DriverCommand(_Msg):
@@ -164,12 +170,12 @@ class DriverCommand(_Msg):
     age of the desired command used."""
 
     tick: Tick
-    thruster_command: list[Command]
-    joint_torque: Joints
-    joint_reference: Joints
-    armed: bool
-    watchdog: bool
-    desired_age_ns: Nanos
+    thruster_command: D(list[Command], "per thruster, in [-100, 100]; motor current = 0.23 A * command")
+    joint_torque: D(Joints, "[Nm] joint torque commands, limited")
+    joint_reference: D(Joints, "[rad] joint angle references (position-mode joints, 2016)")
+    armed: D(bool, "false: thrust and torque are zero")
+    watchdog: D(bool, "true when the watchdog zeroed thrust (desired command too old)")
+    desired_age_ns: D(int, "[ns] age of the desired command used")
 
 
 EventKind = Literal["arm", "disarm", "start", "stop", "stall", "error", "fault", "info"]
@@ -184,12 +190,12 @@ class OpsEvent(_Msg):
     the event refers to, if any (an "arm" with a tick applies from that lockstep tick, so a lockstep run stays
     deterministic)."""
 
-    kind: EventKind
-    node: str = ""
-    text: str = ""
-    tick: Annotated[int, msgspec.Meta(ge=0)] = 0
-    start_ns: Nanos = 0
-    nodes: list[str] = msgspec.field(default_factory=list)
+    kind: D(EventKind, "event kind")
+    node: D(str, "node concerned (\"\" = every node / none)") = ""
+    text: D(str, "free text; kind=info from a runner: its perf counters as JSON") = ""
+    tick: D(Annotated[int, msgspec.Meta(ge=0)], "tick the event refers to / applies from") = 0
+    start_ns: D(int, "[ns] kind=start: common CLOCK_MONOTONIC start instant") = 0
+    nodes: D(list[str], "kind=start: names of every node of the run") = msgspec.field(default_factory=list)
 
 
 TOPICS: dict[str, type[msgspec.Struct]] = {
