@@ -130,6 +130,11 @@ class MocapModel:
         self._box = (lo, lo + np.asarray(c.volume_size_m))
         self._sigma_theta = np.deg2rad(c.noise_orientation_deg)
 
+    @property
+    def last_truth_t(self) -> float | None:
+        """Time of the newest truth sample (None before the first)."""
+        return self._t[-1] if self._t else None
+
     # -- truth ---------------------------------------------------------------------------------------------
     def add_truth(self, t: float, position, quaternion, link_positions=None) -> None:
         """Append one truth sample (times strictly increasing; a repeated time replaces the last sample)."""

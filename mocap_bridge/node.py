@@ -1,0 +1,139 @@
+"""The mocap bridge process: `plant/truth` → `mocap/pose` through `model.MocapModel` (DESIGN §6).
+
+``python -m mocap_bridge --scenario RESOLVED.json --run-id ID`` reads ``[mocap]`` (rate_hz is filled from
+``[rates] mocap_hz`` by ops), ``[rates]`` (controller_hz = the tick, truth_hz), ``[scenario]`` (mode,
+duration_s, seed), ``[faults]`` and ``[bus]``.
+
+Lockstep: gates on ("plant/truth", 0) (every truth tick that falls on a frame tick); at each frame tick k it
+feeds every truth received since the last frame to the model and publishes the frame delivered at t_k.
+Times: sim time (stamps are k·period). Real time: the node ticks at the mocap rate on its own clock; truth
+times are their publish stamps and the frame is the one delivered now, both relative to the run's start
+instant; `sample_ns` is then CLOCK_MONOTONIC like every stamp.
+
+Faults: ``[[faults.events]]`` of kind "mocap_blackout" are applied here, in sim time, from the scenario
+itself (deterministic, unlike the launcher's wall-timed announcement): frames delivered in
+[at_s, at_s + duration_s) are invalid with reason "dropout".
+The model's seed is derived from ``scenario.seed`` and this node's name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from bus.messages import MocapPose, Truth
+
+from .config import MocapConfig
+from .model import IDENTITY, MocapModel
+
+NAME = "mocap_bridge"
+
+
+def node_seed(seed: int, name: str = NAME) -> np.random.SeedSequence:
+    """This node's stream of the run's master seed."""
+    return np.random.SeedSequence([int(seed), zlib.crc32(name.encode())])
+
+
+class MocapNode:
+    name = NAME
+    subscriptions = {"plant/truth": Truth}
+    publications = {"mocap/pose": MocapPose}
+
+    def __init__(self, config: MocapConfig, seed, lockstep: bool = True, truth_every: int = 1,
+                 blackouts: tuple[tuple[float, float], ...] = ()):
+        self.model = MocapModel(config, seed)
+        self.rate_hz = config.rate_hz
+        self.lockstep = lockstep
+        self.gates = [("plant/truth", 0, int(truth_every))]
+        self.blackouts = tuple(blackouts)
+        self.start_ns = 0
+        self.published = 0
+        self.invalid: dict[str, int] = {}
+
+    def on_start(self, start_ns: int) -> None:
+        self.start_ns = 0 if self.lockstep else int(start_ns)
+
+    def _seconds(self, stamp_ns: int) -> float:
+        return (stamp_ns - self.start_ns) * 1e-9
+
+    def on_tick(self, tick: int, t: float, inputs) -> dict | None:
+        for r in inputs.new.get("plant/truth", ()):
+            m = r.msg
+            t_truth = self._seconds(m.header.stamp_ns)
+            last = self.model.last_truth_t
+            if last is not None and t_truth < last:
+                continue  # out of order in real time: an older truth than the history's end adds nothing
+            self.model.add_truth(t_truth, m.position, m.quaternion, m.link_position)
+        if self.model.last_truth_t is None:
+            return None  # real time, before the first truth: nothing to measure yet
+        now = t if self.lockstep else self._seconds(time.monotonic_ns())
+        f = self.model.frame(now)
+        valid, reason = f.valid, f.reason
+        if valid and any(a <= now < a + d for a, d in self.blackouts):
+            valid, reason = False, "dropout"
+        position = f.position.tolist() if valid else [0.0, 0.0, 0.0]
+        quaternion = f.quaternion.tolist() if valid else IDENTITY.tolist()
+        if not valid:
+            self.invalid[reason] = self.invalid.get(reason, 0) + 1
+        self.published += 1
+        sample_ns = int(round(f.sample_t * 1e9)) + self.start_ns
+        return {"mocap/pose": MocapPose(tick=tick, frame=f.index, sample_ns=sample_ns, valid=valid,
+                                        position=position, quaternion=quaternion, reason=reason)}
+
+
+def load_scenario(path: str | Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
+
+
+def build(scenario: dict) -> tuple[MocapNode, dict]:
+    """The node and the Runner keyword arguments for a resolved scenario."""
+    from bus.session import BusConfig
+
+    rates = scenario.get("rates", {})
+    tick_hz = float(rates.get("controller_hz", 100.0))
+    truth_hz = float(rates.get("truth_hz", tick_hz))
+    section = dict(scenario.get("mocap", {}))
+    section.setdefault("rate_hz", float(rates.get("mocap_hz", tick_hz)))
+    cfg = MocapConfig.from_mapping(section)
+    sc = scenario.get("scenario", {})
+    mode = sc.get("mode", "lockstep")
+    lockstep = mode == "lockstep"
+    faults = scenario.get("faults", {}).get("events", ())
+    blackouts = tuple((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
+                      for f in faults if f.get("kind") == "mocap_blackout")
+    truth_every = max(1, round(tick_hz / truth_hz))
+    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts)
+    duration = float(sc.get("duration_s", 60.0))
+    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+                  duration_ticks=round(duration * (tick_hz if lockstep else cfg.rate_hz)) + 1)
+    return node, kwargs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
+    ap.add_argument("--run-id", required=True)
+    args = ap.parse_args(argv)
+    from bus.node import Runner
+
+    node, kwargs = build(load_scenario(args.scenario))
+    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
+    code = runner.run()
+    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "frames": node.published,
+                      "invalid": node.invalid}), flush=True)
+    return code
+
+
+__all__ = ["MocapNode", "build", "main", "node_seed"]
+
+if __name__ == "__main__":
+    sys.exit(main())

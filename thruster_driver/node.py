@@ -1,0 +1,138 @@
+"""The thruster driver process: `controller/desired` → `driver/command` (thin wiring of `driver.Driver`).
+
+``python -m thruster_driver --scenario RESOLVED.json --run-id ID`` reads ``[driver]``, the vehicle
+(``[vehicle]`` plant_model/model: thruster count and maximum thrust, joint torque limit), ``[rates]``
+(controller_hz = the tick), ``[scenario]`` (mode, duration_s) and ``[bus]``.
+
+Lockstep: gates on ("controller/desired", 0); the desired command's age is sim time (its stamp is its tick's
+time), so the watchdog trips only when desired messages are rejected for longer than the timeout. Real time:
+the node ticks at ``driver.rate_hz`` on its own clock and the age is wall time since the controller published.
+Arm/disarm: ``ops/events`` kind "arm"/"disarm" addressed to this node (or to every node). Watchdog trips and
+re-arms, and rejected desired messages (the first, then every 100th), are reported on ``ops/events`` as
+kind "info" (kind "error" would end the run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bus.messages import Desired, DriverCommand, OpsEvent
+
+from .config import DriverConfig
+from .driver import Driver
+
+NAME = "thruster_driver"
+
+
+class DriverNode:
+    name = NAME
+    subscriptions = {"controller/desired": Desired, "ops/events": OpsEvent}
+    publications = {"driver/command": DriverCommand}
+    gates = [("controller/desired", 0)]
+
+    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None,
+                 lockstep: bool = True):
+        self.driver = Driver(config, m, nq, f_max, torque_limit)
+        self.rate_hz = config.rate_hz
+        self.lockstep = lockstep
+        self.start_ns = 0
+        self._reported_rejections = 0
+
+    def on_start(self, start_ns: int) -> None:
+        self.start_ns = 0 if self.lockstep else int(start_ns)
+
+    def _seconds(self, stamp_ns: int) -> float:
+        return (stamp_ns - self.start_ns) * 1e-9
+
+    def on_tick(self, tick: int, t: float, inputs) -> dict:
+        d = self.driver
+        events = []
+        for r in inputs.new.get("ops/events", ()):
+            ev = r.msg
+            if ev.node in ("", NAME):
+                if ev.kind == "arm":
+                    d.arm()
+                elif ev.kind == "disarm":
+                    d.disarm()
+        for r in inputs.new.get("controller/desired", ()):
+            m = r.msg
+            if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque, m.joint_reference):
+                if d.rejected == 1 or d.rejected % 100 == 0:
+                    events.append(OpsEvent(kind="info", node=NAME, tick=tick,
+                                           text=f"rejected desired #{d.rejected} (tick {m.tick}): "
+                                                f"{d.last_rejection}; holding the last good command"))
+        now = t if self.lockstep else self._seconds(time.monotonic_ns())
+        out = d.output(now)
+        if out.event:
+            events.append(OpsEvent(kind="info", node=NAME, tick=tick,
+                                   text=f"watchdog {out.event}: desired age {out.desired_age_s:.3f} s "
+                                        f"(timeout {d.watchdog.timeout_s:g} s)"))
+        cmd = DriverCommand(tick=tick, thruster_command=out.thruster_command.tolist(),
+                            joint_torque=out.joint_torque.tolist(),
+                            joint_reference=out.joint_reference.tolist(),
+                            armed=out.armed, watchdog=out.watchdog,
+                            desired_age_ns=int(round(out.desired_age_s * 1e9)))
+        result: dict = {"driver/command": cmd}
+        if events:
+            result["ops/events"] = events
+        return result
+
+
+def load_scenario(path: str | Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
+
+
+def duration_ticks(scenario: dict, tick_hz: float, rate_hz: float, lockstep: bool) -> int:
+    """Ticks 0..N with t_N = duration (lockstep counts the run's ticks, real time the node's own)."""
+    duration = float(scenario.get("scenario", {}).get("duration_s", 60.0))
+    return round(duration * (tick_hz if lockstep else rate_hz)) + 1
+
+
+def build(scenario: dict) -> tuple[DriverNode, dict]:
+    """The node and the Runner keyword arguments for a resolved scenario."""
+    import vehicle
+    from bus.session import BusConfig
+
+    rates = scenario.get("rates", {})
+    tick_hz = float(rates.get("controller_hz", 100.0))
+    section = dict(scenario.get("driver", {}))
+    section.setdefault("rate_hz", tick_hz)
+    cfg = DriverConfig.from_mapping(section)
+    veh = scenario.get("vehicle", {})
+    desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+    mode = scenario.get("scenario", {}).get("mode", "lockstep")
+    lockstep = mode == "lockstep"
+    f_max = np.array([th.max_thrust_n for th in desc.thrusters])
+    node = DriverNode(cfg, desc.n_thrusters, desc.n_joints, f_max, desc.joint_torque_limit_nm, lockstep)
+    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+                  duration_ticks=duration_ticks(scenario, tick_hz, cfg.rate_hz, lockstep))
+    return node, kwargs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
+    ap.add_argument("--run-id", required=True)
+    args = ap.parse_args(argv)
+    from bus.node import Runner
+
+    node, kwargs = build(load_scenario(args.scenario))
+    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
+    code = runner.run()
+    d = node.driver
+    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "accepted": d.accepted,
+                      "rejected": d.rejected, "watchdog_trips": d.watchdog.trips}), flush=True)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
