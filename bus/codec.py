@@ -24,7 +24,7 @@ from bus.messages import SCHEMA_VERSION
 T = TypeVar("T", bound=msgspec.Struct)
 
 _PATH = re.compile(r" - at `([^`]*)`$")
-_MISSING = re.compile(r"missing required field `([^`]*)`")
+_MISSING = re.compile(r"(?:missing required|contains unknown) field `([^`]*)`")
 
 
 class DecodeError(ValueError):

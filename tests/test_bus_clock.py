@@ -1,0 +1,76 @@
+"""bus.clock: lockstep ticks and stamps; real time: absolute deadlines (no drift), skipped ticks counted."""
+
+import time
+
+import numpy as np
+import pytest
+
+from bus.clock import LockstepClock, RealTimeClock
+
+
+def test_lockstep_ticks_and_sim_stamps():
+    c = LockstepClock(0.01)
+    c.begin(123)
+    ticks = [c.next() for _ in range(5)]
+    assert ticks == [0, 1, 2, 3, 4]
+    assert c.stamp_ns(4) == 40_000_000 and c.t(250) == pytest.approx(2.5)
+    half = LockstepClock(0.01, every=2)
+    half.begin(0)
+    assert [half.next() for _ in range(4)] == [0, 2, 4, 6]
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.01, float("nan"), float("inf"), "x"])
+def test_bad_period_is_refused(bad):
+    with pytest.raises(ValueError, match="period_s"):
+        RealTimeClock(bad)
+    with pytest.raises(ValueError, match="every"):
+        LockstepClock(0.01, every=0)
+
+
+def test_real_time_no_drift_over_two_seconds():
+    period = 0.01
+    c = RealTimeClock(period)
+    start = time.monotonic_ns() + 20_000_000
+    c.begin(start)
+    fired = []
+    for _ in range(200):
+        k = c.next()
+        fired.append((k, time.monotonic_ns()))
+    ticks = np.array([k for k, _ in fired])
+    at = np.array([t for _, t in fired])
+    assert ticks.tolist() == list(range(200)) and c.skipped == 0
+    late = at - (start + ticks * c.period_ns)
+    assert late.min() >= 0  # never early
+    # the last tick is as punctual as the first: lateness does not accumulate (absolute deadlines)
+    assert late[-20:].mean() < 2e6 and np.percentile(late, 99) < 2e6
+    assert abs((at[-1] - at[0]) - 199 * c.period_ns) < 2e6
+
+
+def test_real_time_skips_and_counts_overrun_ticks_without_bursts():
+    period_ns = 10_000_000
+    c = RealTimeClock(period_ns * 1e-9)
+    start = time.monotonic_ns() + 5_000_000
+    c.begin(start)
+    ran = []
+    while True:
+        k = c.next()
+        if k >= 100:
+            break
+        ran.append((k, time.monotonic_ns()))
+        time.sleep(0.025)  # 2.5 periods of work
+    ticks = [k for k, _ in ran]
+    gaps = np.diff([t for _, t in ran])
+    # a tick every ~25 ms, never two in a row (no catch-up burst), the rest skipped and counted
+    assert gaps.min() > 0.9 * 25e6
+    assert 34 <= len(ticks) <= 42
+    assert c.skipped == c.tick - len(ticks)  # every tick index up to the last is either run or skipped
+    assert c.skipped >= 55
+
+
+def test_stop_interrupts_the_wait():
+    c = RealTimeClock(10.0)
+    c.begin(time.monotonic_ns())
+    assert c.next() == 0
+    t0 = time.monotonic()
+    assert c.next(stop=lambda: time.monotonic() - t0 > 0.1) is None
+    assert time.monotonic() - t0 < 0.5

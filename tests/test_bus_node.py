@@ -1,0 +1,182 @@
+"""bus.node: the runner in real processes on real Zenoh (loopback): lockstep determinism with exact counts,
+stall detection, the start barrier, stop on an event and on SIGTERM, real-time skipping, malformed inputs."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from bus.codec import decode
+from bus.lifecycle import Control, PassiveSubscriber
+from bus.messages import NQ, OpsEvent, RobotSensors
+from bus.node import EXIT_STALL, Runner
+from bus.session import env_for, launcher_configs
+
+pytestmark = pytest.mark.slow
+NODES = ["plant", "controller", "driver"]
+
+
+def spawn(run_id, node_cfg, roles=NODES, *args):
+    env = dict(os.environ, **env_for(node_cfg))
+    return [subprocess.Popen([sys.executable, "-m", "bus.demo", role, "--run-id", run_id, *args], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for role in roles]
+
+
+def finish(procs, timeout=30):
+    out = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=timeout)
+        out.append((p.returncode, json.loads(stdout.strip().splitlines()[-1]) if stdout.strip() else None, stderr))
+    return out
+
+
+def events(sub):
+    return [decode(OpsEvent, p) for k, p, _ in sub.drain() if k.endswith("/ops/events")]
+
+
+def lockstep_run(run_id, seed, ticks=150):
+    hub, node = launcher_configs()
+    with Control(run_id, hub) as ctl:
+        procs = spawn(run_id, node, NODES, "--ticks", str(ticks), "--seed", str(seed))
+        try:
+            ctl.wait_for(NODES, 20)
+            ctl.start(NODES, delay_s=0.0)
+            results = finish(procs)
+        finally:
+            for p in procs:
+                p.kill()
+        assert ctl.wait_gone(NODES, 5), ctl.alive()
+    return {r["node"]: (code, r) for code, r, _ in results}
+
+
+def test_lockstep_chain_is_deterministic_with_exact_counts():
+    a = lockstep_run("det_a", seed=1)
+    b = lockstep_run("det_b", seed=1)
+    c = lockstep_run("det_c", seed=2)
+    for name in NODES:
+        code, r = a[name]
+        assert code == 0 and r["ticks"] == 150 and r["first"] == [0] and r["last"] == [149]
+        assert r["perf"]["malformed"] == 0 and r["perf"]["ticks_skipped"] == 0
+        assert all(n == 150 for topic, n in r["seq"].items() if topic != "ops/events")
+        assert r["digest"] == b[name][1]["digest"]  # same seed: the same bytes in and out, at every node
+    assert a["plant"][1]["digest"] != c["plant"][1]["digest"]  # the seed matters
+    assert a["driver"][1]["digest"] != c["driver"][1]["digest"]
+
+
+def test_missing_node_is_reported_as_a_stall_and_exits_non_zero():
+    hub, node = launcher_configs()
+    with Control("stall", hub) as ctl:
+        sub = PassiveSubscriber(ctl.session, "stall")
+        procs = spawn("stall", node, ["plant", "controller"], "--lockstep-timeout-s", "0.5")
+        ctl.wait_for(["plant", "controller"], 20)
+        ctl.start(["plant", "controller"], delay_s=0.0)
+        results = finish(procs)
+        time.sleep(0.2)
+        evs = [e for e in events(sub) if e.kind == "stall"]
+    codes = {r["node"]: code for code, r, _ in results}
+    assert codes == {"plant": EXIT_STALL, "controller": EXIT_STALL}
+    plant = [e for e in evs if e.node == "plant"]
+    assert len(plant) == 1 and "driver/command tick 0" in plant[0].text
+    ctrl = [e for e in evs if e.node == "controller"]
+    assert len(ctrl) == 1 and "robot/sensors tick 1" in ctrl[0].text and ctrl[0].tick == 1
+
+
+def test_start_barrier_stop_event_and_sigterm():
+    hub, node = launcher_configs()
+    with Control("life", hub) as ctl:
+        sub = PassiveSubscriber(ctl.session, "life")
+        procs = spawn("life", node, NODES)  # lockstep, no duration: runs until stopped
+        rt = spawn("life", node, ["plant"], "--mode", "realtime", "--run-id", "life_rt")[0]
+        try:
+            with pytest.raises(TimeoutError, match="nobody"):
+                ctl.wait_for(["nobody", "driver"], 0.2)
+            alive = ctl.wait_for(NODES, 20)
+            assert alive == set(NODES)
+            time.sleep(0.3)
+            before = [k for k, _, _ in sub.drain() if not k.endswith("ops/events")]
+            assert before == []  # alive, but nothing published before the start event
+            ctl.start(NODES, delay_s=0.0)
+            time.sleep(0.5)
+            ticked = [k for k, _, _ in sub.drain() if k.endswith("/clock")]
+            assert len(ticked) > 20
+            ctl.stop()
+            results = finish(procs, timeout=10)
+            assert [code for code, _, _ in results] == [0, 0, 0]
+            assert all(r["stop_reason"] == "stop event" for _, r, _ in results)
+            assert ctl.wait_gone(NODES, 5)
+        finally:
+            for p in procs:
+                p.kill()
+        # SIGTERM: a real-time node on its own run id, started, then terminated
+        with Control("life_rt", session=ctl.session) as ctl_rt:
+            ctl_rt.wait_for(["plant"], 20)
+            ctl_rt.start(["plant"], delay_s=0.0)
+            time.sleep(0.5)
+            t0 = time.monotonic()
+            rt.send_signal(signal.SIGTERM)
+            code, report, _ = finish([rt], timeout=10)[0]
+            assert code == 0 and report["stop_reason"] == "SIGTERM" and time.monotonic() - t0 < 2.0
+            assert 30 <= report["ticks"] <= 70 and report["perf"]["ticks_skipped"] == 0
+            assert ctl_rt.wait_gone(["plant"], 5) and ctl_rt.alive() == set()
+
+
+def test_real_time_overrun_skips_ticks_and_counts_them():
+    hub, node = launcher_configs()
+    with Control("over", hub) as ctl:
+        p = spawn("over", node, ["controller"], "--mode", "realtime", "--ticks", "100", "--overrun-s", "0.025")[0]
+        ctl.wait_for(["controller"], 20)
+        ctl.start(["controller"], delay_s=0.05)
+        code, r, _ = finish([p])[0]
+    assert code == 0
+    perf = r["perf"]
+    assert 34 <= r["ticks"] <= 42  # one tick per ~25 ms of work over ~1 s
+    assert r["ticks"] + perf["ticks_skipped"] in (99, 100, 101)
+    assert perf["deadline_misses"] == r["ticks"]  # every tick's work overran the next deadline
+    assert perf["compute_p50_ns"] > 24e6
+
+
+class Echoer:
+    name = "echoer"
+    rate_hz = 100.0
+    subscriptions = {"robot/sensors": RobotSensors}
+    publications = {}
+    gates = []
+
+    def __init__(self):
+        self.seen = 0
+
+    def on_tick(self, tick, t, inputs):
+        self.seen += len(inputs.new["robot/sensors"])
+        return {}
+
+
+def test_malformed_input_is_counted_reported_once_and_survived():
+    hub, node = launcher_configs()
+    with Control("bad", hub) as ctl:
+        sub = PassiveSubscriber(ctl.session, "bad")
+        logic = Echoer()
+        runner = Runner(logic, "bad", "realtime", bus=node, wait_start=False)
+        th = threading.Thread(target=runner.run)
+        th.start()
+        ctl.wait_for(["echoer"], 10)
+        time.sleep(0.2)
+        for payload in (b"{not json", b'{"tick": 1}', b"[]"):
+            ctl.session.put("aiauv/bad/robot/sensors", payload)
+        good = RobotSensors(tick=1, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.0] * NQ)
+        ctl.outlet.publish("robot/sensors", good, 0)
+        time.sleep(0.3)
+        ctl.stop("echoer")
+        th.join(5)
+        assert not th.is_alive()
+        evs = events(sub)
+    assert runner.perf.malformed == 3 and logic.seen == 1
+    errors = [e for e in evs if e.kind == "error"]
+    assert len(errors) == 1 and errors[0].node == "echoer"
+    assert "aiauv/bad/robot/sensors" in errors[0].text and "malformed" in errors[0].text
+    info = [e for e in evs if e.kind == "info" and e.node == "echoer"]
+    assert len(info) == 1 and json.loads(info[0].text)["malformed"] == 3

@@ -1,0 +1,73 @@
+"""bus.session: BusConfig defaults on loopback, overrides from the scenario and the environment, real sessions."""
+
+import json
+import time
+
+import pytest
+
+from bus.config import ConfigError
+from bus.lifecycle import Outlet, PassiveSubscriber
+from bus.messages import ClockTick
+from bus.session import BusConfig, env_for, launcher_configs, open_session, resolve
+
+
+def _cfg_json(cfg, key):
+    return json.loads(cfg.zenoh_config().get_json(key))
+
+
+def test_defaults_are_peer_loopback_no_multicast():
+    cfg = BusConfig()
+    assert _cfg_json(cfg, "mode") == "peer"
+    assert _cfg_json(cfg, "scouting/multicast/enabled") is False
+    assert _cfg_json(cfg, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    assert _cfg_json(cfg, "connect/endpoints") == []
+
+
+def test_scenario_then_environment_override():
+    section = {"listen": ["tcp/127.0.0.1:7000"], "connect": ["tcp/127.0.0.1:7001"], "lockstep_timeout_s": 2}
+    cfg = resolve(section, env={})
+    assert cfg.listen == ("tcp/127.0.0.1:7000",) and cfg.lockstep_timeout_s == 2.0
+    env = {"AIAUV_ZENOH_LISTEN": "tcp/0.0.0.0:7447", "AIAUV_ZENOH_CONNECT": "tcp/10.0.0.2:7447, tcp/10.0.0.3:7447"}
+    cfg = resolve(section, env=env)
+    assert cfg.listen == ("tcp/0.0.0.0:7447",)
+    assert cfg.connect == ("tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447")
+    assert _cfg_json(cfg, "connect/endpoints") == ["tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447"]
+    assert resolve(section, env={"AIAUV_ZENOH_CONNECT": ""}).connect == ("tcp/127.0.0.1:7001",)
+
+
+@pytest.mark.parametrize(
+    "section, key",
+    [
+        ({"listn": ["tcp/127.0.0.1:0"]}, "bus.listn"),
+        ({"listen": ["127.0.0.1:7447"]}, "bus.listen[0]"),
+        ({"connect": ["tcp/127.0.0.1:99999"]}, "bus.connect[0]"),
+        ({"mode": "router"}, "bus.mode"),
+        ({"lockstep_timeout_s": -1.0}, "bus.lockstep_timeout_s"),
+        ({"multicast_scouting": "no"}, "bus.multicast_scouting"),
+    ],
+)
+def test_bad_sections_name_the_key(section, key):
+    with pytest.raises(ConfigError) as exc:
+        BusConfig.from_mapping(section)
+    assert exc.value.key == key
+
+
+def test_bad_environment_names_the_variable():
+    with pytest.raises(ConfigError, match="AIAUV_ZENOH_CONNECT"):
+        BusConfig().with_env({"AIAUV_ZENOH_CONNECT": "localhost"})
+
+
+def test_launcher_hub_and_nodes_talk_over_explicit_endpoints():
+    hub, node = launcher_configs()
+    assert hub.listen[0].startswith("tcp/127.0.0.1:") and node.connect == hub.listen
+    assert resolve(None, env=env_for(node)) == node
+    with open_session(hub) as s_hub, open_session(node) as s_node:
+        sub = PassiveSubscriber(s_hub, "sess")
+        time.sleep(0.2)
+        out = Outlet(s_node, "sess", "t")
+        out.publish("clock", ClockTick(tick=1, sim_ns=2), 3)
+        got = sub.get(2.0)
+        assert got is not None and got[0] == "aiauv/sess/clock"
+        assert str(s_hub.zid()) in {str(z) for z in s_node.info.peers_zid()}
+        out.close()
+        sub.close()
