@@ -1,0 +1,494 @@
+"""Rerun monitoring of a run: live from the bus (`attach`) or from a finished MCAP (`replay`) (DESIGN §9).
+
+`Monitor` is the pure part (no Zenoh): it takes messages (key suffix, JSON payload) and logs them to a
+`rerun.RecordingStream` on the timeline ``sim_time``:
+
+- ``world/links``: the 9 links from ``plant/truth`` (capsules of the vehicle description's lengths and radii;
+  a line through the link centres when no description is known), ``world/mocap`` the measured base-link pose
+  (a box; cleared while frames are invalid), ``world/thrust`` one arrow per thruster (actual thrust,
+  ``arrow_m_per_n`` metres per newton, from the thruster's point along its direction);
+- ``plots/...``: references and states (position, zyx Euler angles in degrees, joints), their errors, sigma,
+  adaptive gains k1/k2, thruster commands and forces, joint torques, controller compute time and budget, input
+  ages and mocap validity; ``events`` the ops/events text log;
+- `blueprint()` lays these out (3D view beside tabs of time series).
+
+The monitor must never slow the rig: the bus's passive subscription only queues samples on Zenoh's thread; the
+monitor decimates in sim time (`scene_hz` for the 3D scene, `plot_hz` for the plots), decodes only what it
+logs, and drops the oldest samples of a backlog larger than `max_backlog` (counted in `stats`).
+Sim time: stamp_ns - offset, the offset learned from the first ``clock`` message (stamp_ns - sim_ns: zero in
+lockstep, the start instant in real time); until then messages are not logged (counted as ``early``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from scipy.spatial.transform import Rotation
+
+from ops import analysis as an
+
+APP_ID = "aiauv_rig"
+_Y90 = Rotation.from_euler("y", 90, degrees=True)  # capsule axis z -> link axis x
+
+
+class _Stamp(msgspec.Struct):
+    header: dict = msgspec.field(default_factory=dict)
+    tick: int = -1
+    sim_ns: int | None = None
+
+
+_stamp = msgspec.json.Decoder(_Stamp)
+_full = msgspec.json.Decoder()
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the 3D view needs of a vehicle description: per link length and radius; per thruster its link
+    (0-based), position along the link x axis [m] and unit direction (link frame)."""
+
+    lengths: tuple[float, ...]
+    radii: tuple[float, ...]
+    thruster_link: tuple[int, ...] = ()
+    thruster_x: tuple[float, ...] = ()
+    thruster_dir: tuple[tuple[float, float, float], ...] = ()
+    base: int = 0  # 0-based index of the base link (the mocap markers' link)
+
+    @classmethod
+    def from_description(cls, desc) -> Geometry:
+        return cls(tuple(lk.length_m for lk in desc.links), tuple(lk.radius_m for lk in desc.links),
+                   tuple(t.link - 1 for t in desc.thrusters), tuple(t.position_m for t in desc.thrusters),
+                   tuple(tuple(t.direction) for t in desc.thrusters), desc.base_link - 1)
+
+    @classmethod
+    def from_name(cls, model: str, base_link: int | None = None) -> Geometry:
+        import vehicle
+
+        return cls.from_description(vehicle.by_name(model, base_link))
+
+
+def geometry_from_scenario(scenario: dict) -> Geometry | None:
+    """The plant's geometry from a resolved scenario's ``[vehicle]`` (plant_model, else model)."""
+    v = scenario.get("vehicle") or {}
+    model = v.get("plant_model") or v.get("model")
+    return Geometry.from_name(model, v.get("base_link")) if model else None
+
+
+def link_capsules(pos: np.ndarray, quat: np.ndarray, g: Geometry):
+    """Rerun capsules (start point, quaternion [x, y, z, w], length) of links centred at `pos` (n, 3) with
+    orientations `quat` (n, 4): a capsule runs from its start along its own z axis, so it is turned onto the
+    link's x axis, shortened by a radius at each end (its caps), and starts one radius inside the back end."""
+    rot = Rotation.from_quat(quat)
+    lengths, radii = np.asarray(g.lengths, float), np.asarray(g.radii, float)
+    half = np.maximum(lengths / 2 - radii, 0.0)
+    start = pos - rot.apply([1.0, 0.0, 0.0]) * half[:, None]
+    return start, (rot * _Y90).as_quat(), 2 * half
+
+
+def thruster_arrows(pos: np.ndarray, quat: np.ndarray, length: np.ndarray, g: Geometry):
+    """(origins, vectors) of one arrow per thruster: from its point on its link along its direction, `length`
+    metres long (signed: reverse thrust points backwards)."""
+    li = np.asarray(g.thruster_link, int)
+    rot = Rotation.from_quat(np.asarray(quat, float)[li])
+    local = np.zeros((len(li), 3))
+    local[:, 0] = g.thruster_x
+    origins = np.asarray(pos, float)[li] + rot.apply(local)
+    return origins, rot.apply(np.asarray(g.thruster_dir, float)) * np.asarray(length, float)[:, None]
+
+
+@dataclass
+class Stats:
+    received: int = 0
+    logged: int = 0
+    decimated: int = 0
+    dropped_backlog: int = 0
+    malformed: int = 0
+    early: int = 0
+    by_topic: dict[str, int] = field(default_factory=dict)
+
+
+def _names(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}{i + 1}" for i in range(n)]
+
+
+class Monitor:
+    """Messages in, Rerun log calls out (see the module docstring)."""
+
+    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *, scene_hz: float = 20.0,
+                 plot_hz: float = 50.0, arrow_m_per_n: float = 0.01, offset_ns: int | None = None,
+                 max_backlog: int = 5000):
+        for name, v in (("scene_hz", scene_hz), ("plot_hz", plot_hz), ("arrow_m_per_n", arrow_m_per_n)):
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"monitor {name} must be a positive number, got {v!r}")
+        self.rec, self.geometry = rec, geometry
+        self.scene_dt, self.plot_dt, self.arrow = 1.0 / scene_hz, 1.0 / plot_hz, arrow_m_per_n
+        self.offset_ns, self.max_backlog = offset_ns, max_backlog
+        self.stats = Stats()
+        self.stopped = False
+        self._last: dict[str, float] = {}
+        self._truth: dict[int, dict] = {}
+        self._tel: dict[int, dict] = {}
+        self._static_done = False
+
+    # ------------------------------------------------------------------ intake
+
+    def handle_batch(self, items: list[tuple[str, bytes]]) -> None:
+        """Handle many (suffix, payload); when more than `max_backlog` are pending, the oldest are dropped."""
+        if len(items) > self.max_backlog:
+            self.stats.dropped_backlog += len(items) - self.max_backlog
+            items = items[-self.max_backlog:]
+        for suffix, payload in items:
+            self.handle(suffix, payload)
+
+    def handle(self, suffix: str, payload: bytes) -> bool:
+        """One message; True when something was logged."""
+        self.stats.received += 1
+        try:
+            head = _stamp.decode(payload)
+        except msgspec.DecodeError:
+            self.stats.malformed += 1
+            return False
+        stamp = head.header.get("stamp_ns")
+        if not isinstance(stamp, int):
+            self.stats.malformed += 1
+            return False
+        if self.offset_ns is None and suffix == "clock" and head.sim_ns is not None:
+            self.offset_ns = stamp - head.sim_ns
+        if self.offset_ns is None:
+            self.stats.early += 1
+            return False
+        t = (stamp - self.offset_ns) * 1e-9
+        if suffix == "ops/events":
+            return self._log(suffix, payload, t, self._log_event)
+        if suffix == "plant/truth":
+            scene = self._due("scene", t, self.scene_dt)
+            plots = self._due(suffix, t, self.plot_dt)
+            if not (scene or plots):
+                self.stats.decimated += 1
+                return False
+            msg = self._decode(payload)
+            if msg is None:
+                return False
+            self._set_time(t)
+            if scene:
+                self._log_scene(msg)
+            if plots:
+                self._log_truth_plots(msg)
+                self._pair(msg, None)
+            self._count(suffix)
+            return True
+        handler = {"controller/telemetry": self._log_telemetry, "controller/desired": self._log_desired,
+                   "driver/command": self._log_driver, "mocap/pose": self._log_mocap}.get(suffix)
+        if handler is None:
+            return False
+        if not self._due(suffix, t, self.plot_dt):
+            self.stats.decimated += 1
+            return False
+        return self._log(suffix, payload, t, handler)
+
+    def _due(self, what: str, t: float, dt: float) -> bool:
+        last = self._last.get(what)
+        if last is not None and last <= t < last + dt * 0.999:
+            return False
+        self._last[what] = t
+        return True
+
+    def _decode(self, payload: bytes) -> dict | None:
+        try:
+            return _full.decode(payload)
+        except msgspec.DecodeError:
+            self.stats.malformed += 1
+            return None
+
+    def _log(self, suffix, payload, t, handler) -> bool:
+        msg = self._decode(payload)
+        if msg is None:
+            return False
+        self._set_time(t)
+        try:
+            handler(msg)
+        except (KeyError, TypeError, ValueError, IndexError):
+            self.stats.malformed += 1
+            return False
+        self._count(suffix)
+        return True
+
+    def _count(self, suffix: str) -> None:
+        self.stats.logged += 1
+        self.stats.by_topic[suffix] = self.stats.by_topic.get(suffix, 0) + 1
+
+    def _set_time(self, t: float) -> None:
+        if not self._static_done:
+            self._log_static()
+        self.rec.set_time("sim_time", duration=t)
+
+    # ------------------------------------------------------------------ logging
+
+    def _series(self, path: str, names: list[str]) -> None:
+        self.rec.log(path, rr.SeriesLines(names=names), static=True)
+
+    def _log_static(self) -> None:
+        self._static_done = True
+        xyz, euler = ["x", "y", "z"], ["phi", "theta", "psi"]
+        for group, names in (("position", xyz), ("orientation", euler), ("joints", _names("q", 8))):
+            self._series(f"plots/{group}/state", names)
+            self._series(f"plots/{group}/reference", [n + "_d" for n in names])
+            self._series(f"plots/error/{group}", ["e_" + n for n in names])
+        self._series("plots/sigma/base", ["u", "v", "w", "p", "q", "r"])
+        self._series("plots/sigma/joints", _names("q", 8))
+        self._series("plots/timing/compute_ms", ["compute"])
+        self._series("plots/timing/budget_ms", ["budget"])
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def _log_scene(self, msg: dict) -> None:
+        pos = np.asarray(msg["link_position"], float)
+        quat = np.asarray(msg["link_quaternion"], float)
+        g = self.geometry
+        if g is None or len(g.lengths) != len(pos):
+            self.rec.log("world/links", rr.LineStrips3D([pos], radii=0.05))
+            return
+        start, q_cap, lengths = link_capsules(pos, quat, g)
+        self.rec.log("world/links", rr.Capsules3D(lengths=lengths, radii=g.radii, translations=start,
+                                                  quaternions=q_cap, labels=_names("link", len(pos))))
+        thrust = np.asarray(msg.get("thrust") or [], float)
+        if g.thruster_link and len(thrust) == len(g.thruster_link):
+            origins, vectors = thruster_arrows(pos, quat, thrust * self.arrow, g)
+            self.rec.log("world/thrust", rr.Arrows3D(origins=origins, vectors=vectors, radii=0.01))
+
+    def _log_truth_plots(self, msg: dict) -> None:
+        self.rec.log("plots/position/state", rr.Scalars(msg["position"]))
+        self.rec.log("plots/orientation/state", rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion"])[0])))
+        self.rec.log("plots/joints/state", rr.Scalars(np.degrees(msg["q"])))
+        if msg.get("thrust"):
+            self.rec.log("plots/thrusters/actual_n", rr.Scalars(msg["thrust"]))
+        self.rec.log("plots/joint_torque/actual_nm", rr.Scalars(msg["joint_torque"]))
+
+    def _pair(self, truth: dict | None, tel: dict | None) -> None:
+        """Errors (truth - reference) once both halves of a tick have arrived (lockstep ticks match)."""
+        if truth is not None:
+            self._truth[int(truth["tick"])] = truth
+        if tel is not None:
+            self._tel[int(tel["tick"])] = tel
+        for k in sorted(set(self._truth) & set(self._tel)):
+            e = an.tracking_errors([self._truth.pop(k)], [self._tel.pop(k)])
+            self.rec.log("plots/error/position", rr.Scalars(e["position"][0]))
+            self.rec.log("plots/error/orientation", rr.Scalars(np.degrees(e["orientation"][0])))
+            self.rec.log("plots/error/joints", rr.Scalars(np.degrees(e["joints"][0])))
+        for d in (self._truth, self._tel):  # keep a short memory only
+            while len(d) > 8:
+                d.pop(min(d))
+
+    def _log_telemetry(self, msg: dict) -> None:
+        self.rec.log("plots/position/reference", rr.Scalars(msg["position_d"]))
+        self.rec.log("plots/orientation/reference",
+                     rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion_d"])[0])))
+        self.rec.log("plots/joints/reference", rr.Scalars(np.degrees(msg["q_d"])))
+        sigma = msg["sigma"]
+        self.rec.log("plots/sigma/base", rr.Scalars(sigma[:6]))
+        self.rec.log("plots/sigma/joints", rr.Scalars(sigma[6:]))
+        for k in ("k1", "k2"):
+            if msg.get(k):
+                self.rec.log(f"plots/gains/{k}", rr.Scalars(msg[k]))
+        self.rec.log("plots/timing/compute_ms", rr.Scalars([msg.get("compute_ns", 0) * 1e-6]))
+        self.rec.log("plots/timing/budget_ms", rr.Scalars([msg.get("budget_ns", 0) * 1e-6]))
+        ages = msg.get("input_age_ns") or {}
+        for name, age in ages.items():
+            self.rec.log(f"plots/timing/input_age_ms/{name.replace('/', '_')}", rr.Scalars([age * 1e-6]))
+        self._pair(None, msg)
+
+    def _log_desired(self, msg: dict) -> None:
+        self.rec.log("plots/thrusters/desired_n", rr.Scalars(msg["thrust"]))
+        self.rec.log("plots/joint_torque/desired_nm", rr.Scalars(msg["joint_torque"]))
+
+    def _log_driver(self, msg: dict) -> None:
+        self.rec.log("plots/thrusters/command", rr.Scalars(msg["thruster_command"]))
+        self.rec.log("plots/timing/watchdog", rr.Scalars([float(bool(msg.get("watchdog")))]))
+
+    def _log_mocap(self, msg: dict) -> None:
+        valid = bool(msg["valid"])
+        self.rec.log("plots/mocap/valid", rr.Scalars([float(valid)]))
+        if not valid:
+            self.rec.log("world/mocap", rr.Clear(recursive=False))
+            return
+        g = self.geometry
+        half = [0.5 * g.lengths[g.base], g.radii[g.base], g.radii[g.base]] if g else [0.3, 0.1, 0.1]
+        self.rec.log("world/mocap", rr.Boxes3D(half_sizes=[half], centers=[msg["position"]],
+                                               quaternions=[msg["quaternion"]], colors=[(255, 160, 0)],
+                                               fill_mode=rr.components.FillMode.MajorWireframe))
+
+    def _log_event(self, msg: dict) -> None:
+        kind = msg.get("kind", "")
+        level = {"error": "ERROR", "stall": "ERROR", "fault": "WARN"}.get(kind, "INFO")
+        self.rec.log("events", rr.TextLog(f"{kind} {msg.get('node', '')}: {msg.get('text', '')}"[:500],
+                                          level=level))
+        if kind == "stop":
+            self.stopped = True
+
+
+def blueprint() -> rrb.Blueprint:
+    """3D view and event log on the left; tabs of time series on the right."""
+    ts = rrb.TimeSeriesView
+
+    def col(name, *origins):
+        return rrb.Vertical(*(ts(origin=o, name=o.removeprefix("plots/")) for o in origins), name=name)
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name="robot (truth) and mocap"),
+                         rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
+            rrb.Tabs(
+                col("states", "plots/position", "plots/orientation", "plots/joints"),
+                col("errors", "plots/error/position", "plots/error/orientation", "plots/error/joints"),
+                col("sliding mode", "plots/sigma/base", "plots/sigma/joints", "plots/gains"),
+                col("actuators", "plots/thrusters/desired_n", "plots/thrusters/actual_n",
+                    "plots/thrusters/command", "plots/joint_torque"),
+                col("timing", "plots/timing", "plots/mocap"),
+            ),
+            column_shares=[2, 3],
+        ),
+        collapse_panels=True,
+    )
+
+
+def parse_sink(spec) -> tuple[str, str]:
+    """``"spawn"``, ``"connect [URL]"``, ``"save PATH"`` (a string or a list of words) -> (mode, target)."""
+    words = spec.split() if isinstance(spec, str) else [str(w) for w in spec]
+    if not words or words[0] not in ("spawn", "connect", "save") or len(words) > 2:
+        raise ValueError(f"rerun sink {spec!r} is not one of: spawn | connect [URL] | save PATH")
+    mode, target = words[0], words[1] if len(words) == 2 else ""
+    if mode == "save" and not target:
+        raise ValueError("rerun sink 'save' needs a path to an .rrd file")
+    if mode == "spawn" and target:
+        raise ValueError(f"rerun sink 'spawn' takes no argument, got {target!r}")
+    return mode, target
+
+
+def default_sink(rrd_path: str | Path) -> tuple[str, str]:
+    """Spawn a viewer when there is a display, else save to `rrd_path` (headless default)."""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return "spawn", ""
+    return "save", str(rrd_path)
+
+
+def open_recording(run_id: str, sink: tuple[str, str]) -> rr.RecordingStream:
+    """A RecordingStream for `run_id` sent to `sink` with the blueprint."""
+    mode, target = sink
+    rec = rr.RecordingStream(APP_ID, recording_id=run_id)
+    if mode == "save":
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        rec.save(target, default_blueprint=blueprint())
+    elif mode == "connect":
+        rec.connect_grpc(target or None, default_blueprint=blueprint())
+    elif mode == "spawn":
+        rec.spawn(default_blueprint=blueprint())
+    else:
+        raise ValueError(f"unknown rerun sink mode {mode!r}")
+    return rec
+
+
+def close_recording(rec: rr.RecordingStream) -> None:
+    rec.flush(timeout_sec=10.0)
+    rec.disconnect()
+
+
+def replay(mcap_path: str | Path, sink=None, geometry: Geometry | None = None, **monitor_kw) -> Stats:
+    """Send a finished (or killed writer's) MCAP to Rerun; returns the monitor's counts. Without a sink:
+    spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Decimation as live, unless
+    `scene_hz`/`plot_hz` say otherwise."""
+    mcap_path = Path(mcap_path)
+    log = an.read_mcap(mcap_path)
+    sink = parse_sink(sink) if sink is not None else default_sink(mcap_path.with_suffix(".rrd"))
+    if geometry is None:
+        m = len((log.get("plant/truth") or [{}])[0].get("thrust") or [])
+        geometry = Geometry.from_name({12: "eelume_2020", 7: "eelume_2016"}[m]) if m in (12, 7) else None
+    clocks = log.get("clock")
+    offset = (clocks[0]["header"]["stamp_ns"] - clocks[0]["sim_ns"]) if clocks else an.start_ns(log)
+    rec = open_recording(log.run_id or mcap_path.stem, sink)
+    mon = Monitor(rec, geometry, offset_ns=offset, **monitor_kw)
+    enc = msgspec.json.Encoder()
+    items = sorted(((m["header"]["stamp_ns"], s, m) for s, msgs in log.topics.items() for m in msgs),
+                   key=lambda x: x[0])
+    for _, suffix, m in items:
+        mon.handle(suffix, enc.encode(m))
+    close_recording(rec)
+    return mon.stats
+
+
+def attach(run_id: str, sink=None, scenario: dict | None = None, *, duration_s: float | None = None,
+           stop: threading.Event | None = None, bus_config=None, rrd_default: str | Path | None = None,
+           **monitor_kw) -> Stats:
+    """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
+    `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues."""
+    from bus import keys
+    from bus.lifecycle import PassiveSubscriber
+    from bus.session import open_session, resolve
+
+    keys.check_run_id(run_id)
+    scenario = scenario or {}
+    sink = parse_sink(sink) if sink is not None else default_sink(rrd_default or f"{run_id}.rrd")
+    geometry = geometry_from_scenario(scenario) if scenario else None
+    rec = open_recording(run_id, sink)
+    mon = Monitor(rec, geometry, **monitor_kw)
+    prefix = keys.run_prefix(run_id) + "/"
+    stop = stop or threading.Event()
+    end = time.monotonic() + duration_s if duration_s is not None else None
+    config = bus_config or resolve(scenario.get("bus"))
+    with open_session(config) as session:
+        sub = PassiveSubscriber(session, run_id)
+        try:
+            while not stop.is_set() and not mon.stopped and (end is None or time.monotonic() < end):
+                first = sub.get(0.05)
+                if first is None:
+                    continue
+                batch = [first, *sub.drain()]
+                mon.handle_batch([(k[len(prefix):], p) for k, p, _ in batch if k.startswith(prefix)])
+        finally:
+            sub.close()
+    close_recording(rec)
+    return mon.stats
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m ops.monitor --run-id ID [--scenario RESOLVED.json] [--rerun spawn|connect URL|save PATH]``
+    (or ``--replay FILE.mcap``). Stops on the run's stop event, SIGTERM or SIGINT, and flushes the sink."""
+    p = argparse.ArgumentParser(prog="python -m ops.monitor", description=__doc__.splitlines()[0])
+    p.add_argument("--run-id")
+    p.add_argument("--scenario", help="the resolved scenario JSON of the run")
+    p.add_argument("--rerun", nargs="+", metavar="SINK", help="spawn | connect [URL] | save PATH")
+    p.add_argument("--replay", metavar="FILE.mcap", help="send a finished log instead of following a run")
+    p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
+    args = p.parse_args(argv)
+    try:
+        sink = parse_sink(args.rerun) if args.rerun else None
+        if args.replay:
+            stats = replay(args.replay, sink)
+        else:
+            if not args.run_id:
+                raise ValueError("--run-id is required (or --replay FILE.mcap)")
+            scenario = json.loads(Path(args.scenario).read_text()) if args.scenario else {}
+            stop = threading.Event()
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, lambda *_: stop.set())
+            rrd = Path(args.scenario).parent / "run.rrd" if args.scenario else None
+            stats = attach(args.run_id, sink, scenario, duration_s=args.duration, stop=stop, rrd_default=rrd)
+    except (ValueError, OSError) as exc:
+        print(f"ops.monitor: {exc}", file=sys.stderr)
+        return 2
+    print(f"ops.monitor: {stats.received} received, {stats.logged} logged, {stats.decimated} decimated, "
+          f"{stats.dropped_backlog} dropped (backlog), {stats.malformed} malformed, {stats.early} early")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

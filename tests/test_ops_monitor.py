@@ -1,0 +1,187 @@
+"""ops.monitor: replay of a real MCAP and a live run on real Zenoh into .rrd files that `rerun rrd verify`
+accepts; the 3D geometry against the link and thruster kinematics; decimation and backlog dropping."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+from scipy.spatial.transform import Rotation
+from test_ops_analysis import N, write_run
+
+from bus import codec, keys
+from bus import messages as bm
+from ops import monitor as mon
+
+RERUN = str(Path(sys.executable).with_name("rerun"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def no_rerun_analytics(tmp_path_factory):
+    """Rerun's analytics off (the documented `rerun analytics disable`, in a private config directory)."""
+    cfg = tmp_path_factory.mktemp("xdg")
+    old = os.environ.get("XDG_CONFIG_HOME")
+    os.environ["XDG_CONFIG_HOME"] = str(cfg)
+    subprocess.run([RERUN, "analytics", "disable"], check=True, capture_output=True, timeout=60)
+    assert json.loads((cfg / "rerun" / "analytics.json").read_text())["analytics_enabled"] is False
+    yield
+    if old is None:
+        os.environ.pop("XDG_CONFIG_HOME", None)
+    else:
+        os.environ["XDG_CONFIG_HOME"] = old
+
+
+def rrd_rows(path) -> Counter:
+    """Rows per (entity, first data column) in an .rrd, from `rerun rrd verify` + `rerun rrd print`."""
+    v = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    assert v.returncode == 0, v.stderr + v.stdout
+    out = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True, timeout=120,
+                         check=True).stdout
+    rows: Counter = Counter()
+    for m in re.finditer(r"with (\d+) rows .* - (/\S+) - data columns: \[(\S+)", out):
+        rows[(m.group(2), m.group(3).split(":")[0])] += int(m.group(1))
+    return rows
+
+
+def test_replay_sends_every_view_and_decimates_in_sim_time(tmp_path):
+    write_run(tmp_path / "run.mcap", mocap_invalid={8})
+    rrd = tmp_path / "replay.rrd"
+    stats = mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}")
+    # 100 Hz in, plots at 50 Hz (even ticks), the 3D scene at 20 Hz (every 5th tick): truth is logged on
+    # the union of both (200 + 80 - 40 ticks), the other topics on even ticks
+    assert stats.by_topic == {"plant/truth": 240, "controller/telemetry": 200, "controller/desired": 200,
+                              "mocap/pose": 200}
+    assert stats.received == 5 * N and stats.malformed == 0
+    rows = rrd_rows(rrd)
+    for entity in ("/plots/position/state", "/plots/position/reference", "/plots/error/position",
+                   "/plots/error/orientation", "/plots/error/joints", "/plots/sigma/base", "/plots/gains/k1",
+                   "/plots/gains/k2", "/plots/thrusters/desired_n", "/plots/thrusters/actual_n",
+                   "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms",
+                   "/plots/timing/input_age_ms/mocap_pose", "/plots/mocap/valid"):
+        assert rows[(entity, "Scalars")] == 200, entity
+    assert rows[("/world/links", "Capsules3D")] == 80 and rows[("/world/thrust", "Arrows3D")] == 80
+    assert rows[("/world/mocap", "Boxes3D")] == 199 and rows[("/world/mocap", "Clear")] == 1
+
+
+def test_capsules_span_each_link_from_end_to_end():
+    g = mon.Geometry(lengths=(0.6, 1.0, 0.8), radii=(0.1, 0.1, 0.05))
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(3, 3))
+    quat = Rotation.random(3, random_state=4).as_quat()
+    start, q_cap, length = mon.link_capsules(pos, quat, g)
+    r_link, r_cap = Rotation.from_quat(quat), Rotation.from_quat(q_cap)
+    x = r_link.apply([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(r_cap.apply([0.0, 0.0, 1.0]), x, atol=1e-12)  # capsule axis = link x axis
+    radii = np.asarray(g.radii)[:, None]
+    back, front = pos - x * np.asarray(g.lengths)[:, None] / 2, pos + x * np.asarray(g.lengths)[:, None] / 2
+    np.testing.assert_allclose(start - radii * x, back, atol=1e-12)  # cap sphere reaches the back end
+    np.testing.assert_allclose(start + r_cap.apply(np.c_[0 * length, 0 * length, length]) + radii * x, front,
+                               atol=1e-12)
+
+
+def test_thrust_arrows_start_at_the_thruster_and_point_along_it():
+    g = mon.Geometry(lengths=(1.0, 1.0), radii=(0.1, 0.1), thruster_link=(1, 1), thruster_x=(0.2, -0.3),
+                     thruster_dir=((1.0, 0.0, 0.0), (0.0, -1.0, 0.0)))
+    pos = np.array([[0.0, 0.0, -1.0], [1.0, 2.0, -1.0]])
+    quat = np.array([[0, 0, 0, 1.0], Rotation.from_euler("z", 90, degrees=True).as_quat()])
+    origins, vectors = mon.thruster_arrows(pos, quat, np.array([0.1, -0.25]), g)
+    np.testing.assert_allclose(origins, [[1.0, 2.2, -1.0], [1.0, 1.7, -1.0]], atol=1e-12)
+    np.testing.assert_allclose(vectors, [[0.0, 0.1, 0.0], [-0.25, 0.0, 0.0]], atol=1e-12)
+    desc_geometry = mon.Geometry.from_name("eelume_2020")
+    assert len(desc_geometry.lengths) == 9 and len(desc_geometry.thruster_link) == 12
+    assert math.isclose(sum(desc_geometry.lengths), 6.15, rel_tol=0.01)
+
+
+def _payload(suffix, tick, **kw):
+    hdr = bm.Header(seq=tick, stamp_ns=10_000_000 * tick + kw.pop("offset_ns", 0), source="t")
+    if suffix == "clock":
+        return codec.encode(bm.ClockTick(header=hdr, tick=tick, sim_ns=10_000_000 * tick))
+    return codec.encode(bm.OpsEvent(header=hdr, kind=kw.get("kind", "info"), text="x"))
+
+
+def test_backlog_is_dropped_not_queued_and_bad_input_is_counted():
+    rec = rr.RecordingStream("aiauv_test", recording_id="mem")
+    rec.memory_recording()
+    m = mon.Monitor(rec, None, max_backlog=100)
+    offset = 5_000_000_000  # real-time style stamps: CLOCK_MONOTONIC = sim time + start instant
+    m.handle("ops/events", _payload("ops/events", 0, offset_ns=offset))  # before any clock: no timeline yet
+    assert m.stats.early == 1
+    m.handle("clock", _payload("clock", 1, offset_ns=offset))
+    assert m.offset_ns == offset
+    m.handle_batch([("ops/events", _payload("ops/events", k, offset_ns=offset)) for k in range(10_000)])
+    assert m.stats.dropped_backlog == 9_900 and m.stats.by_topic["ops/events"] == 100
+    m.handle("controller/telemetry", b"{not json")
+    m.handle("controller/telemetry", b'{"header": {"stamp_ns": "soon"}}')
+    assert m.stats.malformed == 2
+    m.handle("ops/events", _payload("ops/events", 20_000, kind="stop", offset_ns=offset))
+    assert m.stopped
+    for bad in ({"scene_hz": 0.0}, {"plot_hz": float("nan")}, {"arrow_m_per_n": -1.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            mon.Monitor(rec, None, **bad)
+
+
+def test_sinks_are_parsed_and_headless_defaults_to_save(monkeypatch, tmp_path):
+    assert mon.parse_sink("spawn") == ("spawn", "")
+    assert mon.parse_sink(["connect", "rerun+http://127.0.0.1:9876/proxy"])[1].startswith("rerun+http")
+    assert mon.parse_sink("connect") == ("connect", "")
+    assert mon.parse_sink(["save", "a.rrd"]) == ("save", "a.rrd")
+    for bad in ("save", "show", "spawn now", ""):
+        with pytest.raises(ValueError, match="sink"):
+            mon.parse_sink(bad)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert mon.default_sink(tmp_path / "x.rrd") == ("save", str(tmp_path / "x.rrd"))
+
+
+def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
+    from bus.lifecycle import Outlet
+    from bus.session import env_for, launcher_configs, open_session
+
+    run_id = "montest"
+    hub, node = launcher_configs()
+    scenario = tmp_path / "resolved.json"
+    scenario.write_text(json.dumps({"vehicle": {"model": "eelume_2020", "base_link": 5}}))
+    rrd = tmp_path / "live.rrd"
+    with open_session(hub) as session:
+        proc = subprocess.Popen([sys.executable, "-m", "ops.monitor", "--run-id", run_id, "--scenario",
+                                 str(scenario), "--rerun", "save", str(rrd)],
+                                env={**os.environ, **env_for(node)}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            probe = session.declare_publisher(keys.key(run_id, "clock"))
+            end = time.monotonic() + 30
+            while not probe.matching_status.matching:  # the monitor's subscription has arrived
+                assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+                time.sleep(0.05)
+            probe.undeclare()
+            src = tmp_path / "src.mcap"
+            write_run(src, run_id=run_id, n=100)
+            from ops import analysis as an
+
+            log = an.read_mcap(src)
+            out = Outlet(session, run_id, "plant")
+            for k in range(100):
+                for suffix in ("clock", "plant/truth", "controller/telemetry", "controller/desired"):
+                    msg = log.get(suffix)[k]
+                    out.publish(suffix, codec.decode(bm.TOPICS[suffix], json.dumps(msg).encode(), suffix),
+                                msg["header"]["stamp_ns"])
+            out.publish("ops/events", bm.OpsEvent(kind="stop", text="end"), 100 * 10_000_000)
+            stdout, stderr = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, stderr
+    assert "0 malformed" in stdout
+    rows = rrd_rows(rrd)
+    assert rows[("/plots/error/position", "Scalars")] == 50  # 100 ticks at 100 Hz, plotted at 50 Hz
+    assert rows[("/world/links", "Capsules3D")] == 20 and rows[("/events", "TextLog")] == 1
