@@ -1,1 +1,43 @@
-"""Eelume vehicle descriptions, Pinocchio model, kinematics and dynamics terms (thesis Ch. 2)."""
+"""Eelume vehicle descriptions, Pinocchio model, kinematics and dynamics terms (thesis Ch. 2).
+
+Pinocchio style: an immutable `Model` built from a `Description` and a `Hydro`, a mutable `Data`
+workspace, and free functions of (model, data, x, zeta, ...).
+See docs/ARCHITECTURE.md ("vehicle/ API") and docs/physics.md.
+"""
+
+from .description import (
+    JOINT_AXES,
+    N_JOINTS,
+    N_LINKS,
+    THRUSTER_TABLE_2016,
+    THRUSTER_TABLE_2020,
+    Description,
+    Link,
+    Thruster,
+    by_name,
+    eelume_2016,
+    eelume_2016_short,
+    eelume_2020,
+)
+from .dynamics import bias, dynamics_terms, forward_dynamics, kinetic_energy, mass_matrix, solve_spd
+from .hydro import Hydro
+from .kinematics import (
+    back_end_jacobian,
+    end_poses,
+    front_end_jacobian,
+    link_jacobians,
+    link_poses,
+    link_twists,
+    thrust_matrix,
+    thruster_jacobian,
+)
+from .model import NQ, NV, Data, Model, build, configuration, integrate, neutral
+
+__all__ = [
+    "JOINT_AXES", "N_JOINTS", "N_LINKS", "NQ", "NV", "THRUSTER_TABLE_2016", "THRUSTER_TABLE_2020",
+    "Data", "Description", "Hydro", "Link", "Model", "Thruster",
+    "back_end_jacobian", "bias", "build", "by_name", "configuration", "dynamics_terms", "eelume_2016",
+    "eelume_2016_short", "eelume_2020", "end_poses", "forward_dynamics", "front_end_jacobian", "integrate",
+    "kinetic_energy", "link_jacobians", "link_poses", "link_twists", "mass_matrix", "neutral", "solve_spd",
+    "thrust_matrix", "thruster_jacobian",
+]  # fmt: skip

@@ -1,0 +1,128 @@
+"""Hydrodynamic parameters and per-link force laws (thesis Table 2.1, eq. (2.1); DESIGN §4).
+
+Everything here works on all 9 links at once (arrays of shape (9, ...)), in each link's body frame at its
+centre (its centre of buoyancy). Our reading of the per-link model of the thesis's reference [65] (the thesis
+does not print its formulas), in one place:
+
+- added mass  M_A = diag(α·C_a·m_f, C_a·m_f, C_a·m_f, 0, C_a·m_f·L²/12, C_a·m_f·L²/12),  m_f = ρπr²L;
+- linear drag  D_L = diag(β·d_l, d_l, d_l, γ·d_l·r², d_l·L²/12, d_l·L²/12),  d_l = ½ρ·C_dl·2r·L·(1 m/s);
+- quadratic drag on the relative velocity ν_r = ν − [Rᵀv_c; 0]: surge −½ρ·C_dx·πr²·|u|u, roll
+  −½ρ·C_dφ·2πrL·r³·|p|p, and cross-flow in y and z integrated along the link,
+  f_y = −½ρ·C_dc·2r ∫ |v + x r|(v + x r) dx, with its moment (z likewise with w − x q), by Gauss strips;
+- restoring: weight m·g at the centre of gravity (lab: `cg_offset_m` below the centre), buoyancy
+  `buoyancy_factor`·m·g at the centre (the tables are built with m ≈ ρπr²L, so the displaced volume is m/ρ).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Hydro:
+    """Table 2.1 coefficients, water, the switches and the lab's restoring offsets. Immutable."""
+
+    c_a: float = 1.0  # added mass coefficient of the cross section
+    c_dx: float = 0.2  # non-linear drag in surge
+    c_dphi: float = 0.1  # non-linear drag in roll
+    c_dc: float = 0.5  # non-linear cross-flow drag
+    c_dl: float = 0.1  # linear cross-sectional drag
+    alpha: float = 0.2  # added mass ratio in surge
+    beta: float = 0.1  # linear drag ratio in surge
+    gamma: float = 0.1  # linear drag ratio in roll
+    rho_kg_m3: float = 1000.0
+    g_m_s2: float = 9.81
+    added_mass: bool = True
+    drag: bool = True
+    restoring: bool = True
+    buoyancy_factor: float = 1.0  # buoyancy / weight of each link (1 = neutral, the thesis's simulations)
+    cg_offset_m: float = 0.0  # centre of gravity this far below the centre of buoyancy (link -z) [m]
+
+    def __post_init__(self):
+        for name in ("c_a", "c_dx", "c_dphi", "c_dc", "c_dl", "alpha", "beta", "gamma", "g_m_s2"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"Hydro.{name}: expected a finite value >= 0, got {value!r}")
+        if not (math.isfinite(self.rho_kg_m3) and self.rho_kg_m3 > 0.0):
+            raise ValueError(f"Hydro.rho_kg_m3: expected > 0, got {self.rho_kg_m3!r}")
+        if not (math.isfinite(self.buoyancy_factor) and 0.5 <= self.buoyancy_factor <= 1.5):
+            raise ValueError(
+                f"Hydro.buoyancy_factor: expected within [0.5, 1.5], got {self.buoyancy_factor!r}"
+            )
+        if not (math.isfinite(self.cg_offset_m) and abs(self.cg_offset_m) <= 0.05):
+            raise ValueError(f"Hydro.cg_offset_m: expected within ±0.05 m, got {self.cg_offset_m!r}")
+
+
+def added_mass_matrices(lengths, radii, hydro: Hydro) -> np.ndarray:
+    """(n, 6, 6) added mass of each link in its frame at its centre (DESIGN §4); zeros when switched off."""
+    length, r = np.asarray(lengths, float), np.asarray(radii, float)
+    out = np.zeros((len(length), 6, 6))
+    if not hydro.added_mass:
+        return out
+    mf = hydro.c_a * hydro.rho_kg_m3 * math.pi * r**2 * length
+    diag = np.stack([hydro.alpha * mf, mf, mf, 0 * mf, mf * length**2 / 12, mf * length**2 / 12], axis=1)
+    out[:, range(6), range(6)] = diag
+    return out
+
+
+# Cross-flow integrals by Gauss-Legendre strips: exact while the local velocity keeps one sign along the link
+# (the integrand is then a polynomial of degree <= 3), within 5e-4 of the integral's scale (b²h³ + a²h) when
+# it changes sign; every strip's force opposes its own velocity, so the drag power stays <= 0 exactly.
+N_STRIPS = 12
+_XI, _W = np.polynomial.legendre.leggauss(N_STRIPS)
+
+
+@dataclass(frozen=True, eq=False)
+class DragCoefficients:
+    """Per-link constants of the drag laws, precomputed by `drag_coefficients` (n links)."""
+
+    linear: np.ndarray  # (n, 6) diagonal of D_L
+    quadratic: np.ndarray  # (n, 2) [½ρ C_dx π r², ½ρ C_dφ 2π r L r³] for surge and roll
+    strip_x: np.ndarray  # (2n, K) strip positions along the link, y rows then z rows
+    strip_w: np.ndarray  # (2n, K) ½ρ C_dc 2r × Gauss weight × half length
+    strip_wx: np.ndarray  # (2n, K) the same times the strip position
+
+
+def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
+    length, r = np.asarray(lengths, float), np.asarray(radii, float)
+    rho = hydro.rho_kg_m3
+    dl = 0.5 * rho * hydro.c_dl * 2 * r * length
+    linear = np.stack(
+        [hydro.beta * dl, dl, dl, hydro.gamma * dl * r**2, dl * length**2 / 12, dl * length**2 / 12], 1
+    )
+    quadratic = np.stack(
+        [0.5 * rho * hydro.c_dx * math.pi * r**2, 0.5 * rho * hydro.c_dphi * 2 * math.pi * r * length * r**3],
+        1,
+    )
+    half = np.tile(length / 2, 2)[:, None]
+    k = np.tile(0.5 * rho * hydro.c_dc * 2 * r, 2)[:, None]
+    x = half * _XI[None, :]
+    w = k * half * _W[None, :]
+    out = DragCoefficients(linear, quadratic, x, w, w * x)
+    for a in (linear, quadratic, x, w, out.strip_wx):
+        a.setflags(write=False)
+    return out
+
+
+def drag_wrenches(nu_r: np.ndarray, c: DragCoefficients) -> np.ndarray:
+    """(n, 6) drag wrench [force; moment] on each link at its centre, body frame, for relative velocities
+    ν_r (n, 6) (DESIGN §4, module docstring). The drag power ν_rᵀ w is never positive."""
+    n = nu_r.shape[0]
+    f = -c.linear * nu_r
+    sq = nu_r[:, 0::3]  # surge u and roll p
+    f[:, 0::3] -= c.quadratic * np.abs(sq) * sq
+    # cross-flow: y velocity along the link v + x r, z velocity w − x q
+    a = nu_r[:, 1:3].T.reshape(-1, 1)  # (2n, 1): v's then w's
+    b = np.concatenate([nu_r[:, 5], -nu_r[:, 4]])[:, None]
+    s = a + b * c.strip_x
+    s = np.abs(s) * s
+    force = (s * c.strip_w).sum(axis=1)
+    moment = (s * c.strip_wx).sum(axis=1)
+    f[:, 1] -= force[:n]
+    f[:, 2] -= force[n:]
+    f[:, 5] -= moment[:n]
+    f[:, 4] += moment[n:]
+    return f
