@@ -36,6 +36,10 @@ import msgspec
 import numpy as np
 
 POLL_S = 0.02
+SETTLE_S = 0.3
+"""Wall time between the last liveliness token and the start event: a token seen by the launcher does not
+prove that every publisher has already learnt of every subscriber (measured: without it the recorder missed
+tick 0 of the clock in about one run in ten)."""
 STOP_RANKS = {"controller": 0, "thruster_driver": 0, "plant_emulator": 1, "mocap_bridge": 1, "monitor": 2,
               "recorder": 3}
 GRACE_S = {"normal": (2.0, 2.0, 3.0, 5.0), "failed": (0.25, 0.25, 0.3, 0.8)}
@@ -361,6 +365,7 @@ class Supervisor:
                 out.reason = (f"not alive after {self.start_timeout_s:g} s: {', '.join(missing)} "
                               f"(see logs/{missing[0]}.log)")
                 return out
+            time.sleep(SETTLE_S)
             link.start()
             link.event("arm", "thruster_driver")
             self.progress.started_wall = time.monotonic()

@@ -175,14 +175,15 @@ class McapLog:
         return cid
 
     def write(self, key: str, payload: bytes, log_ns: int | None = None) -> bool:
-        """Record one message received on `key` at `log_ns` (wall ns; default now). False (and counted in
-        `foreign`) when `key` is not under this run."""
+        """Record one message received on `key` at `log_ns` (the MCAP log time: receive instant on
+        CLOCK_MONOTONIC, default now; publish time is the header's stamp). False (and counted in `foreign`)
+        when `key` is not under this run."""
         if self.finished:
             raise ValueError(f"{self.path}: write after finish()")
         if not key.startswith(self._prefix):
             self.foreign += 1
             return False
-        now = time.time_ns() if log_ns is None else int(log_ns)
+        now = time.monotonic_ns() if log_ns is None else int(log_ns)
         cid = self._channel(key)
         suffix = key[len(self._prefix):]
         header = self.stats[suffix].add(payload)
@@ -299,8 +300,12 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """The recorder process (see module docstring). Exit 0 after a clean finish."""
     args = _parse(argv)
-    from ops import _busio  # Zenoh only here, in the process part
+    from bus.lifecycle import PassiveSubscriber  # Zenoh only in the process part
+    from bus.session import open_session, resolve
 
+    section = {}
+    if args.scenario:
+        section = json.loads(Path(args.scenario).read_text()).get("bus", {})
     stop = threading.Event()
 
     def _on_signal(signum, _frame):
@@ -310,15 +315,25 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, _on_signal)
     log = McapLog(args.out, args.run_id, chunk_size=args.chunk_size, max_chunk_age_s=args.max_chunk_age,
                   compression=args.compression, metadata={"pid": str(os.getpid())})
-    with _busio.passive(args.run_id, args.scenario, node="recorder") as sub:
-        print(f"recorder: recording aiauv/{args.run_id}/** to {args.out}", flush=True)
+    session = open_session(resolve(section))
+    try:
+        sub = PassiveSubscriber(session, args.run_id)
+        token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))
+        print(f"recorder: recording {keys.run_all(args.run_id)} to {args.out}", flush=True)
         while not stop.is_set():
-            for key, payload, recv_ns in sub.drain(timeout_s=0.1):
-                log.write(key, payload, recv_ns)
+            item = sub.get(timeout_s=0.1)
+            if item is not None:
+                log.write(item[0], item[1], item[2])
+                for key, payload, recv_ns in sub.drain():
+                    log.write(key, payload, recv_ns)
             log.maybe_flush()
-        for key, payload, recv_ns in sub.drain(timeout_s=0.05):
+        for key, payload, recv_ns in sub.drain():
             log.write(key, payload, recv_ns)
-    summary = log.finish()
+        token.undeclare()
+        sub.close()
+    finally:
+        summary = log.finish()
+        session.close()
     print(format_summary(summary), flush=True)
     return 0
 
