@@ -34,7 +34,7 @@ def _hdr(seq: int, tick: int, source: str) -> bm.Header:
 
 
 def write_run(path, run_id="ana", n=N, skip_truth_seq=(), mocap_invalid=(), finish=True,
-              chunk_size=256 * 1024):
+              chunk_size=256 * 1024, tasks=False, law="gsta_adaptive"):
     """A lockstep run of `n` ticks with the known signals above; returns the McapLog (finished or not)."""
     log = McapLog(path, run_id, chunk_size=chunk_size)
     z9 = [0.0] * 8
@@ -47,16 +47,20 @@ def write_run(path, run_id="ana", n=N, skip_truth_seq=(), mocap_invalid=(), fini
         phi = A_PHI * math.cos(4 * math.pi * t)
         q = list(q_d)
         q[0] += B_Q * math.sin(math.pi * t)
+        e_pos = [p - d for p, d in zip(pos, pos_d, strict=True)]
+        task_error = [e_pos + [phi, 0.0, D_PSI], [2 * x for x in e_pos] + [0.0, 0.0, 2 * D_PSI]]
+        task_error = task_error if tasks else []
         seq_truth = k + sum(1 for s in skip_truth_seq if s <= k)  # a publisher that skipped seq numbers
         truth = bm.Truth(header=_hdr(seq_truth, k, "plant"), tick=k, position=pos,
                          quaternion=_quat(phi, theta_d, psi_d + D_PSI), q=q, v=[0.0] * 3, omega=[0.0] * 3,
                          qdot=z9, thrust=[0.0] * M_THR, joint_torque=z9,
                          link_position=[[0.0, 0.0, -1.0]] * 9, link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * 9)
         tel = bm.ControllerTelemetry(
-            header=_hdr(k, k, "controller"), tick=k, law="gsta_adaptive", observer="ekf", sigma=[0.0] * 14,
+            header=_hdr(k, k, "controller"), tick=k, law=law, observer="ekf", sigma=[0.0] * 14,
             k1=[1.0] * 14, k2=[2.0] * 14, position_d=pos_d, quaternion_d=_quat(0.0, theta_d, psi_d), q_d=q_d,
             zeta_d=[0.0] * 14, position_hat=pos, quaternion_hat=[0.0, 0.0, 0.0, 1.0], q_hat=q,
-            zeta_hat=[0.0] * 14, tau=[0.0] * 14, wrench_error=[0.0] * 6, compute_ns=100_000 + 1000 * (k % 10),
+            zeta_hat=[0.0] * 14, tau=[0.0] * 14, wrench_error=[0.0] * 6, task_error=task_error,
+            compute_ns=100_000 + 1000 * (k % 10),
             budget_ns=10_000_000, deadline_misses=0, input_age_ns={"mocap/pose": 5_000_000})
         thrust = [0.0] * M_THR
         thrust[0], thrust[1] = F_AMP * math.sin(W_THR * t), F_CONST
@@ -199,3 +203,14 @@ def test_bad_input_is_refused_with_a_named_error(tmp_path, capsys):
         an.read_mcap(tmp_path / "junk.mcap")
     with pytest.raises(ValueError, match="match method"):
         an.match([], [], "nearest")
+
+
+def test_srmtp_task_errors_are_reported_per_task(tmp_path):
+    write_run(tmp_path / "run.mcap", tasks=True)
+    tasks = an.compute_metrics(an.read_mcap(tmp_path / "run.mcap"))["tracking"]["tasks"]
+    e = _by_hand()
+    assert len(tasks) == 2
+    assert tasks[0]["position"]["rmse"] == pytest.approx(e["pos_rmse"], rel=1e-9)
+    assert tasks[1]["position"]["rmse"] == pytest.approx(2 * e["pos_rmse"], rel=1e-9)
+    assert tasks[0]["orientation"]["rmse"] == pytest.approx(e["ori_rmse"], rel=1e-9)
+    assert tasks[1]["orientation"]["max"] == pytest.approx(2 * D_PSI, rel=1e-9)
