@@ -49,8 +49,8 @@ class AllocationParams:
     @classmethod
     def from_description(cls, desc, **overrides) -> AllocationParams:
         """Limits from a vehicle.Description (per-thruster maximum thrust, joint torque limit)."""
-        f_max = tuple(float(th.max_thrust) for th in desc.thrusters)
-        kw = {"f_max": f_max, "torque_limit": float(desc.joint_torque_limit)}
+        f_max = tuple(float(th.max_thrust_n) for th in desc.thrusters)
+        kw = {"f_max": f_max, "torque_limit": float(desc.joint_torque_limit_nm)}
         kw.update(overrides)
         return cls(**kw)
 

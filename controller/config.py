@@ -1,0 +1,105 @@
+"""The controller process's configuration: the scenario's `[controller]` section (docs/ARCHITECTURE.md).
+
+Keys (all optional; defaults are the 2020 inspection case with the adaptive GSTA of Table 6.1):
+
+    [controller]
+    law = "gsta_adaptive"         # one of controller.laws NAMES
+    preset = "table_6_1"          # a controller.presets key for that law ("" = the law's own defaults)
+    gains = {}                    # law-parameter overrides on top of the preset (e.g. {surface_kp = 0.4})
+    observer = "ekf"              # "ekf" (the 2020 rig) | "truth" (perfect state: offline studies only)
+    reference = "trajectory"      # "trajectory": the law's surface on the reference; "srmtp": (7.6) tasks
+    tasks = "front_back_pose"     # srmtp task set: "front_back_pose" (2.13) | "centre_pitch_yaw" (7.29)
+    task_gains = []               # per-task Lambda diagonals; [] = the thesis's values for the task set
+    budget_s = 0.001              # compute budget per tick (deadline misses are counted against it)
+    max_input_age_s = 0.05        # inputs older than this are dropped (and reported stale)
+    zeta_r_dot_tau_s = 0.05       # filter time constant of d/dt zeta_r
+    [controller.ekf]              # controller.ekf.EkfParams fields (noise levels, chi-square gates)
+    [controller.allocation]       # sigma_eps, lambda_max, saturation, iterations
+    [controller.srmtp]            # eps, lambda_max, rank_tol of the damped pseudo-inverse
+
+`ControllerConfig.from_mapping(section)` (alias `from_dict`) refuses unknown keys and bad values with
+bus.config.ConfigError naming the dotted key (``controller.ekf.gate_positon``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from bus.config import ConfigError, field, from_mapping
+from controller.ekf import EkfParams
+from controller.srmtp import SrmtpParams
+
+LAWS = ("sta_adaptive", "gsta", "gsta_adaptive", "smc", "pid", "fl")
+TASK_SETS = ("front_back_pose", "centre_pitch_yaw")
+# thesis values: (2.13) Lambda_1 = Lambda_2 = 0.5 I6; (7.29) L_1 = diag(.5,.5,.5,.1,.5,.5), L_2 = L_3 = 0.5 I2
+DEFAULT_TASK_GAINS = {
+    "front_back_pose": ((0.5,) * 6, (0.5,) * 6),
+    "centre_pitch_yaw": ((0.5, 0.5, 0.5, 0.1, 0.5, 0.5), (0.5, 0.5), (0.5, 0.5)),
+}
+TASK_DIMS = {"front_back_pose": (6, 6), "centre_pitch_yaw": (6, 2, 2)}
+
+
+@dataclasses.dataclass(frozen=True)
+class AllocationConfig:
+    """Allocation settings; the limits themselves come from the vehicle description."""
+
+    sigma_eps: float = field(0.05, min=0.0, doc="singular value of T below which damping starts")
+    lambda_max: float = field(0.05, min=0.0, doc="maximum damping of the inverse of T")
+    saturation: str = field("redistribute", choices=("redistribute", "clip", "scale"))
+    iterations: int = field(4, min=0, max=12)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    law: str = field("gsta_adaptive", choices=LAWS)
+    preset: str = "table_6_1"
+    gains: dict[str, Any] = field({})
+    observer: str = field("ekf", choices=("ekf", "truth"))
+    reference: str = field("trajectory", choices=("trajectory", "srmtp"))
+    tasks: str = field("front_back_pose", choices=TASK_SETS)
+    task_gains: tuple[tuple[float, ...], ...] = ()
+    budget_s: float = field(0.001, min=1e-6, max=1.0)
+    max_input_age_s: float = field(0.05, min=0.0, max=10.0)
+    zeta_r_dot_tau_s: float = field(0.05, min=0.0, max=10.0)
+    ekf: EkfParams = EkfParams()
+    allocation: AllocationConfig = AllocationConfig()
+    srmtp: SrmtpParams = SrmtpParams()
+
+    def __post_init__(self):
+        if self.task_gains:
+            dims = TASK_DIMS[self.tasks]
+            if len(self.task_gains) != len(dims):
+                raise ConfigError("controller.task_gains", f"{self.tasks} has {len(dims)} tasks")
+            for i, (g, d) in enumerate(zip(self.task_gains, dims, strict=True)):
+                if len(g) != d or any(v <= 0 for v in g):
+                    raise ConfigError(f"controller.task_gains[{i}]", f"expected {d} positive values, got {g}")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], prefix: str = "controller") -> ControllerConfig:
+        return from_mapping(cls, data, prefix)
+
+    from_dict = from_mapping
+
+    def lambdas(self) -> tuple[tuple[float, ...], ...]:
+        """Lambda diagonals of the SRMTP task set (the thesis's when task_gains is empty)."""
+        return self.task_gains or DEFAULT_TASK_GAINS[self.tasks]
+
+    def law_params(self) -> Any:
+        """What to hand controller.laws.make: the preset with `gains` applied, or `gains` alone."""
+        if not self.preset:
+            return dict(self.gains)
+        if not self.gains:
+            return self.preset
+        from controller import presets
+
+        base = presets.get(self.preset)
+        params = getattr(base, "params", base)
+        names = {f.name for f in dataclasses.fields(params)}
+        over = {}
+        for k, v in self.gains.items():
+            if k not in names:
+                raise ConfigError(f"controller.gains.{k}", f"not a gain of {self.law}: {sorted(names)}")
+            over[k] = tuple(v) if isinstance(v, list) else v
+        return dataclasses.replace(params, **over)
