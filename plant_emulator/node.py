@@ -1,0 +1,253 @@
+"""The plant process: the robot and the water on the bus (thin wiring of `plant_emulator.Plant`).
+
+``python -m plant_emulator --scenario RESOLVED.json --run-id ID`` reads ``[plant]`` (PlantConfig), the vehicle
+(``[vehicle]``: plant_model or model, base_link), ``[rates]`` (controller_hz = the tick, sensors_hz,
+truth_hz), ``[scenario]`` (mode, duration_s, seed), ``[reference]`` (the initial pose, see `initial_state`),
+``[faults]`` and ``[bus]``.
+
+Lockstep (docs/ARCHITECTURE.md): gates on ("driver/command", -1). Tick 0 publishes the initial state; tick
+k > 0 first steps the plant from t_{k-1} to t_k with driver/command k-1, then publishes. Real time: the node
+ticks at the tick rate on its own clock and steps over the time since its previous tick (skipped ticks
+included) with the latest command (zero-order hold; zero before the first).
+
+Publishes ``clock`` every tick, ``plant/truth`` and ``robot/sensors`` on the ticks of their rates. The sensors
+are what Eelume Suite reports: the base link's orientation, q ⊗ Exp(δθ) with δθ ~ N(0, σ_θ² I), and the joint
+angles plus N(0, σ_q²), seeded from ``scenario.seed`` and this node's name (σ from PlantConfig's
+``sensor_noise_orientation_deg`` / ``sensor_noise_joint_deg`` when it has them, else 0.05° / 0.05° for the
+lab profile and 0 for ideal: our reconstruction).
+
+Faults of the scenario applied here, in sim time: "thruster_failure" (thruster `index` gives no thrust) and
+"joint_failure" (joint `index` gets no torque; torque-mode joints only), from at_s for duration_s (0: to the
+end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
+
+NAME = "plant_emulator"
+LAB_SENSOR_NOISE_DEG = 0.05
+
+
+def node_seed(seed: int, name: str = NAME) -> np.random.SeedSequence:
+    return np.random.SeedSequence([int(seed), zlib.crc32(name.encode())])
+
+
+def _quat_exp(rv: np.ndarray) -> np.ndarray:
+    a = float(np.linalg.norm(rv))
+    if a < 1e-12:
+        return np.array([0.5 * rv[0], 0.5 * rv[1], 0.5 * rv[2], 1.0])
+    s = math.sin(0.5 * a) / a
+    return np.array([s * rv[0], s * rv[1], s * rv[2], math.cos(0.5 * a)])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + bw * ax + ay * bz - az * by, aw * by + bw * ay + az * bx - ax * bz,
+                     aw * bz + bw * az + ax * by - ay * bx, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) → unit quaternions (n, 4) [x, y, z, w] with w >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_matrix(R).as_quat()  # scalar-last
+    return q * np.where(q[:, 3:4] < 0.0, -1.0, 1.0)
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """[x, y, z, w] of R = Rz(yaw) Ry(pitch) Rx(roll) (Fossen's zyx convention)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
+
+
+def _first(value, default=0.0) -> float:
+    if isinstance(value, (list, tuple)):
+        return float(value[0]) if value else float(default)
+    return float(default if value is None else value)
+
+
+def initial_state(scenario: dict, nq: int) -> dict:
+    """Reset arguments: the first set-point of ``[reference]`` (x_m, y_m, z_m, roll/pitch/yaw_deg: scalars or
+    lists whose first entry is the start; ``q_deg`` a list, or ``shape`` "c_shape" (every second joint, 1, 3,
+    5, 7, at ``shape_angle_deg``, default 45) / "i_shape" (straight)). Missing values: origin at 1 m depth,
+    level, straight. The robot starts at rest at the start of its reference."""
+    ref = scenario.get("reference", {}) or {}
+    position = (_first(ref.get("x_m"), 0.0), _first(ref.get("y_m"), 0.0), _first(ref.get("z_m"), -1.0))
+    rpy = [math.radians(_first(ref.get(k), 0.0)) for k in ("roll_deg", "pitch_deg", "yaw_deg")]
+    if "q_deg" in ref and isinstance(ref["q_deg"], (list, tuple)) and ref["q_deg"]:
+        first = ref["q_deg"][0]
+        q = np.radians(first if isinstance(first, (list, tuple)) else ref["q_deg"])
+    elif ref.get("shape") == "c_shape":
+        a = math.radians(float(ref.get("shape_angle_deg", 45.0)))
+        q = np.array([a if i % 2 == 0 else 0.0 for i in range(nq)])
+    else:
+        q = np.zeros(nq)
+    q = np.asarray(q, dtype=float)
+    if q.shape != (nq,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"reference.q_deg: expected {nq} finite joint angles, got {q.tolist()}")
+    return {"position": position, "quaternion": tuple(euler_to_quaternion(*rpy)), "q": q}
+
+
+class PlantNode:
+    name = NAME
+    subscriptions = {"driver/command": DriverCommand}
+    publications = {"plant/truth": Truth, "robot/sensors": RobotSensors, "clock": ClockTick}
+    gates = [("driver/command", -1)]
+
+    def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
+                 sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
+                 noise_joint_rad: float = 0.0, faults=()):
+        self.plant = plant
+        self.rate_hz = float(tick_hz)
+        self.period_s = 1.0 / self.rate_hz
+        self.lockstep = lockstep
+        self.sensors_every, self.truth_every = int(sensors_every), int(truth_every)
+        self.rng = np.random.default_rng(seed)
+        self.sigma_theta, self.sigma_q = float(noise_orientation_rad), float(noise_joint_rad)
+        self.position_mode = bool(position_mode)  # 2016: joint inputs are angle references
+        self.m = len(np.atleast_1d(plant.state.thrust))
+        self.nq = len(plant.state.q)
+        self.faults = [f for f in faults if f.get("kind") in ("thruster_failure", "joint_failure")]
+        self.start_ns = 0
+        self.last_tick = 0
+        self.steps = 0
+        self.commands_used: list[int] = []
+
+    def on_start(self, start_ns: int) -> None:
+        self.start_ns = 0 if self.lockstep else int(start_ns)
+
+    def _inputs(self, cmd: DriverCommand | None, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if cmd is None:
+            thrust = np.zeros(self.m)
+            joints = self.plant.state.q.copy() if self.position_mode else np.zeros(self.nq)
+        else:
+            thrust = np.array(cmd.thruster_command, dtype=float)
+            joints = np.array(cmd.joint_reference if self.position_mode else cmd.joint_torque, dtype=float)
+        for f in self.faults:
+            at, dur, i = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)), int(f.get("index", -1))
+            if at <= t + 1e-12 and (dur <= 0.0 or t < at + dur):
+                if f["kind"] == "thruster_failure" and 0 <= i < self.m:
+                    thrust[i] = 0.0
+                elif f["kind"] == "joint_failure" and 0 <= i < self.nq and not self.position_mode:
+                    joints[i] = 0.0
+        return thrust, joints
+
+    def on_tick(self, tick: int, t: float, inputs) -> dict:
+        if tick > 0:
+            cmd = inputs["driver/command"]
+            if self.lockstep and (cmd is None or cmd.tick != tick - 1):
+                raise RuntimeError(f"tick {tick}: expected driver/command {tick - 1}, got "
+                                   f"{None if cmd is None else cmd.tick}")
+            t_prev = self.last_tick * self.period_s
+            dt = (tick - self.last_tick) * self.period_s
+            thrust, joints = self._inputs(cmd, t_prev)
+            self.plant.step(thrust, joints, dt)
+            self.steps += 1
+            if cmd is not None:
+                self.commands_used.append(cmd.tick)
+        self.last_tick = tick
+        sim_ns = round(tick * self.period_s * 1e9)
+        out: dict = {"clock": ClockTick(tick=tick, sim_ns=sim_ns)}
+        s = self.plant.state
+        sample_ns = sim_ns if self.lockstep else time.monotonic_ns()
+        if tick % self.sensors_every == 0:
+            noise = self.rng.standard_normal(3 + self.nq)
+            quat = np.asarray(s.quaternion, dtype=float)
+            if self.sigma_theta > 0.0:
+                quat = _quat_mul(quat, _quat_exp(self.sigma_theta * noise[:3]))
+                quat /= np.linalg.norm(quat)
+            q = np.asarray(s.q, dtype=float) + self.sigma_q * noise[3:]
+            out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
+                                                q=q.tolist())
+        if tick % self.truth_every == 0:
+            links = self.plant.link_states()
+            out["plant/truth"] = Truth(
+                tick=tick, position=list(map(float, s.position)), quaternion=list(map(float, s.quaternion)),
+                q=list(map(float, s.q)), v=list(map(float, s.v)), omega=list(map(float, s.omega)),
+                qdot=list(map(float, s.qdot)), thrust=list(map(float, s.thrust)),
+                joint_torque=list(map(float, s.joint_torque)),
+                link_position=np.asarray(links.position, dtype=float).tolist(),
+                link_quaternion=matrices_to_quaternions(np.asarray(links.rotation, dtype=float)).tolist())
+        return out
+
+
+def load_scenario(path: str | Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
+
+
+def _every(tick_hz: float, rate_hz: float, key: str) -> int:
+    every = tick_hz / rate_hz
+    if rate_hz > tick_hz or abs(every - round(every)) > 1e-9:
+        raise ValueError(f"rates.{key}: {rate_hz:g} Hz must divide the tick rate {tick_hz:g} Hz")
+    return round(every)
+
+
+def build(scenario: dict) -> tuple[PlantNode, dict]:
+    """The node (with its Plant reset to the initial state) and the Runner keyword arguments."""
+    import vehicle
+    from bus.session import BusConfig
+    from plant_emulator import Plant, PlantConfig
+
+    rates = scenario.get("rates", {})
+    tick_hz = float(rates.get("controller_hz", 100.0))
+    veh = scenario.get("vehicle", {})
+    desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+    section = dict(scenario.get("plant", {}))
+    cfg = PlantConfig.from_mapping(section)
+    plant = Plant(desc, cfg)
+    plant.reset(**initial_state(scenario, desc.n_joints), t=0.0)
+    profile = getattr(cfg, "profile", section.get("profile", "lab"))
+    default = LAB_SENSOR_NOISE_DEG if profile != "ideal" else 0.0
+    sc = scenario.get("scenario", {})
+    mode = sc.get("mode", "lockstep")
+    lockstep = mode == "lockstep"
+    node = PlantNode(
+        plant, tick_hz, position_mode=desc.joint_mode == "position", lockstep=lockstep,
+        sensors_every=_every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
+        truth_every=_every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
+        seed=node_seed(sc.get("seed", 0)),
+        noise_orientation_rad=math.radians(getattr(cfg, "sensor_noise_orientation_deg", default)),
+        noise_joint_rad=math.radians(getattr(cfg, "sensor_noise_joint_deg", default)),
+        faults=scenario.get("faults", {}).get("events", ()))
+    duration = float(sc.get("duration_s", 60.0))
+    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+                  duration_ticks=round(duration * tick_hz) + 1)
+    return node, kwargs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
+    ap.add_argument("--run-id", required=True)
+    args = ap.parse_args(argv)
+    from bus.node import Runner
+
+    node, kwargs = build(load_scenario(args.scenario))
+    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
+    code = runner.run()
+    s = node.plant.state
+    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "steps": node.steps,
+                      "t": float(s.t), "position": list(map(float, s.position))}), flush=True)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
