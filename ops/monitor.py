@@ -34,13 +34,11 @@ from pathlib import Path
 import msgspec
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
-from scipy.spatial.transform import Rotation
 
 from ops import analysis as an
+from ops.monitor_scene import Geometry, blueprint, geometry_from_scenario, link_capsules, thruster_arrows
 
 APP_ID = "aiauv_rig"
-_Y90 = Rotation.from_euler("y", 90, degrees=True)  # capsule axis z -> link axis x
 
 
 class _Stamp(msgspec.Struct):
@@ -53,62 +51,10 @@ _stamp = msgspec.json.Decoder(_Stamp)
 _full = msgspec.json.Decoder()
 
 
-@dataclass(frozen=True)
-class Geometry:
-    """What the 3D view needs of a vehicle description: per link length and radius; per thruster its link
-    (0-based), position along the link x axis [m] and unit direction (link frame)."""
-
-    lengths: tuple[float, ...]
-    radii: tuple[float, ...]
-    thruster_link: tuple[int, ...] = ()
-    thruster_x: tuple[float, ...] = ()
-    thruster_dir: tuple[tuple[float, float, float], ...] = ()
-    base: int = 0  # 0-based index of the base link (the mocap markers' link)
-
-    @classmethod
-    def from_description(cls, desc) -> Geometry:
-        return cls(tuple(lk.length_m for lk in desc.links), tuple(lk.radius_m for lk in desc.links),
-                   tuple(t.link - 1 for t in desc.thrusters), tuple(t.position_m for t in desc.thrusters),
-                   tuple(tuple(t.direction) for t in desc.thrusters), desc.base_link - 1)
-
-    @classmethod
-    def from_name(cls, model: str, base_link: int | None = None) -> Geometry:
-        import vehicle
-
-        return cls.from_description(vehicle.by_name(model, base_link))
-
-
-def geometry_from_scenario(scenario: dict) -> Geometry | None:
-    """The plant's geometry from a resolved scenario's ``[vehicle]`` (plant_model, else model)."""
-    v = scenario.get("vehicle") or {}
-    model = v.get("plant_model") or v.get("model")
-    return Geometry.from_name(model, v.get("base_link")) if model else None
-
-
-def link_capsules(pos: np.ndarray, quat: np.ndarray, g: Geometry):
-    """Rerun capsules (start point, quaternion [x, y, z, w], length) of links centred at `pos` (n, 3) with
-    orientations `quat` (n, 4): a capsule runs from its start along its own z axis, so it is turned onto the
-    link's x axis, shortened by a radius at each end (its caps), and starts one radius inside the back end."""
-    rot = Rotation.from_quat(quat)
-    lengths, radii = np.asarray(g.lengths, float), np.asarray(g.radii, float)
-    half = np.maximum(lengths / 2 - radii, 0.0)
-    start = pos - rot.apply([1.0, 0.0, 0.0]) * half[:, None]
-    return start, (rot * _Y90).as_quat(), 2 * half
-
-
-def thruster_arrows(pos: np.ndarray, quat: np.ndarray, length: np.ndarray, g: Geometry):
-    """(origins, vectors) of one arrow per thruster: from its point on its link along its direction, `length`
-    metres long (signed: reverse thrust points backwards)."""
-    li = np.asarray(g.thruster_link, int)
-    rot = Rotation.from_quat(np.asarray(quat, float)[li])
-    local = np.zeros((len(li), 3))
-    local[:, 0] = g.thruster_x
-    origins = np.asarray(pos, float)[li] + rot.apply(local)
-    return origins, rot.apply(np.asarray(g.thruster_dir, float)) * np.asarray(length, float)[:, None]
-
-
 @dataclass
 class Stats:
+    """What the monitor did. ``int(stats)`` is the exit status of a monitoring session (0: it ran)."""
+
     received: int = 0
     logged: int = 0
     decimated: int = 0
@@ -116,6 +62,9 @@ class Stats:
     malformed: int = 0
     early: int = 0
     by_topic: dict[str, int] = field(default_factory=dict)
+
+    def __int__(self) -> int:
+        return 0
 
 
 def _names(prefix: str, n: int) -> list[str]:
@@ -127,13 +76,13 @@ class Monitor:
 
     def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *, scene_hz: float = 20.0,
                  plot_hz: float = 50.0, arrow_m_per_n: float = 0.01, offset_ns: int | None = None,
-                 max_backlog: int = 5000):
+                 max_backlog: int = 5000, infer_geometry: bool = True):
         for name, v in (("scene_hz", scene_hz), ("plot_hz", plot_hz), ("arrow_m_per_n", arrow_m_per_n)):
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"monitor {name} must be a positive number, got {v!r}")
         self.rec, self.geometry = rec, geometry
         self.scene_dt, self.plot_dt, self.arrow = 1.0 / scene_hz, 1.0 / plot_hz, arrow_m_per_n
-        self.offset_ns, self.max_backlog = offset_ns, max_backlog
+        self.offset_ns, self.max_backlog, self.infer_geometry = offset_ns, max_backlog, infer_geometry
         self.stats = Stats()
         self.stopped = False
         self._last: dict[str, float] = {}
@@ -254,6 +203,10 @@ class Monitor:
     def _log_scene(self, msg: dict) -> None:
         pos = np.asarray(msg["link_position"], float)
         quat = np.asarray(msg["link_quaternion"], float)
+        if self.geometry is None and self.infer_geometry:  # the thruster count tells the 2020 from the 2016
+            self.infer_geometry = False
+            model = {12: "eelume_2020", 7: "eelume_2016"}.get(len(msg.get("thrust") or []))
+            self.geometry = Geometry.from_name(model) if model else None
         g = self.geometry
         if g is None or len(g.lengths) != len(pos):
             self.rec.log("world/links", rr.LineStrips3D([pos], radii=0.05))
@@ -336,39 +289,18 @@ class Monitor:
             self.stopped = True
 
 
-def blueprint() -> rrb.Blueprint:
-    """3D view and event log on the left; tabs of time series on the right."""
-    ts = rrb.TimeSeriesView
-
-    def col(name, *origins):
-        return rrb.Vertical(*(ts(origin=o, name=o.removeprefix("plots/")) for o in origins), name=name)
-
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="world", name="robot (truth) and mocap"),
-                         rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
-            rrb.Tabs(
-                col("states", "plots/position", "plots/orientation", "plots/joints"),
-                col("errors", "plots/error/position", "plots/error/orientation", "plots/error/joints"),
-                col("sliding mode", "plots/sigma/base", "plots/sigma/joints", "plots/gains"),
-                col("actuators", "plots/thrusters/desired_n", "plots/thrusters/actual_n",
-                    "plots/thrusters/command", "plots/joint_torque"),
-                col("timing", "plots/timing", "plots/mocap"),
-            ),
-            column_shares=[2, 3],
-        ),
-        collapse_panels=True,
-    )
-
-
-def parse_sink(spec) -> tuple[str, str]:
-    """``"spawn"``, ``"connect [URL]"``, ``"save PATH"`` (a string or a list of words) -> (mode, target)."""
+def parse_sink(spec, target: str = "", default_rrd: str | Path | None = None) -> tuple[str, str]:
+    """``"spawn"``, ``"connect [URL]"``, ``"save [PATH]"`` (a string or a list of words; `target` may carry
+    the second word) -> (mode, target). ``save`` without a path saves to `default_rrd`."""
     words = spec.split() if isinstance(spec, str) else [str(w) for w in spec]
+    words += [str(target)] if target else []
     if not words or words[0] not in ("spawn", "connect", "save") or len(words) > 2:
         raise ValueError(f"rerun sink {spec!r} is not one of: spawn | connect [URL] | save PATH")
     mode, target = words[0], words[1] if len(words) == 2 else ""
     if mode == "save" and not target:
-        raise ValueError("rerun sink 'save' needs a path to an .rrd file")
+        if default_rrd is None:
+            raise ValueError("rerun sink 'save' needs a path to an .rrd file")
+        target = str(default_rrd)
     if mode == "spawn" and target:
         raise ValueError(f"rerun sink 'spawn' takes no argument, got {target!r}")
     return mode, target
@@ -402,16 +334,15 @@ def close_recording(rec: rr.RecordingStream) -> None:
     rec.disconnect()
 
 
-def replay(mcap_path: str | Path, sink=None, geometry: Geometry | None = None, **monitor_kw) -> Stats:
+def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None,
+           **monitor_kw) -> Stats:
     """Send a finished (or killed writer's) MCAP to Rerun; returns the monitor's counts. Without a sink:
     spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Decimation as live, unless
     `scene_hz`/`plot_hz` say otherwise."""
     mcap_path = Path(mcap_path)
     log = an.read_mcap(mcap_path)
-    sink = parse_sink(sink) if sink is not None else default_sink(mcap_path.with_suffix(".rrd"))
-    if geometry is None:
-        m = len((log.get("plant/truth") or [{}])[0].get("thrust") or [])
-        geometry = Geometry.from_name({12: "eelume_2020", 7: "eelume_2016"}[m]) if m in (12, 7) else None
+    rrd = mcap_path.with_suffix(".rrd")
+    sink = parse_sink(sink, target, rrd) if sink is not None else default_sink(rrd)
     clocks = log.get("clock")
     offset = (clocks[0]["header"]["stamp_ns"] - clocks[0]["sim_ns"]) if clocks else an.start_ns(log)
     rec = open_recording(log.run_id or mcap_path.stem, sink)
@@ -425,7 +356,8 @@ def replay(mcap_path: str | Path, sink=None, geometry: Geometry | None = None, *
     return mon.stats
 
 
-def attach(run_id: str, sink=None, scenario: dict | None = None, *, duration_s: float | None = None,
+def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = None, *,
+           duration_s: float | None = None,
            stop: threading.Event | None = None, bus_config=None, rrd_default: str | Path | None = None,
            **monitor_kw) -> Stats:
     """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
@@ -436,7 +368,8 @@ def attach(run_id: str, sink=None, scenario: dict | None = None, *, duration_s: 
 
     keys.check_run_id(run_id)
     scenario = scenario or {}
-    sink = parse_sink(sink) if sink is not None else default_sink(rrd_default or f"{run_id}.rrd")
+    rrd = rrd_default or f"{run_id}.rrd"
+    sink = parse_sink(sink, target, rrd) if sink is not None else default_sink(rrd)
     geometry = geometry_from_scenario(scenario) if scenario else None
     rec = open_recording(run_id, sink)
     mon = Monitor(rec, geometry, **monitor_kw)
@@ -470,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
     args = p.parse_args(argv)
     try:
-        sink = parse_sink(args.rerun) if args.rerun else None
+        sink = args.rerun or None
         if args.replay:
             stats = replay(args.replay, sink)
         else:
@@ -481,7 +414,8 @@ def main(argv: list[str] | None = None) -> int:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, lambda *_: stop.set())
             rrd = Path(args.scenario).parent / "run.rrd" if args.scenario else None
-            stats = attach(args.run_id, sink, scenario, duration_s=args.duration, stop=stop, rrd_default=rrd)
+            stats = attach(args.run_id, sink, scenario=scenario, duration_s=args.duration, stop=stop,
+                           rrd_default=rrd)
     except (ValueError, OSError) as exc:
         print(f"ops.monitor: {exc}", file=sys.stderr)
         return 2

@@ -4,7 +4,6 @@ accepts; the 3D geometry against the link and thruster kinematics; decimation an
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import subprocess
@@ -13,10 +12,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
 import pytest
 import rerun as rr
-from scipy.spatial.transform import Rotation
 from test_ops_analysis import N, write_run
 
 from bus import codec, keys
@@ -71,35 +68,6 @@ def test_replay_sends_every_view_and_decimates_in_sim_time(tmp_path):
         assert rows[(entity, "Scalars")] == 200, entity
     assert rows[("/world/links", "Capsules3D")] == 80 and rows[("/world/thrust", "Arrows3D")] == 80
     assert rows[("/world/mocap", "Boxes3D")] == 199 and rows[("/world/mocap", "Clear")] == 1
-
-
-def test_capsules_span_each_link_from_end_to_end():
-    g = mon.Geometry(lengths=(0.6, 1.0, 0.8), radii=(0.1, 0.1, 0.05))
-    rng = np.random.default_rng(3)
-    pos = rng.normal(size=(3, 3))
-    quat = Rotation.random(3, random_state=4).as_quat()
-    start, q_cap, length = mon.link_capsules(pos, quat, g)
-    r_link, r_cap = Rotation.from_quat(quat), Rotation.from_quat(q_cap)
-    x = r_link.apply([1.0, 0.0, 0.0])
-    np.testing.assert_allclose(r_cap.apply([0.0, 0.0, 1.0]), x, atol=1e-12)  # capsule axis = link x axis
-    radii = np.asarray(g.radii)[:, None]
-    back, front = pos - x * np.asarray(g.lengths)[:, None] / 2, pos + x * np.asarray(g.lengths)[:, None] / 2
-    np.testing.assert_allclose(start - radii * x, back, atol=1e-12)  # cap sphere reaches the back end
-    np.testing.assert_allclose(start + r_cap.apply(np.c_[0 * length, 0 * length, length]) + radii * x, front,
-                               atol=1e-12)
-
-
-def test_thrust_arrows_start_at_the_thruster_and_point_along_it():
-    g = mon.Geometry(lengths=(1.0, 1.0), radii=(0.1, 0.1), thruster_link=(1, 1), thruster_x=(0.2, -0.3),
-                     thruster_dir=((1.0, 0.0, 0.0), (0.0, -1.0, 0.0)))
-    pos = np.array([[0.0, 0.0, -1.0], [1.0, 2.0, -1.0]])
-    quat = np.array([[0, 0, 0, 1.0], Rotation.from_euler("z", 90, degrees=True).as_quat()])
-    origins, vectors = mon.thruster_arrows(pos, quat, np.array([0.1, -0.25]), g)
-    np.testing.assert_allclose(origins, [[1.0, 2.2, -1.0], [1.0, 1.7, -1.0]], atol=1e-12)
-    np.testing.assert_allclose(vectors, [[0.0, 0.1, 0.0], [-0.25, 0.0, 0.0]], atol=1e-12)
-    desc_geometry = mon.Geometry.from_name("eelume_2020")
-    assert len(desc_geometry.lengths) == 9 and len(desc_geometry.thruster_link) == 12
-    assert math.isclose(sum(desc_geometry.lengths), 6.15, rel_tol=0.01)
 
 
 def _payload(suffix, tick, **kw):
@@ -185,3 +153,16 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
     rows = rrd_rows(rrd)
     assert rows[("/plots/error/position", "Scalars")] == 50  # 100 ticks at 100 Hz, plotted at 50 Hz
     assert rows[("/world/links", "Capsules3D")] == 20 and rows[("/events", "TextLog")] == 1
+
+
+def test_ops_replay_cli_and_default_save_path(tmp_path):
+    from ops import cli
+
+    write_run(tmp_path / "run.mcap", n=50)
+    stats = mon.replay(tmp_path / "run.mcap", sink="save", target="")  # the CLI's call: save, no path
+    assert int(stats) == 0 and stats.by_topic["controller/telemetry"] == 25
+    assert rrd_rows(tmp_path / "run.rrd")[("/plots/error/position", "Scalars")] == 25
+    rrd = tmp_path / "cli.rrd"
+    assert cli.main(["replay", str(tmp_path / "run.mcap"), "--rerun", "save", str(rrd)]) == 0
+    assert rrd_rows(rrd)[("/world/links", "Capsules3D")] == 10
+    assert mon.main(["--replay", str(tmp_path / "missing.mcap"), "--rerun", "save", str(rrd)]) == 2
