@@ -201,7 +201,7 @@ class Runner:
             self.perf.malformed += 1
             if suffix not in self.reported:
                 self.reported.add(suffix)
-                self.event("error", f"malformed input on {exc.topic}: {exc.reason}"
+                self.event("info", f"malformed input on {exc.topic}: {exc.reason}"
                                     + (f" at {exc.field}" if exc.field else ""))
             return
         if suffix == "ops/events":

@@ -31,7 +31,8 @@ def finish(procs, timeout=30):
     out = []
     for p in procs:
         stdout, stderr = p.communicate(timeout=timeout)
-        out.append((p.returncode, json.loads(stdout.strip().splitlines()[-1]) if stdout.strip() else None, stderr))
+        report = json.loads(stdout.strip().splitlines()[-1]) if stdout.strip() else None
+        out.append((p.returncode, report, stderr))
     return out
 
 
@@ -128,7 +129,8 @@ def test_start_barrier_stop_event_and_sigterm():
 def test_real_time_overrun_skips_ticks_and_counts_them():
     hub, node = launcher_configs()
     with Control("over", hub) as ctl:
-        p = spawn("over", node, ["controller"], "--mode", "realtime", "--ticks", "100", "--overrun-s", "0.025")[0]
+        p = spawn("over", node, ["controller"], "--mode", "realtime", "--ticks", "100",
+                  "--overrun-s", "0.025")[0]
         ctl.wait_for(["controller"], 20)
         ctl.start(["controller"], delay_s=0.05)
         code, r, _ = finish([p])[0]
@@ -175,8 +177,9 @@ def test_malformed_input_is_counted_reported_once_and_survived():
         assert not th.is_alive()
         evs = events(sub)
     assert runner.perf.malformed == 3 and logic.seen == 1
-    errors = [e for e in evs if e.kind == "error"]
-    assert len(errors) == 1 and errors[0].node == "echoer"
+    # reported once, as kind "info" (kind "error" means a node failed and ends the run)
+    errors = [e for e in evs if e.text.startswith("malformed")]
+    assert len(errors) == 1 and errors[0].node == "echoer" and errors[0].kind == "info"
     assert "aiauv/bad/robot/sensors" in errors[0].text and "malformed" in errors[0].text
-    info = [e for e in evs if e.kind == "info" and e.node == "echoer"]
+    info = [e for e in evs if e.kind == "info" and e.node == "echoer" and e.text.startswith("{")]
     assert len(info) == 1 and json.loads(info[0].text)["malformed"] == 3

@@ -1,4 +1,4 @@
-"""bus.session: BusConfig defaults on loopback, overrides from the scenario and the environment, real sessions."""
+"""bus.session: BusConfig defaults on loopback, overrides from scenario and environment, real sessions."""
 
 import json
 import time
@@ -27,7 +27,8 @@ def test_scenario_then_environment_override():
     section = {"listen": ["tcp/127.0.0.1:7000"], "connect": ["tcp/127.0.0.1:7001"], "lockstep_timeout_s": 2}
     cfg = resolve(section, env={})
     assert cfg.listen == ("tcp/127.0.0.1:7000",) and cfg.lockstep_timeout_s == 2.0
-    env = {"AIAUV_ZENOH_LISTEN": "tcp/0.0.0.0:7447", "AIAUV_ZENOH_CONNECT": "tcp/10.0.0.2:7447, tcp/10.0.0.3:7447"}
+    env = {"AIAUV_ZENOH_LISTEN": "tcp/0.0.0.0:7447",
+           "AIAUV_ZENOH_CONNECT": "tcp/10.0.0.2:7447, tcp/10.0.0.3:7447"}
     cfg = resolve(section, env=env)
     assert cfg.listen == ("tcp/0.0.0.0:7447",)
     assert cfg.connect == ("tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447")
@@ -71,3 +72,33 @@ def test_launcher_hub_and_nodes_talk_over_explicit_endpoints():
         assert str(s_hub.zid()) in {str(z) for z in s_node.info.peers_zid()}
         out.close()
         sub.close()
+
+
+def test_gossip_gives_a_direct_mesh_that_outlives_the_hub():
+    """The discovery choice of docs/bus.md: nodes connect only to the launcher's listener, gossip meshes
+    them, and they keep talking after the launcher's session is gone (so no traffic relays through it)."""
+    hub, node = launcher_configs()
+    s_hub = open_session(hub)
+    nodes = [open_session(node) for _ in range(3)]
+    try:
+        zids = [str(s.zid()) for s in nodes]
+        end = time.monotonic() + 5
+        while time.monotonic() < end:
+            peers = [{str(z) for z in s.info.peers_zid()} for s in nodes]
+            if all(set(zids) - {z} <= p for z, p in zip(zids, peers, strict=True)):
+                break
+            time.sleep(0.01)
+        assert all(set(zids) - {z} <= p for z, p in zip(zids, peers, strict=True)), peers
+        subs = [PassiveSubscriber(s, "mesh") for s in nodes[1:]]
+        time.sleep(0.2)
+        s_hub.close()
+        time.sleep(0.2)
+        out = Outlet(nodes[0], "mesh", "a")
+        out.publish("clock", ClockTick(tick=1, sim_ns=0), 0)
+        assert all(sub.get(2.0) is not None for sub in subs)
+        out.close()
+    finally:
+        if not s_hub.is_closed():
+            s_hub.close()
+        for s in nodes:
+            s.close()
