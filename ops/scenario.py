@@ -369,6 +369,7 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
                     f"{data['rate_hz']!r} disagrees with rates.{rate_field} = {getattr(rates, rate_field):g} "
                     f"(set the rate once, in [rates])",
                 )
+    _check_preset(raw.get("controller", {}), own["vehicle"], configs.get("controller"))
     scenario: ScenarioSection = own["scenario"]
     for i, fault in enumerate(own["faults"].events):
         key = f"faults.events[{i}]"
@@ -391,6 +392,48 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
         configs=configs,
         unchecked=unchecked,
     )
+
+
+def _presets():
+    try:
+        from controller import presets
+    except ImportError:
+        return None
+    return presets
+
+
+def _check_preset(section: Mapping[str, Any], vehicle: VehicleSection, cfg: Any) -> None:
+    """``controller.preset`` must exist and be a preset of ``controller.law`` (the gains of one law are
+    meaningless to another)."""
+    presets = _presets()
+    if presets is None or cfg is None or not getattr(cfg, "preset", ""):
+        return
+    try:
+        preset = presets.get(cfg.preset)
+    except ValueError as exc:
+        raise ConfigError("controller.preset", str(exc).removeprefix("preset: ")) from None
+    if preset.law != cfg.law:
+        names = [p.name for p in presets.for_law(cfg.law) if p.vehicle == vehicle.model]
+        raise ConfigError("controller.preset", f"{cfg.preset!r} is a {preset.law} preset, not {cfg.law} "
+                                               f"(presets of {cfg.law} for {vehicle.model}: {', '.join(names)})")
+
+
+def preset_for(law: str, model: str, like: str = "") -> str:
+    """The preset of `law` for vehicle `model` closest to preset `like` (same table chapter, same case
+    suffix), e.g. ("pid", "eelume_2020", "table_6_1") -> "table_6_4"; "" when the law has none."""
+    presets = _presets()
+    if presets is None:
+        return ""
+    cands = [p.name for p in presets.for_law(law) if p.vehicle == model] or [p.name for p in presets.for_law(law)]
+    if not cands:
+        return ""
+
+    def score(name: str) -> tuple[int, int]:
+        chapter = like.split("_")[1:2] == name.split("_")[1:2]
+        case = like.split("_", 3)[3:] == name.split("_", 3)[3:]
+        return (chapter, case)
+
+    return max(cands, key=lambda n: (score(n), -cands.index(n)))
 
 
 def find(name_or_path: str | Path | None = None) -> Path:
@@ -421,9 +464,16 @@ def read(path: str | Path) -> dict[str, Any]:
 
 
 def load(name_or_path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> Scenario:
-    """Find, parse, override (``{"section.key": value}``) and validate a scenario."""
+    """Find, parse, override (``{"section.key": value}``) and validate a scenario. Overriding the law alone
+    picks that law's preset closest to the file's (`preset_for`)."""
     path = find(name_or_path)
-    raw = apply_overrides(read(path), overrides or {})
+    overrides = dict(overrides or {})
+    raw = read(path)
+    if "controller.law" in overrides and "controller.preset" not in overrides:
+        model = str(overrides.get("vehicle.model", raw.get("vehicle", {}).get("model", "eelume_2020")))
+        like = str(raw.get("controller", {}).get("preset", ""))
+        overrides["controller.preset"] = preset_for(str(overrides["controller.law"]), model, like)
+    raw = apply_overrides(raw, overrides)
     return validate(raw, path)
 
 
