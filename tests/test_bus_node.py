@@ -13,7 +13,7 @@ import pytest
 
 from bus.codec import decode
 from bus.lifecycle import Control, PassiveSubscriber
-from bus.messages import NQ, OpsEvent, RobotSensors
+from bus.messages import NQ, ClockTick, OpsEvent, RobotSensors
 from bus.node import EXIT_STALL, Runner
 from bus.session import env_for, launcher_configs
 
@@ -183,3 +183,54 @@ def test_malformed_input_is_counted_reported_once_and_survived():
     assert "aiauv/bad/robot/sensors" in errors[0].text and "malformed" in errors[0].text
     info = [e for e in evs if e.kind == "info" and e.node == "echoer" and e.text.startswith("{")]
     assert len(info) == 1 and json.loads(info[0].text)["malformed"] == 3
+
+
+class Ticker:
+    name = "ticker"
+    rate_hz = 100.0
+    subscriptions = {}
+    publications = {"clock": ClockTick}
+    gates = []
+
+    def on_tick(self, tick, t, inputs):
+        return {"clock": ClockTick(tick=tick, sim_ns=round(t * 1e9))}
+
+
+class HalfRate:
+    name = "half"
+    rate_hz = 50.0
+    subscriptions = {"clock": ClockTick, "ops/events": OpsEvent}
+    publications = {}
+    gates = [("clock", 0)]
+
+    def __init__(self):
+        self.seen = {}
+
+    def on_tick(self, tick, t, inputs):
+        self.seen[tick] = ([r.msg.tick for r in inputs.new["clock"]],
+                           [r.msg.kind for r in inputs.new["ops/events"] if r.msg.kind == "arm"],
+                           inputs.latest["clock"].age_ns, t)
+        return {}
+
+
+def test_lockstep_sub_rate_node_and_tick_stamped_events_are_held_to_their_tick():
+    hub, node = launcher_configs()
+    with Control("rates", hub) as ctl:
+        ticker, half = Ticker(), HalfRate()
+        runners = [Runner(ticker, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20),
+                   Runner(half, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20)]
+        threads = [threading.Thread(target=r.run) for r in runners]
+        for th in threads:
+            th.start()
+        ctl.wait_for(["ticker", "half"], 10)
+        ctl.arm("half", tick=5)  # before the start: must take effect at the node's first tick >= 5
+        ctl.start(["ticker", "half"], delay_s=0.0)
+        for th in threads:
+            th.join(10)
+    assert sorted(half.seen) == list(range(0, 20, 2))
+    assert half.seen[0][0] == [0] and all(half.seen[k][0] == [k - 1, k] for k in range(2, 20, 2))
+    assert [k for k, v in half.seen.items() if v[1]] == [6] and half.seen[6][1] == ["arm"]
+    assert all(v[2] == 0 for v in half.seen.values())  # lockstep ages are sim time: the tick's own message
+    assert half.seen[8][3] == pytest.approx(0.08)
+    with pytest.raises(ValueError, match="divide"):
+        Runner(half, "rates", "lockstep", tick_hz=75, bus=node)
