@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,3 +215,39 @@ def test_srmtp_task_errors_are_reported_per_task(tmp_path):
     assert tasks[1]["position"]["rmse"] == pytest.approx(2 * e["pos_rmse"], rel=1e-9)
     assert tasks[0]["orientation"]["rmse"] == pytest.approx(e["ori_rmse"], rel=1e-9)
     assert tasks[1]["orientation"]["max"] == pytest.approx(2 * D_PSI, rel=1e-9)
+
+
+def _rig_ready() -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in
+               ("plant_emulator.plant", "controller.node", "mocap_bridge.node", "thruster_driver.node"))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _rig_ready(), reason="the rig's processes are not all written yet")
+def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_reproduces(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "xdg"
+    env = {**os.environ, "XDG_CONFIG_HOME": str(cfg)}
+    rerun = str(Path(sys.executable).with_name("rerun"))
+    subprocess.run([rerun, "analytics", "disable"], env=env, check=True, capture_output=True, timeout=60)
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "inspection_2020_short", "--duration", "2",
+                        "--rerun", "save", "--out", str(tmp_path / "runs"), "--quiet"],
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = next((tmp_path / "runs").iterdir())
+    assert (run_dir / "run.mcap").stat().st_size > 0
+    v = subprocess.run([rerun, "rrd", "verify", str(run_dir / "run.rrd")], env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert v.returncode == 0, v.stderr
+    for png in ("states.png", "errors.png", "inputs.png", "sigma.png", "timing.png"):
+        assert (run_dir / "report" / png).stat().st_size > 1000
+    first = json.loads((run_dir / "metrics.json").read_text())
+    assert first["integrity"]["matched_samples"] >= 150  # 2 s at 100 Hz, lockstep: matched by tick
+    assert an.main([str(run_dir), "--no-report"]) == 0
+    again = json.loads((run_dir / "metrics.json").read_text())
+    assert again["tracking"] == first["tracking"] and again["inputs"] == first["inputs"]
