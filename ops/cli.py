@@ -23,7 +23,6 @@ from typing import Any
 
 from bus.config import ConfigError
 
-
 OBSERVER_NAMES = {"truth-velocity": "truth"}
 """`--observer` spelling (the issue's) -> the controller's `observer` value."""
 
@@ -63,7 +62,9 @@ def _rerun(values: list[str] | None) -> tuple[str, str]:
     if mode not in ("spawn", "connect", "save", "off"):
         raise ConfigError("--rerun", f"must be spawn, connect URL, save [FILE.rrd] or off, got {mode!r}")
     if mode == "connect" and len(rest) != 1:
-        raise ConfigError("--rerun", "connect needs the viewer's URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
+        raise ConfigError(
+            "--rerun", "connect needs the viewer's URL (e.g. rerun+http://127.0.0.1:9876/proxy)"
+        )
     if mode in ("spawn", "off") and rest or mode == "save" and len(rest) > 1:
         raise ConfigError("--rerun", f"unexpected {' '.join(rest)!r} after {mode!r}")
     return mode, rest[0] if rest else ""
@@ -83,8 +84,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"ops run: cannot run {sc.name}: sections not validated: {why}", file=sys.stderr)
         return 2
     print(sc.summary(), file=sys.stderr)
-    outcome, run_dir = launcher.run_scenario(sc, Path(args.out), rerun=rerun, rerun_target=target,
-                                             progress=not args.quiet)
+    outcome, run_dir = launcher.run_scenario(
+        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet
+    )
     mcap = run_dir / launcher.MCAP_NAME
     if not args.no_report and mcap.exists():
         try:
@@ -95,8 +97,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         except Exception as exc:  # noqa: BLE001 - a failed analysis must not hide the run's own outcome
             print(f"ops run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     verdict = "completed" if outcome.ok else ("INTERRUPTED" if outcome.interrupted else "FAILED")
-    print(f"run {run_dir.name}: {verdict}: {outcome.reason} (sim {outcome.sim_time_s:.2f} s, "
-          f"wall {outcome.wall_time_s:.1f} s)", file=sys.stderr)
+    print(
+        f"run {run_dir.name}: {verdict}: {outcome.reason} (sim {outcome.sim_time_s:.2f} s, "
+        f"wall {outcome.wall_time_s:.1f} s)",
+        file=sys.stderr,
+    )
     print(run_dir)
     return outcome.exit_code
 
@@ -178,7 +183,9 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd")
     rp = sub.add_parser("replay", help="send a finished MCAP log to Rerun")
     rp.add_argument("file")
-    rp.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd")
+    rp.add_argument(
+        "--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd"
+    )
     return p
 
 
@@ -192,8 +199,13 @@ def main(argv: list[str] | None = None) -> int:
         p.print_help()
         return 2
     try:
-        return {"run": cmd_run, "scenarios": cmd_scenarios, "check": cmd_check, "monitor": cmd_monitor,
-                "replay": cmd_replay}[args.command](args)
+        return {
+            "run": cmd_run,
+            "scenarios": cmd_scenarios,
+            "check": cmd_check,
+            "monitor": cmd_monitor,
+            "replay": cmd_replay,
+        }[args.command](args)
     except ConfigError as exc:
         print(f"ops {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -1,17 +1,22 @@
 """The launcher and supervisor of one run (issue 5): start the process set, wait until every node is alive,
 arm, supervise to the end, stop in a safe order, leave a run directory.
 
-- Each node is a `NodeSpec` started with ``subprocess.Popen`` in its own process group (``start_new_session``),
-  stdout+stderr to ``RUN/logs/<node>.log``, with the bus endpoints in its environment (``bus.session.env_for``:
+- Each node is a `NodeSpec` started with ``subprocess.Popen`` in its own process group
+(``start_new_session``),
+  stdout+stderr to ``RUN/logs/<node>.log``, with the bus endpoints in its environment
+  (``bus.session.env_for``:
   the launcher listens on one free loopback port, every node connects to it).
 - The supervisor loop (every `POLL_S`) ends the run as *failed*, with the reason, when a child dies (non-zero
-  exit, or any exit before the run's end), when a node reports ``stall``/``error`` on ``ops/events``, or when the
+  exit, or any exit before the run's end), when a node reports ``stall``/``error`` on ``ops/events``, or when
+  the
   run stops answering: no clock progress for ``scenario.stall_timeout_s`` of wall time.
-- Stop order (`STOP_RANKS`): a ``disarm`` event, then controller and thruster driver (thrust goes to zero), then
+- Stop order (`STOP_RANKS`): a ``disarm`` event, then controller and thruster driver (thrust goes to zero),
+then
   plant and mocap bridge, then the monitor, the recorder last; each rank gets SIGTERM, then SIGKILL after its
   grace time. Ctrl-C (SIGINT) in the launcher takes the same path and keeps the log.
 - Scheduled faults (``[[faults.events]]``) of kind ``kill``/``pause`` are applied here to the node's process
-  group at their sim time; the others are announced as ``ops/events`` kind ``fault`` (text: the fault as JSON).
+  group at their sim time; the others are announced as ``ops/events`` kind ``fault`` (text: the fault as
+  JSON).
 
 `Supervisor` is the logic and is driven by a `RunLink` (the launcher's view of the bus); `BusLink` is the one
 on Zenoh, through ``bus`` only.
@@ -21,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import signal
 import subprocess
@@ -32,16 +36,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-import msgspec
-import numpy as np
+from ops.progress import Progress
 
 POLL_S = 0.02
 SETTLE_S = 0.3
 """Wall time between the last liveliness token and the start event: a token seen by the launcher does not
 prove that every publisher has already learnt of every subscriber (measured: without it the recorder missed
 tick 0 of the clock in about one run in ten)."""
-STOP_RANKS = {"controller": 0, "thruster_driver": 0, "plant_emulator": 1, "mocap_bridge": 1, "monitor": 2,
-              "recorder": 3}
+STOP_RANKS = {
+    "controller": 0,
+    "thruster_driver": 0,
+    "plant_emulator": 1,
+    "mocap_bridge": 1,
+    "monitor": 2,
+    "recorder": 3,
+}
 GRACE_S = {"normal": (2.0, 2.0, 3.0, 5.0), "failed": (0.25, 0.25, 0.3, 0.8)}
 """SIGTERM -> SIGKILL grace per stop rank; a failed run stops fast (the issue: exit within 2 s)."""
 
@@ -55,7 +64,7 @@ class NodeSpec:
     alive_token: bool = True
     """Whether the start barrier waits for its token (every node of the rig declares one)."""
     exits_at_end: bool = True
-    """Whether it stops by itself at the run's end (the rig nodes do; the recorder and monitor are stopped)."""
+    """Whether it stops by itself at the run's end (the rig nodes do; recorder and monitor are stopped)."""
 
     @property
     def rank(self) -> int:
@@ -86,7 +95,7 @@ class RunLink(Protocol):
     """The launcher's side of the bus for one run."""
 
     def wait_alive(self, names: Sequence[str], timeout_s: float, abort: Callable[[], str]) -> list[str]:
-        """Wait for the liveliness tokens of `names`; the names still missing (empty: all alive). Returns early
+        """Wait for the liveliness tokens of `names`; the names still missing (empty: all alive). Returns
         (with the missing names) when `abort()` gives a reason."""
 
     def start(self) -> None:
@@ -101,131 +110,23 @@ class RunLink(Protocol):
     def close(self) -> None: ...
 
 
-class _Clock(msgspec.Struct):
-    tick: int = 0
-    sim_ns: int = 0
-
-
-class _Event(msgspec.Struct):
-    kind: str = ""
-    node: str = ""
-    text: str = ""
-
-
-class _Truth(msgspec.Struct):
-    tick: int = 0
-    position: list[float] = []
-    quaternion: list[float] = []
-
-
-class _Tele(msgspec.Struct):
-    tick: int = 0
-    position_d: list[float] = []
-    quaternion_d: list[float] = []
-
-
-_dec_clock = msgspec.json.Decoder(_Clock)
-_dec_event = msgspec.json.Decoder(_Event)
-_dec_truth = msgspec.json.Decoder(_Truth)
-_dec_tele = msgspec.json.Decoder(_Tele)
-
-
-def quaternion_angle(q1: Sequence[float], q2: Sequence[float]) -> float:
-    """The rotation angle [rad] between two unit quaternions [x, y, z, w]: 2 acos |<q1, q2>|."""
-    d = abs(float(np.dot(np.asarray(q1, float), np.asarray(q2, float))))
-    return 2.0 * math.acos(min(1.0, d))
-
-
-class Progress:
-    """Run progress from the stream: sim time, real-time factor, position/orientation error of truth against
-    the controller's reference at the same tick (both sampled, not decoded per message)."""
-
-    def __init__(self, duration_s: float):
-        self.duration_s = duration_s
-        self.sim_s = 0.0
-        self.ticks = 0
-        self.last_progress_wall = time.monotonic()
-        self.started_wall: float | None = None
-        self.truth: dict[int, bytes] = {}
-        self.tele: dict[int, bytes] = {}
-        self.position_error_m = math.nan
-        self.orientation_error_deg = math.nan
-        self.events: list[_Event] = []
-        self.messages = 0
-
-    def feed(self, suffix: str, payload: bytes) -> None:
-        self.messages += 1
-        if suffix == "clock":
-            try:
-                c = _dec_clock.decode(payload)
-            except msgspec.DecodeError:
-                return
-            sim = c.sim_ns * 1e-9
-            if sim > self.sim_s or c.tick > self.ticks:
-                self.last_progress_wall = time.monotonic()
-            self.sim_s = max(self.sim_s, sim)
-            self.ticks = max(self.ticks, c.tick)
-        elif suffix == "plant/truth":
-            self._keep(self.truth, payload)
-        elif suffix == "controller/telemetry":
-            self._keep(self.tele, payload)
-        elif suffix == "ops/events":
-            try:
-                self.events.append(_dec_event.decode(payload))
-            except msgspec.DecodeError:
-                pass
-
-    @staticmethod
-    def _keep(store: dict[int, bytes], payload: bytes) -> None:
-        # the tick is read cheaply from the last '"tick":' in the JSON; decoded only when displayed
-        i = payload.rfind(b'"tick":')
-        if i < 0:
-            return
-        j = i + 7
-        k = j
-        while k < len(payload) and payload[k:k + 1].isdigit():
-            k += 1
-        if k == j:
-            return
-        store[int(payload[j:k])] = payload
-        if len(store) > 256:
-            for t in sorted(store)[:128]:
-                del store[t]
-
-    def update_errors(self) -> None:
-        common = set(self.truth) & set(self.tele)
-        if not common:
-            return
-        t = max(common)
-        try:
-            tr, te = _dec_truth.decode(self.truth[t]), _dec_tele.decode(self.tele[t])
-        except msgspec.DecodeError:
-            return
-        if len(tr.position) == 3 and len(te.position_d) == 3:
-            self.position_error_m = float(np.linalg.norm(np.subtract(tr.position, te.position_d)))
-        if len(tr.quaternion) == 4 and len(te.quaternion_d) == 4:
-            self.orientation_error_deg = math.degrees(quaternion_angle(tr.quaternion, te.quaternion_d))
-
-    def line(self, width: int = 24) -> str:
-        frac = min(1.0, self.sim_s / self.duration_s) if self.duration_s > 0 else 1.0
-        n = int(frac * width)
-        wall = time.monotonic() - self.started_wall if self.started_wall else 0.0
-        rtf = self.sim_s / wall if wall > 0 else 0.0
-        err = ""
-        if not math.isnan(self.position_error_m):
-            err = f"  |e_p| {self.position_error_m * 100:6.2f} cm"
-        if not math.isnan(self.orientation_error_deg):
-            err += f"  |e_o| {self.orientation_error_deg:5.2f} deg"
-        return (f"[{'#' * n}{'.' * (width - n)}] {self.sim_s:7.2f}/{self.duration_s:g} s  "
-                f"RTF {rtf:5.2f}x{err}")
-
-
 class Supervisor:
     """Runs the process set `specs` for one run (see module docstring)."""
 
-    def __init__(self, specs: Sequence[NodeSpec], run_dir: Path, *, duration_s: float, period_s: float,
-                 env: dict[str, str] | None = None, start_timeout_s: float = 30.0, stall_timeout_s: float = 5.0,
-                 faults: Sequence[Any] = (), progress: bool = True, out=None):
+    def __init__(
+        self,
+        specs: Sequence[NodeSpec],
+        run_dir: Path,
+        *,
+        duration_s: float,
+        period_s: float,
+        env: dict[str, str] | None = None,
+        start_timeout_s: float = 30.0,
+        stall_timeout_s: float = 5.0,
+        faults: Sequence[Any] = (),
+        progress: bool = True,
+        out=None,
+    ):
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
             raise ValueError(f"node names must be unique, got {names}")
@@ -253,13 +154,22 @@ class Supervisor:
             log = open(self.run_dir / "logs" / f"{spec.name}.log", "wb")  # noqa: SIM115 - closed in _close_logs
             self.logs[spec.name] = log
             self.procs[spec.name] = subprocess.Popen(
-                list(spec.argv), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=self.env, start_new_session=True, cwd=os.getcwd())
+                list(spec.argv),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=self.env,
+                start_new_session=True,
+                cwd=os.getcwd(),
+            )
         self._write_processes()
 
     def _write_processes(self) -> None:
-        info = {s.name: {"pid": self.procs[s.name].pid, "argv": list(s.argv),
-                         "log": f"logs/{s.name}.log"} for s in self.specs if s.name in self.procs}
+        info = {
+            s.name: {"pid": self.procs[s.name].pid, "argv": list(s.argv), "log": f"logs/{s.name}.log"}
+            for s in self.specs
+            if s.name in self.procs
+        }
         (self.run_dir / "processes.json").write_text(json.dumps(info, indent=2) + "\n")
 
     def _signal(self, name: str, sig: int) -> None:
@@ -362,8 +272,10 @@ class Supervisor:
                 return out
             if missing:
                 out.failed_node = missing[0]
-                out.reason = (f"not alive after {self.start_timeout_s:g} s: {', '.join(missing)} "
-                              f"(see logs/{missing[0]}.log)")
+                out.reason = (
+                    f"not alive after {self.start_timeout_s:g} s: {', '.join(missing)} "
+                    f"(see logs/{missing[0]}.log)"
+                )
                 return out
             time.sleep(SETTLE_S)
             link.start()
@@ -391,9 +303,14 @@ class Supervisor:
                     out.reason = "completed"
                     failed = False
                     return out
-                if not self._paused and time.monotonic() - self.progress.last_progress_wall > self.stall_timeout_s:
-                    out.reason = (f"the run stopped answering: no clock progress for {self.stall_timeout_s:g} s "
-                                  f"(last sim time {self.progress.sim_s:.2f} s, tick {self.progress.ticks})")
+                if (
+                    not self._paused
+                    and time.monotonic() - self.progress.last_progress_wall > self.stall_timeout_s
+                ):
+                    out.reason = (
+                        f"the run stopped answering: no clock progress for {self.stall_timeout_s:g} s "
+                        f"(last sim time {self.progress.sim_s:.2f} s, tick {self.progress.ticks})"
+                    )
                     return out
                 now = time.monotonic()
                 if now - last_draw > 0.1:
@@ -494,27 +411,64 @@ def new_run_id(name: str) -> str:
     return f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
 
 
-def plan(run_id: str, run_dir: Path, resolved: Path, rerun: str = "off", rerun_target: str = "",
-         python: str = sys.executable) -> list[NodeSpec]:
+def plan(
+    run_id: str,
+    run_dir: Path,
+    resolved: Path,
+    rerun: str = "off",
+    rerun_target: str = "",
+    python: str = sys.executable,
+) -> list[NodeSpec]:
     """The process set of a run: the four rig processes, the recorder, and the monitor when Rerun is on
-    (``rerun`` in spawn | connect | save | off; `rerun_target` the URL for connect, the .rrd path for save)."""
+    (``rerun``: spawn | connect | save | off; `rerun_target`: the URL for connect, the .rrd for save)."""
     common = ("--scenario", str(resolved), "--run-id", run_id)
     specs = [NodeSpec(name, (python, "-m", name, *common)) for name in RIG]
-    specs.append(NodeSpec("recorder", (python, "-m", "ops.recorder", "--run-id", run_id, "--out",
-                                       str(Path(run_dir) / MCAP_NAME), "--scenario", str(resolved)),
-                          exits_at_end=False))
+    specs.append(
+        NodeSpec(
+            "recorder",
+            (
+                python,
+                "-m",
+                "ops.recorder",
+                "--run-id",
+                run_id,
+                "--out",
+                str(Path(run_dir) / MCAP_NAME),
+                "--scenario",
+                str(resolved),
+            ),
+            exits_at_end=False,
+        )
+    )
     if rerun != "off":
         if rerun == "save" and not rerun_target:
             rerun_target = str(Path(run_dir) / "run.rrd")
-        argv = [python, "-m", "ops.monitor", "--run-id", run_id, "--scenario", str(resolved), "--rerun", rerun]
+        argv = [
+            python,
+            "-m",
+            "ops.monitor",
+            "--run-id",
+            run_id,
+            "--scenario",
+            str(resolved),
+            "--rerun",
+            rerun,
+        ]
         if rerun_target:
             argv.append(rerun_target)
         specs.append(NodeSpec("monitor", tuple(argv), alive_token=False, exits_at_end=False))
     return specs
 
 
-def run_scenario(scenario: Any, out_dir: Path, *, rerun: str = "off", rerun_target: str = "",
-                 progress: bool = True, out=None) -> tuple[Outcome, Path]:
+def run_scenario(
+    scenario: Any,
+    out_dir: Path,
+    *,
+    rerun: str = "off",
+    rerun_target: str = "",
+    progress: bool = True,
+    out=None,
+) -> tuple[Outcome, Path]:
     """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
     processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
     import shutil
@@ -530,8 +484,17 @@ def run_scenario(scenario: Any, out_dir: Path, *, rerun: str = "off", rerun_targ
     hub, node_cfg = launcher_configs(base=base)
     env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
     s = scenario.scenario
-    sup = Supervisor(plan(run_id, run_dir, resolved, rerun, rerun_target), run_dir, duration_s=s.duration_s,
-                     period_s=scenario.rates.period_s, env=env, start_timeout_s=s.start_timeout_s,
-                     stall_timeout_s=s.stall_timeout_s, faults=scenario.faults.events, progress=progress, out=out)
+    sup = Supervisor(
+        plan(run_id, run_dir, resolved, rerun, rerun_target),
+        run_dir,
+        duration_s=s.duration_s,
+        period_s=scenario.rates.period_s,
+        env=env,
+        start_timeout_s=s.start_timeout_s,
+        stall_timeout_s=s.stall_timeout_s,
+        faults=scenario.faults.events,
+        progress=progress,
+        out=out,
+    )
     outcome = sup.run(lambda: BusLink(run_id, hub))
     return outcome, run_dir

@@ -3,8 +3,10 @@
 `McapLog` is the pure part (no Zenoh): one channel per key ``aiauv/<run>/<suffix>`` with ``message_encoding
 "json"`` and the topic's JSON Schema (``bus.messages.json_schema_bytes``, schema encoding ``"jsonschema"``);
 the payload bytes are written exactly as they travelled. Chunks are compressed (zstd) and closed when they
-exceed `chunk_size` bytes *or* have been open `max_chunk_age_s` seconds, whichever comes first, and every closed
-chunk goes straight to the OS (the stream is unbuffered): a recorder killed with SIGKILL loses at most the open
+exceed `chunk_size` bytes *or* have been open `max_chunk_age_s` seconds, whichever comes first, and every
+closed
+chunk goes straight to the OS (the stream is unbuffered): a recorder killed with SIGKILL loses at most the
+open
 chunk, i.e. at most ~`max_chunk_age_s` of traffic, and the file up to the last complete chunk is readable with
 mcap's non-seeking reader (`read_messages`). At `finish()` a summary — per topic the message count, bytes and
 sequence gaps from the ``header.seq`` of each publisher — is written as MCAP metadata ``"recorder.summary"``
@@ -122,16 +124,30 @@ class TopicStats:
         return header
 
     def as_dict(self) -> dict[str, Any]:
-        return {"messages": self.messages, "bytes": self.bytes, "gaps": self.gaps, "gap_events": self.gap_events,
-                "reordered": self.reordered, "malformed": self.malformed, "last_seq": dict(self.last_seq)}
+        return {
+            "messages": self.messages,
+            "bytes": self.bytes,
+            "gaps": self.gaps,
+            "gap_events": self.gap_events,
+            "reordered": self.reordered,
+            "malformed": self.malformed,
+            "last_seq": dict(self.last_seq),
+        }
 
 
 class McapLog:
     """One run's MCAP file (see module docstring). `write` is not thread-safe: call it from one thread."""
 
-    def __init__(self, path: str | Path, run_id: str, *, chunk_size: int = CHUNK_SIZE,
-                 max_chunk_age_s: float = MAX_CHUNK_AGE_S, compression: str = "zstd",
-                 metadata: dict[str, str] | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        run_id: str,
+        *,
+        chunk_size: int = CHUNK_SIZE,
+        max_chunk_age_s: float = MAX_CHUNK_AGE_S,
+        compression: str = "zstd",
+        metadata: dict[str, str] | None = None,
+    ):
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size!r}")
         if not max_chunk_age_s > 0:
@@ -161,7 +177,7 @@ class McapLog:
         cid = self._channels.get(key)
         if cid is not None:
             return cid
-        suffix = key[len(self._prefix):]
+        suffix = key[len(self._prefix) :]
         tp = TOPICS.get(suffix)
         schema_id = 0
         if tp is not None:
@@ -185,12 +201,13 @@ class McapLog:
             return False
         now = time.monotonic_ns() if log_ns is None else int(log_ns)
         cid = self._channel(key)
-        suffix = key[len(self._prefix):]
+        suffix = key[len(self._prefix) :]
         header = self.stats[suffix].add(payload)
         seq = header.seq if header is not None else 0
         publish_ns = max(0, header.stamp_ns) if header is not None else 0
-        self._writer.add_message(cid, log_time=now, data=bytes(payload), publish_time=publish_ns,
-                                 sequence=seq & 0xFFFFFFFF)
+        self._writer.add_message(
+            cid, log_time=now, data=bytes(payload), publish_time=publish_ns, sequence=seq & 0xFFFFFFFF
+        )
         if self._chunk_opened_ns is None:
             self._chunk_opened_ns = time.monotonic_ns()
         self.maybe_flush()
@@ -198,7 +215,10 @@ class McapLog:
 
     def maybe_flush(self) -> None:
         """Close the open chunk if it is older than `max_chunk_age_s` (call this when idle, too)."""
-        if self._chunk_opened_ns is not None and time.monotonic_ns() - self._chunk_opened_ns >= self._max_age_ns:
+        if (
+            self._chunk_opened_ns is not None
+            and time.monotonic_ns() - self._chunk_opened_ns >= self._max_age_ns
+        ):
             self.flush()
 
     def flush(self) -> None:
@@ -225,8 +245,11 @@ class McapLog:
         if self.finished:
             return self.summary()
         summary = self.summary()
-        meta = {"json": json.dumps(summary, sort_keys=True), "messages": str(summary["messages"]),
-                "gaps": str(summary["gaps"])}
+        meta = {
+            "json": json.dumps(summary, sort_keys=True),
+            "messages": str(summary["messages"]),
+            "gaps": str(summary["gaps"]),
+        }
         self._writer.add_metadata(SUMMARY_NAME, meta)
         self._writer.finish()
         self._file.close()
@@ -236,12 +259,15 @@ class McapLog:
 
 def format_summary(summary: dict[str, Any]) -> str:
     """A small table of the summary, one line per topic."""
-    lines = [f"recorder: {summary['messages']} messages, {summary['gaps']} missing by seq, "
-             f"run {summary['run_id']}"]
+    lines = [
+        f"recorder: {summary['messages']} messages, {summary['gaps']} missing by seq, run {summary['run_id']}"
+    ]
     for topic, s in summary["topics"].items():
-        lines.append(f"  {topic:<22} {s['messages']:>8} msgs {s['bytes'] / 1e6:>8.2f} MB  gaps {s['gaps']}"
-                     + (f"  reordered {s['reordered']}" if s["reordered"] else "")
-                     + (f"  malformed {s['malformed']}" if s["malformed"] else ""))
+        lines.append(
+            f"  {topic:<22} {s['messages']:>8} msgs {s['bytes'] / 1e6:>8.2f} MB  gaps {s['gaps']}"
+            + (f"  reordered {s['reordered']}" if s["reordered"] else "")
+            + (f"  malformed {s['malformed']}" if s["malformed"] else "")
+        )
     return "\n".join(lines)
 
 
@@ -255,7 +281,7 @@ class LoggedMessage:
 
 
 def read_messages(path: str | Path) -> Iterator[LoggedMessage]:
-    """Every message of an MCAP file in file order, with the non-seeking reader: works on a complete file and on
+    """Every message of an MCAP file in file order, with the non-seeking reader: works on a complete file and
     one whose writer was killed (no summary, no footer, a torn last record), stopping at the last complete
     chunk."""
     with open(path, "rb") as f:
@@ -269,8 +295,9 @@ def read_messages(path: str | Path) -> Iterator[LoggedMessage]:
             return
         except Exception:  # a torn record at the end of a killed writer's file  # noqa: BLE001
             return
-        yield LoggedMessage(channel.topic, message.log_time, message.publish_time, message.sequence,
-                            bytes(message.data))
+        yield LoggedMessage(
+            channel.topic, message.log_time, message.publish_time, message.sequence, bytes(message.data)
+        )
 
 
 def read_summary(path: str | Path) -> dict[str, Any] | None:
@@ -313,8 +340,14 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    log = McapLog(args.out, args.run_id, chunk_size=args.chunk_size, max_chunk_age_s=args.max_chunk_age,
-                  compression=args.compression, metadata={"pid": str(os.getpid())})
+    log = McapLog(
+        args.out,
+        args.run_id,
+        chunk_size=args.chunk_size,
+        max_chunk_age_s=args.max_chunk_age,
+        compression=args.compression,
+        metadata={"pid": str(os.getpid())},
+    )
     session = open_session(resolve(section))
     try:
         sub = PassiveSubscriber(session, args.run_id)

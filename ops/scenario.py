@@ -42,98 +42,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bus.config import ConfigError, field, from_mapping, to_mapping
+from bus.config import ConfigError, from_mapping, to_mapping
+from ops.scenario_sections import (  # noqa: F401 - re-exported
+    FAULT_KINDS,
+    MODES,
+    NODES,
+    PROCESS_FAULTS,
+    VEHICLE_MODELS,
+    Fault,
+    Faults,
+    Rates,
+    ScenarioSection,
+    VehicleSection,
+)
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEFAULT_SCENARIO = "inspection_2020_short"
-VEHICLE_MODELS = ("eelume_2020", "eelume_2016", "eelume_2016_short")
-MODES = ("lockstep", "realtime")
-NODES = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver", "recorder", "monitor")
-FAULT_KINDS = ("kill", "pause", "mocap_blackout", "thruster_failure", "joint_failure")
-PROCESS_FAULTS = ("kill", "pause")
-"""Faults the launcher applies to a child process itself; the others are announced on ``ops/events`` as
-``kind="fault"`` (text = the fault as JSON) for the node concerned to act on."""
-
-
-@dataclass(frozen=True)
-class ScenarioSection:
-    """``[scenario]``: what the run is and how long it lasts."""
-
-    name: str = field("", doc="short identifier (also the file's stem)")
-    description: str = field("", doc="one line for `ops scenarios`")
-    thesis: str = field("", doc="where in Borlaug (2020) the case comes from")
-    reconstruction: str = field("", doc="which numbers are ours, not the thesis's")
-    duration_s: float = field(60.0, min=0.01, max=1.0e5, doc="sim time of the run [s]")
-    seed: int = field(0, min=0, max=2**63 - 1, doc="master seed of every random thing in the run")
-    mode: str = field("lockstep", choices=MODES, doc="lockstep (deterministic) or realtime")
-    start_timeout_s: float = field(30.0, min=0.5, max=600.0, doc="wall time to wait for every node's token")
-    stall_timeout_s: float = field(5.0, min=0.1, max=600.0, doc="wall time without clock progress = stalled")
-
-    def __post_init__(self):
-        if not self.name.strip():
-            raise ConfigError("scenario.name", "must be a non-empty string")
-        if any(c in self.name for c in "/*?# "):
-            raise ConfigError("scenario.name", f"must not contain '/', '*', '?', '#' or spaces: {self.name!r}")
-
-
-@dataclass(frozen=True)
-class VehicleSection:
-    """``[vehicle]``: the robot the controller believes in (``model``) and the one the plant plays
-    (``plant_model``, default the same: Table 7.1's shorter links are a plant-only change)."""
-
-    model: str = field("eelume_2020", choices=VEHICLE_MODELS, doc="nominal vehicle description")
-    base_link: int = field(5, min=1, max=9, doc="link whose pose is the base of the tree (mocap markers)")
-    plant_model: str = field("", choices=("", *VEHICLE_MODELS), doc="plant's own description ('' = model)")
-
-    @property
-    def plant(self) -> str:
-        return self.plant_model or self.model
-
-
-@dataclass(frozen=True)
-class Rates:
-    """``[rates]``: the lockstep tick is the controller period; every other rate must divide it (DESIGN §8)."""
-
-    controller_hz: float = field(100.0, min=1.0, max=2000.0, doc="tick rate (controller, driver)")
-    sensors_hz: float = field(100.0, min=0.1, max=2000.0, doc="robot/sensors (Eelume Suite)")
-    truth_hz: float = field(100.0, min=0.1, max=2000.0, doc="plant/truth (recorder, analysis)")
-    mocap_hz: float = field(100.0, min=0.1, max=2000.0, doc="mocap/pose (Qualisys)")
-
-    def __post_init__(self):
-        for name in ("sensors_hz", "truth_hz", "mocap_hz"):
-            r = getattr(self, name)
-            ratio = self.controller_hz / r
-            if r > self.controller_hz or abs(ratio - round(ratio)) > 1e-9 * ratio:
-                raise ConfigError(
-                    f"rates.{name}",
-                    f"{r:g} Hz must divide the tick rate rates.controller_hz = {self.controller_hz:g} Hz "
-                    f"(one sample every whole number of ticks)",
-                )
-
-    @property
-    def period_s(self) -> float:
-        return 1.0 / self.controller_hz
-
-
-@dataclass(frozen=True)
-class Fault:
-    """One scheduled fault, at sim time ``at_s``: ``kill`` (SIGKILL) or ``pause`` (SIGSTOP for
-    ``duration_s``) a node's process; ``mocap_blackout`` for ``duration_s``; ``thruster_failure`` /
-    ``joint_failure`` of actuator ``index`` (0-based)."""
-
-    kind: str = field("kill", choices=FAULT_KINDS)
-    at_s: float = field(0.0, min=0.0)
-    duration_s: float = field(0.0, min=0.0)
-    node: str = field("", choices=("", *NODES))
-    index: int = field(-1, min=-1, max=63)
-
-
-@dataclass(frozen=True)
-class Faults:
-    """``[faults]``: ``[[faults.events]]`` tables, each a `Fault`."""
-
-    events: tuple[Fault, ...] = ()
-
 
 OWN_SECTIONS: dict[str, type] = {
     "scenario": ScenarioSection,
@@ -149,8 +73,18 @@ DELEGATED_SECTIONS: dict[str, tuple[str, str]] = {
     "driver": ("thruster_driver.config", "DriverConfig"),
     "reference": ("controller.references", "Schedule"),
 }
-SECTION_ORDER = ("scenario", "vehicle", "rates", "bus", "plant", "mocap", "controller", "driver", "reference",
-                 "faults")
+SECTION_ORDER = (
+    "scenario",
+    "vehicle",
+    "rates",
+    "bus",
+    "plant",
+    "mocap",
+    "controller",
+    "driver",
+    "reference",
+    "faults",
+)
 RATE_OF_SECTION = {"mocap": "mocap_hz", "controller": "controller_hz", "driver": "controller_hz"}
 """A delegated section's ``rate_hz`` field is filled from (and must agree with) this ``[rates]`` field."""
 
@@ -209,13 +143,14 @@ class Scenario:
         return out
 
     def write(self, directory: Path) -> Path:
-        """Write ``scenario.json`` (resolved) and ``scenario.full.json`` into `directory`; return the first."""
+        """Write ``scenario.json`` (resolved) and ``scenario.full.json`` into `directory`; return the 1st."""
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         path = directory / "scenario.json"
         path.write_text(json.dumps(self.resolved(), indent=2, default=_json_default) + "\n")
-        (directory / "scenario.full.json").write_text(json.dumps(self.full(), indent=2, default=_json_default)
-                                                      + "\n")
+        (directory / "scenario.full.json").write_text(
+            json.dumps(self.full(), indent=2, default=_json_default) + "\n"
+        )
         return path
 
     def summary(self) -> str:
@@ -223,16 +158,18 @@ class Scenario:
         s, v, r = self.scenario, self.vehicle, self.rates
         plant = v.plant if v.plant == v.model else f"{v.plant} (controller believes {v.model})"
         ctrl = self.raw.get("controller", {})
+        plant_profile = self.raw.get("plant", {}).get("profile", "?")
         lines = [
             f"{s.name}: {s.description}",
             f"  vehicle     {plant}, base link {v.base_link}",
             f"  run         {s.mode}, {s.duration_s:g} s, seed {s.seed}",
-            f"  rates       tick {r.controller_hz:g} Hz, sensors {r.sensors_hz:g} Hz, truth {r.truth_hz:g} Hz, "
+            f"  rates       tick {r.controller_hz:g} Hz, sensors {r.sensors_hz:g} Hz, "
+            f"truth {r.truth_hz:g} Hz, "
             f"mocap {r.mocap_hz:g} Hz",
             f"  controller  law {_attr(self, 'controller', 'law', ctrl.get('law', '?'))}, "
             f"preset {_attr(self, 'controller', 'preset', ctrl.get('preset', '?'))}, "
             f"observer {_attr(self, 'controller', 'observer', ctrl.get('observer', '?'))}",
-            f"  plant       profile {_attr(self, 'plant', 'profile', self.raw.get('plant', {}).get('profile', '?'))}",
+            f"  plant       profile {_attr(self, 'plant', 'profile', plant_profile)}",
             f"  faults      {len(self.faults.events)}"
             + "".join(f"; {f.kind} {f.node or f.index} at {f.at_s:g} s" for f in self.faults.events),
         ]
@@ -292,7 +229,7 @@ def _prefixed(section: str, exc: Exception) -> ConfigError:
         key = exc.key or ""
         message = str(exc)
         if key and message.startswith(f"{key}: "):
-            message = message[len(key) + 2:]
+            message = message[len(key) + 2 :]
         if key == section or key.startswith(section + ".") or key.startswith(section + "["):
             return ConfigError(key, message)
         return ConfigError(f"{section}.{key}" if key else section, message)
@@ -374,8 +311,11 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
     for i, fault in enumerate(own["faults"].events):
         key = f"faults.events[{i}]"
         if fault.at_s >= scenario.duration_s:
-            raise ConfigError(f"{key}.at_s", f"{fault.at_s:g} s is not before the end of the run "
-                                             f"(scenario.duration_s = {scenario.duration_s:g} s)")
+            raise ConfigError(
+                f"{key}.at_s",
+                f"{fault.at_s:g} s is not before the end of the run "
+                f"(scenario.duration_s = {scenario.duration_s:g} s)",
+            )
         if fault.kind in PROCESS_FAULTS and not fault.node:
             raise ConfigError(f"{key}.node", f"a '{fault.kind}' fault must name the node")
         if fault.kind == "pause" and fault.duration_s <= 0:
@@ -414,8 +354,11 @@ def _check_preset(section: Mapping[str, Any], vehicle: VehicleSection, cfg: Any)
         raise ConfigError("controller.preset", str(exc).removeprefix("preset: ")) from None
     if preset.law != cfg.law:
         names = [p.name for p in presets.for_law(cfg.law) if p.vehicle == vehicle.model]
-        raise ConfigError("controller.preset", f"{cfg.preset!r} is a {preset.law} preset, not {cfg.law} "
-                                               f"(presets of {cfg.law} for {vehicle.model}: {', '.join(names)})")
+        raise ConfigError(
+            "controller.preset",
+            f"{cfg.preset!r} is a {preset.law} preset, not {cfg.law} "
+            f"(presets of {cfg.law} for {vehicle.model}: {', '.join(names)})",
+        )
 
 
 def preset_for(law: str, model: str, like: str = "") -> str:
@@ -424,7 +367,9 @@ def preset_for(law: str, model: str, like: str = "") -> str:
     presets = _presets()
     if presets is None:
         return ""
-    cands = [p.name for p in presets.for_law(law) if p.vehicle == model] or [p.name for p in presets.for_law(law)]
+    cands = [p.name for p in presets.for_law(law) if p.vehicle == model] or [
+        p.name for p in presets.for_law(law)
+    ]
     if not cands:
         return ""
 
@@ -437,7 +382,7 @@ def preset_for(law: str, model: str, like: str = "") -> str:
 
 
 def find(name_or_path: str | Path | None = None) -> Path:
-    """The scenario file for a name (``c_shape_2016``), a file name, or a path; default: `DEFAULT_SCENARIO`."""
+    """The scenario file for a name (``c_shape_2016``), a file name or a path; default `DEFAULT_SCENARIO`."""
     if name_or_path is None or str(name_or_path) == "":
         name_or_path = DEFAULT_SCENARIO
     p = Path(name_or_path)

@@ -39,10 +39,17 @@ def main() -> int:
     session = open_session(resolve())
     try:
         events = PassiveSubscriber(session, args.run_id, keys.key(args.run_id, "ops/events"))
-        outlet = Outlet(session, args.run_id, args.name, ["ops/events"] + (
-            ["clock", "plant/truth", "controller/telemetry"] if args.clock else []))
-        token = None if args.no_token else session.liveliness().declare_token(
-            keys.alive_key(args.run_id, args.name))
+        outlet = Outlet(
+            session,
+            args.run_id,
+            args.name,
+            ["ops/events"] + (["clock", "plant/truth", "controller/telemetry"] if args.clock else []),
+        )
+        token = (
+            None
+            if args.no_token
+            else session.liveliness().declare_token(keys.alive_key(args.run_id, args.name))
+        )
         print(f"{args.name}: alive", flush=True)
         started = False
         while not started and not stop:
@@ -59,20 +66,54 @@ def main() -> int:
                 print(f"{args.name}: exiting with {args.code}", flush=True)
                 return args.code
             if 0 <= args.stall_at <= t:
-                outlet.publish("ops/events", OpsEvent(kind="stall", node=args.name, text="gate robot/sensors "
-                                                      "missing for 10 s"), 0)
+                outlet.publish(
+                    "ops/events",
+                    OpsEvent(kind="stall", node=args.name, text="gate robot/sensors missing for 10 s"),
+                    0,
+                )
                 args.stall_at = -1.0
             if args.clock and not (0 <= args.hang_at <= t):
                 ns = round(t * 1e9)
                 z3, q = [0.01 * t, 0.0, -1.0], [0.0, 0.0, 0.0, 1.0]
-                outlet.publish("plant/truth", Truth(tick=k, position=z3, quaternion=q, q=[0.0] * 8, v=z3,
-                                                    omega=z3, qdot=[0.0] * 8, thrust=[0.0] * 12,
-                                                    joint_torque=[0.0] * 8, link_position=[z3] * 9,
-                                                    link_quaternion=[q] * 9), ns)
-                outlet.publish("controller/telemetry", ControllerTelemetry(
-                    tick=k, law="fake", observer="none", sigma=[0.0] * 14, k1=[], k2=[], position_d=[0, 0, -1.0],
-                    quaternion_d=q, q_d=[0.0] * 8, zeta_d=[0.0] * 14, position_hat=z3, quaternion_hat=q,
-                    q_hat=[0.0] * 8, zeta_hat=[0.0] * 14, tau=[0.0] * 14, wrench_error=[0.0] * 6), ns)
+                outlet.publish(
+                    "plant/truth",
+                    Truth(
+                        tick=k,
+                        position=z3,
+                        quaternion=q,
+                        q=[0.0] * 8,
+                        v=z3,
+                        omega=z3,
+                        qdot=[0.0] * 8,
+                        thrust=[0.0] * 12,
+                        joint_torque=[0.0] * 8,
+                        link_position=[z3] * 9,
+                        link_quaternion=[q] * 9,
+                    ),
+                    ns,
+                )
+                outlet.publish(
+                    "controller/telemetry",
+                    ControllerTelemetry(
+                        tick=k,
+                        law="fake",
+                        observer="none",
+                        sigma=[0.0] * 14,
+                        k1=[],
+                        k2=[],
+                        position_d=[0, 0, -1.0],
+                        quaternion_d=q,
+                        q_d=[0.0] * 8,
+                        zeta_d=[0.0] * 14,
+                        position_hat=z3,
+                        quaternion_hat=q,
+                        q_hat=[0.0] * 8,
+                        zeta_hat=[0.0] * 14,
+                        tau=[0.0] * 14,
+                        wrench_error=[0.0] * 6,
+                    ),
+                    ns,
+                )
                 outlet.publish("clock", ClockTick(tick=k, sim_ns=ns), ns)
             k += 1
             time.sleep(max(0.0, t0 + k * args.period - time.monotonic()))

@@ -1,4 +1,5 @@
-"""The `ops` command as the operator uses it (real processes): bad scenarios are refused before anything starts,
+"""The `ops` command as the operator uses it (real processes): bad scenarios are refused before anything
+starts,
 `ops scenarios`/`ops check` report, `ops run` of the default scenario leaves a complete run directory, and a
 child killed mid-run makes `ops run` exit non-zero within 2 s, naming it, with a readable MCAP."""
 
@@ -19,14 +20,21 @@ from ops import scenario as sc
 from ops.recorder import read_messages
 
 ROOT = Path(__file__).resolve().parents[1]
-RIG_READY = all(importlib.util.find_spec(f"{p}.__main__") is not None
-                for p in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver"))
+RIG_READY = all(
+    importlib.util.find_spec(f"{p}.__main__") is not None
+    for p in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+)
 needs_rig = pytest.mark.skipif(not RIG_READY, reason="the four process packages are not all runnable yet")
 
 
 def ops(*args, timeout=120, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "ops", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "ops", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
 
 
 def _bad_copy(tmp_path, edit) -> Path:
@@ -36,14 +44,21 @@ def _bad_copy(tmp_path, edit) -> Path:
     return path
 
 
-@pytest.mark.parametrize("edit,key", [
-    (lambda t: t.replace("latency_s", "latncy_s") if "latency_s" in t else t + "\n[faults]\nevnts = []\n",
-     "faults.evnts"),
-    (lambda t: t.replace("duration_s = 20.0", "duration_min = 1.0"), "scenario.duration_min"),
-    (lambda t: t.replace("base_link = 5", "base_link = 0"), "vehicle.base_link"),
-    (lambda t: t.replace('law = "gsta_adaptive"', 'law = "gsta_adaptiv"'), "controller.law"),
-    (lambda t: t.replace("yaw_deg = [0.0, 5.0]", "yaw_rad = [0.0, 0.1]"), "reference.yaw_rad"),
-])
+@pytest.mark.parametrize(
+    "edit,key",
+    [
+        (
+            lambda t: (
+                t.replace("latency_s", "latncy_s") if "latency_s" in t else t + "\n[faults]\nevnts = []\n"
+            ),
+            "faults.evnts",
+        ),
+        (lambda t: t.replace("duration_s = 20.0", "duration_min = 1.0"), "scenario.duration_min"),
+        (lambda t: t.replace("base_link = 5", "base_link = 0"), "vehicle.base_link"),
+        (lambda t: t.replace('law = "gsta_adaptive"', 'law = "gsta_adaptiv"'), "controller.law"),
+        (lambda t: t.replace("yaw_deg = [0.0, 5.0]", "yaw_rad = [0.0, 0.1]"), "reference.yaw_rad"),
+    ],
+)
 def test_bad_scenario_is_refused_before_any_process_starts(tmp_path, edit, key):
     bad = _bad_copy(tmp_path, edit)
     out_dir = tmp_path / "runs"
@@ -74,8 +89,15 @@ def test_scenarios_lists_one_line_each():
 
 
 def test_check_prints_the_resolved_summary():
-    r = ops("check", "task_priority_2016_short_links", "--duration", "12", "--observer", "truth-velocity",
-            timeout=60)
+    r = ops(
+        "check",
+        "task_priority_2016_short_links",
+        "--duration",
+        "12",
+        "--observer",
+        "truth-velocity",
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     assert "eelume_2016_short (controller believes eelume_2016)" in r.stdout
     assert "12 s" in r.stdout and "observer truth" in r.stdout and r.stdout.strip().endswith("ok")
@@ -88,14 +110,23 @@ def test_default_run_leaves_a_complete_run_directory(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     assert run_dir.parent == tmp_path and run_dir.name.startswith(sc.DEFAULT_SCENARIO)
-    for name in ("run.mcap", "scenario.json", "scenario.toml", "status.json", "processes.json", "metrics.json"):
+    for name in (
+        "run.mcap",
+        "scenario.json",
+        "scenario.toml",
+        "status.json",
+        "processes.json",
+        "metrics.json",
+    ):
         assert (run_dir / name).is_file(), name
     for node in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver", "recorder"):
         assert (run_dir / "logs" / f"{node}.log").is_file(), node
     assert (run_dir / "report").is_dir()
     resolved = json.loads((run_dir / "scenario.json").read_text())
     assert resolved["scenario"]["duration_s"] == 3.0
-    ticks = [json.loads(m.data)["tick"] for m in read_messages(run_dir / "run.mcap") if m.topic.endswith("/clock")]
+    ticks = [
+        json.loads(m.data)["tick"] for m in read_messages(run_dir / "run.mcap") if m.topic.endswith("/clock")
+    ]
     assert ticks == list(range(len(ticks))) and len(ticks) >= 300
     status = json.loads((run_dir / "status.json").read_text())
     assert status["ok"] and all(rc == 0 for rc in status["exit_codes"].values())
@@ -104,8 +135,13 @@ def test_default_run_leaves_a_complete_run_directory(tmp_path):
 @needs_rig
 @pytest.mark.slow
 def test_killing_a_child_mid_run_fails_within_2_s_naming_it(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "ops", "run", "--duration", "600", "--out", str(tmp_path),
-                             "--no-report"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ops", "run", "--duration", "600", "--out", str(tmp_path), "--no-report"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     deadline = time.monotonic() + 120
     mcap = None
     while time.monotonic() < deadline:

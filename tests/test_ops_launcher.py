@@ -1,5 +1,6 @@
 """ops.launcher: real child processes on a real Zenoh bus (loopback): a clean run, a child killed mid-run, a
-child exiting with an error, a stalled run, a stall event, Ctrl-C — each ends as it must, names the child, stops
+child exiting with an error, a stalled run, a stall event, Ctrl-C — each ends as it must, names the child,
+stops
 the others and leaves a readable MCAP."""
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import time
 from pathlib import Path
 
 from bus.session import env_for, launcher_configs
-from ops.launcher import BusLink, NodeSpec, Supervisor, quaternion_angle
+from ops.launcher import BusLink, NodeSpec, Supervisor
+from ops.progress import quaternion_angle
 from ops.recorder import read_messages, read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,20 +28,43 @@ def _specs(run_id, run_dir, duration, extra=None):
     extra = extra or {}
     specs = []
     for name, flags in (("plant_emulator", ["--clock"]), ("controller", []), ("thruster_driver", [])):
-        argv = (PY, FAKE, "--run-id", run_id, "--name", name, "--duration", str(duration), *flags,
-                *extra.get(name, []))
+        argv = (
+            PY,
+            FAKE,
+            "--run-id",
+            run_id,
+            "--name",
+            name,
+            "--duration",
+            str(duration),
+            *flags,
+            *extra.get(name, []),
+        )
         specs.append(NodeSpec(name, argv))
-    specs.append(NodeSpec("recorder", (PY, "-m", "ops.recorder", "--run-id", run_id, "--out",
-                                       str(run_dir / "run.mcap")), exits_at_end=False))
+    specs.append(
+        NodeSpec(
+            "recorder",
+            (PY, "-m", "ops.recorder", "--run-id", run_id, "--out", str(run_dir / "run.mcap")),
+            exits_at_end=False,
+        )
+    )
     return specs
 
 
 def _supervise(tmp_path, run_id, duration, extra=None, stall_timeout_s=5.0, faults=()):
     run_dir = tmp_path / run_id
     hub, node = launcher_configs()
-    sup = Supervisor(_specs(run_id, run_dir, duration, extra), run_dir, duration_s=duration, period_s=0.01,
-                     env={**env_for(node), "PYTHONPATH": str(ROOT)}, start_timeout_s=20.0,
-                     stall_timeout_s=stall_timeout_s, faults=faults, progress=False)
+    sup = Supervisor(
+        _specs(run_id, run_dir, duration, extra),
+        run_dir,
+        duration_s=duration,
+        period_s=0.01,
+        env={**env_for(node), "PYTHONPATH": str(ROOT)},
+        start_timeout_s=20.0,
+        stall_timeout_s=stall_timeout_s,
+        faults=faults,
+        progress=False,
+    )
     return sup, run_dir, (lambda: BusLink(run_id, hub))
 
 
@@ -57,7 +82,9 @@ def test_clean_run_completes_and_records_everything(tmp_path):
     assert ticks == list(range(101))  # every tick 0..100 recorded, none lost, in order
     summary = read_summary(run_dir / "run.mcap")
     assert summary["topics"]["clock"]["messages"] == 101 and summary["gaps"] == 0
-    kinds = [json.loads(m.data)["kind"] for m in read_messages(run_dir / "run.mcap") if "ops/events" in m.topic]
+    kinds = [
+        json.loads(m.data)["kind"] for m in read_messages(run_dir / "run.mcap") if "ops/events" in m.topic
+    ]
     assert kinds[:2] == ["start", "arm"] and "disarm" in kinds
     status = json.loads((run_dir / "status.json").read_text())
     assert status["ok"] and status["exit_code"] == 0
@@ -91,8 +118,9 @@ def test_killed_child_fails_the_run_within_2_s_naming_it(tmp_path):
 
 
 def test_child_error_exit_is_named_with_its_code(tmp_path):
-    sup, run_dir, link = _supervise(tmp_path, "err1", duration=5.0,
-                                    extra={"thruster_driver": ["--exit-at", "0.3", "--code", "7"]})
+    sup, run_dir, link = _supervise(
+        tmp_path, "err1", duration=5.0, extra={"thruster_driver": ["--exit-at", "0.3", "--code", "7"]}
+    )
     out = sup.run(link)
     assert not out.ok and out.failed_node == "thruster_driver" and "exited with code 7" in out.reason
     assert out.exit_codes["thruster_driver"] == 7
@@ -100,8 +128,9 @@ def test_child_error_exit_is_named_with_its_code(tmp_path):
 
 
 def test_stalled_clock_is_a_failure_after_the_stall_timeout(tmp_path):
-    sup, run_dir, link = _supervise(tmp_path, "stall1", duration=20.0, stall_timeout_s=1.0,
-                                    extra={"plant_emulator": ["--hang-at", "0.5"]})
+    sup, run_dir, link = _supervise(
+        tmp_path, "stall1", duration=20.0, stall_timeout_s=1.0, extra={"plant_emulator": ["--hang-at", "0.5"]}
+    )
     t0 = time.monotonic()
     out = sup.run(link)
     assert not out.ok and "stopped answering" in out.reason
@@ -110,7 +139,9 @@ def test_stalled_clock_is_a_failure_after_the_stall_timeout(tmp_path):
 
 
 def test_stall_event_from_a_node_fails_the_run(tmp_path):
-    sup, _, link = _supervise(tmp_path, "stallev1", duration=20.0, extra={"controller": ["--stall-at", "0.2"]})
+    sup, _, link = _supervise(
+        tmp_path, "stallev1", duration=20.0, extra={"controller": ["--stall-at", "0.2"]}
+    )
     out = sup.run(link)
     assert not out.ok and out.failed_node == "controller" and "gate robot/sensors" in out.reason
 
@@ -118,8 +149,9 @@ def test_stall_event_from_a_node_fails_the_run(tmp_path):
 def test_scheduled_kill_fault_is_applied_at_its_sim_time(tmp_path):
     from ops.scenario import Fault
 
-    sup, _, link = _supervise(tmp_path, "fault1", duration=20.0,
-                              faults=[Fault(kind="kill", at_s=0.4, node="thruster_driver")])
+    sup, _, link = _supervise(
+        tmp_path, "fault1", duration=20.0, faults=[Fault(kind="kill", at_s=0.4, node="thruster_driver")]
+    )
     out = sup.run(link)
     assert not out.ok and out.failed_node == "thruster_driver" and "SIGKILL" in out.reason
     assert 0.4 <= out.sim_time_s < 1.0
@@ -149,8 +181,12 @@ sys.exit(out.exit_code)
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_the_log(tmp_path):
-    proc = subprocess.Popen([PY, "-c", SCRIPT.format(root=str(ROOT), tmp=str(tmp_path))], stdout=subprocess.PIPE,
-                            text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [PY, "-c", SCRIPT.format(root=str(ROOT), tmp=str(tmp_path))],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     mcap = tmp_path / "int1" / "run.mcap"
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and not (mcap.exists() and mcap.stat().st_size > 4000):

@@ -1,4 +1,5 @@
-"""ops.recorder: MCAP channels/schemas, sequence gaps, chunking vs ~1 s of traffic, a SIGKILLed recorder's file,
+"""ops.recorder: MCAP channels/schemas, sequence gaps, chunking vs ~1 s of traffic, a SIGKILLed recorder's
+file,
 and (with real Zenoh on loopback) two runs recorded at once without mixing."""
 
 from __future__ import annotations
@@ -38,28 +39,91 @@ def _h(seq: int, source: str, tick: int) -> Header:
 
 
 def tick_messages(k: int) -> list[tuple[str, msgspec.Struct]]:
-    """One lockstep tick of the 2020 rig with realistic (non-round) numbers: what the recorder sees per tick."""
+    """One lockstep tick of the 2020 rig with realistic (non-round) numbers: what the recorder sees."""
     f = 0.123456789 + k * 1e-3
     z3, z4, z8, z14 = [f] * 3, [0.0, 0.0, 0.7071067811865476, 0.7071067811865476], [f] * 8, [f] * 14
     return [
-        ("plant/truth", Truth(header=_h(k, "plant_emulator", k), tick=k, position=z3, quaternion=z4, q=z8, v=z3,
-                              omega=z3, qdot=z8, thrust=[f] * M, joint_torque=z8, link_position=[z3] * 9,
-                              link_quaternion=[z4] * 9)),
-        ("robot/sensors", RobotSensors(header=_h(k, "plant_emulator", k), tick=k, sample_ns=k * 10_000_000,
-                                       quaternion=z4, q=z8)),
+        (
+            "plant/truth",
+            Truth(
+                header=_h(k, "plant_emulator", k),
+                tick=k,
+                position=z3,
+                quaternion=z4,
+                q=z8,
+                v=z3,
+                omega=z3,
+                qdot=z8,
+                thrust=[f] * M,
+                joint_torque=z8,
+                link_position=[z3] * 9,
+                link_quaternion=[z4] * 9,
+            ),
+        ),
+        (
+            "robot/sensors",
+            RobotSensors(
+                header=_h(k, "plant_emulator", k), tick=k, sample_ns=k * 10_000_000, quaternion=z4, q=z8
+            ),
+        ),
         ("clock", ClockTick(header=_h(k, "plant_emulator", k), tick=k, sim_ns=k * 10_000_000)),
-        ("mocap/pose", MocapPose(header=_h(k, "mocap_bridge", k), tick=k, frame=k, sample_ns=k * 10_000_000,
-                                 valid=True, position=z3, quaternion=z4)),
-        ("controller/desired", Desired(header=_h(k, "controller", k), tick=k, thrust=[f] * M, joint_torque=z8,
-                                       joint_reference=z8)),
-        ("controller/telemetry", ControllerTelemetry(
-            header=_h(k, "controller", k), tick=k, law="gsta_adaptive", observer="ekf", sigma=z14, k1=z14, k2=z14,
-            position_d=z3, quaternion_d=z4, q_d=z8, zeta_d=z14, position_hat=z3, quaternion_hat=z4, q_hat=z8,
-            zeta_hat=z14, tau=z14, wrench_error=[f] * 6, task_error=[], compute_ns=412345, budget_ns=10_000_000,
-            input_age_ns={"mocap/pose": 1234567, "robot/sensors": 234567})),
-        ("driver/command", DriverCommand(header=_h(k, "thruster_driver", k), tick=k, thruster_command=[f] * M,
-                                         joint_torque=z8, joint_reference=z8, armed=True, watchdog=False,
-                                         desired_age_ns=12345)),
+        (
+            "mocap/pose",
+            MocapPose(
+                header=_h(k, "mocap_bridge", k),
+                tick=k,
+                frame=k,
+                sample_ns=k * 10_000_000,
+                valid=True,
+                position=z3,
+                quaternion=z4,
+            ),
+        ),
+        (
+            "controller/desired",
+            Desired(
+                header=_h(k, "controller", k), tick=k, thrust=[f] * M, joint_torque=z8, joint_reference=z8
+            ),
+        ),
+        (
+            "controller/telemetry",
+            ControllerTelemetry(
+                header=_h(k, "controller", k),
+                tick=k,
+                law="gsta_adaptive",
+                observer="ekf",
+                sigma=z14,
+                k1=z14,
+                k2=z14,
+                position_d=z3,
+                quaternion_d=z4,
+                q_d=z8,
+                zeta_d=z14,
+                position_hat=z3,
+                quaternion_hat=z4,
+                q_hat=z8,
+                zeta_hat=z14,
+                tau=z14,
+                wrench_error=[f] * 6,
+                task_error=[],
+                compute_ns=412345,
+                budget_ns=10_000_000,
+                input_age_ns={"mocap/pose": 1234567, "robot/sensors": 234567},
+            ),
+        ),
+        (
+            "driver/command",
+            DriverCommand(
+                header=_h(k, "thruster_driver", k),
+                tick=k,
+                thruster_command=[f] * M,
+                joint_torque=z8,
+                joint_reference=z8,
+                armed=True,
+                watchdog=False,
+                desired_age_ns=12345,
+            ),
+        ),
     ]
 
 

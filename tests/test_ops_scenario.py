@@ -1,4 +1,5 @@
-"""ops.scenario: every shipped scenario validates; a misspelt key, a wrong unit or an impossible value anywhere
+"""ops.scenario: every shipped scenario validates; a misspelt key, a wrong unit or an impossible value
+anywhere
 is refused with the dotted key named; overrides and the resolved scenario round-trip."""
 
 from __future__ import annotations
@@ -30,9 +31,16 @@ def _refused(raw: dict, key: str, *words: str) -> ConfigError:
 
 def test_every_design_case_has_a_scenario_file():
     names = {f.stem for f in FILES}
-    assert {"c_shape_2016", "c_shape_moving_head_2016", "i_shape_2016", "complete_inspection_2016",
-            "inspection_2020", "task_priority_2020", "task_priority_2016",
-            "task_priority_2016_short_links"} <= names
+    assert {
+        "c_shape_2016",
+        "c_shape_moving_head_2016",
+        "i_shape_2016",
+        "complete_inspection_2016",
+        "inspection_2020",
+        "task_priority_2020",
+        "task_priority_2016",
+        "task_priority_2016_short_links",
+    } <= names
     assert sc.DEFAULT_SCENARIO in names
 
 
@@ -49,7 +57,11 @@ def test_shipped_scenario_validates_completely(path):
 
 def test_scenario_cases_carry_the_thesis_numbers():
     moving = sc.load("c_shape_moving_head_2016").raw["reference"]
-    assert (moving["pattern"], moving["pattern_start_s"], moving["pattern_period_s"]) == ("moving_head", 50, 50)
+    assert (moving["pattern"], moving["pattern_start_s"], moving["pattern_period_s"]) == (
+        "moving_head",
+        50,
+        50,
+    )
     assert sc.load("c_shape_2016").raw["reference"]["z_m"][:3] == [-1.0, -1.0, -0.7]
     assert sc.load("i_shape_2016").raw["reference"]["z_m"][:3] == [-0.7, -0.7, -0.5]
     assert sc.load("c_shape_2016").raw["reference"]["times_s"] == [0.0, 100.0, 300.0, 450.0, 600.0]
@@ -66,48 +78,57 @@ def test_default_is_the_short_2020_inspection_headless_lockstep():
     assert s.scenario.duration_s <= 30.0
 
 
-@pytest.mark.parametrize("section,key,bad,hint", [
-    ("scenario", "duraton_s", 10.0, "did you mean 'duration_s'"),
-    ("vehicle", "base_lnk", 5, "did you mean 'base_link'"),
-    ("rates", "mocap_hzz", 100.0, "did you mean 'mocap_hz'"),
-    ("mocap", "latncy_s", 0.01, "did you mean 'latency_s'"),
-    ("controller", "presett", "table_6_1", "preset"),
-    ("driver", "watchdog_timeout", 0.1, "watchdog_timeout_s"),
-    ("reference", "yaw_dg", 1.0, "unknown key"),
-    ("plant", "drgg", True, "unknown key"),
-])
+@pytest.mark.parametrize(
+    "section,key,bad,hint",
+    [
+        ("scenario", "duraton_s", 10.0, "did you mean 'duration_s'"),
+        ("vehicle", "base_lnk", 5, "did you mean 'base_link'"),
+        ("rates", "mocap_hzz", 100.0, "did you mean 'mocap_hz'"),
+        ("mocap", "latncy_s", 0.01, "did you mean 'latency_s'"),
+        ("controller", "presett", "table_6_1", "preset"),
+        ("driver", "watchdog_timeout", 0.1, "watchdog_timeout_s"),
+        ("reference", "yaw_dg", 1.0, "unknown key"),
+        ("plant", "drgg", True, "unknown key"),
+    ],
+)
 def test_misspelt_key_is_named_in_every_section(section, key, bad, hint):
     raw = _raw()
     raw.setdefault(section, {})[key] = bad
     _refused(raw, f"{section}.{key}", hint)
 
 
-@pytest.mark.parametrize("section,key,value", [
-    ("scenario", "duration_min", 1.0),  # minutes: no such key, the unit is in the name
-    ("mocap", "latency_ms", 20.0),
-    ("reference", "yaw_rad", 0.1),  # angles are degrees in scenario files
-])
+@pytest.mark.parametrize(
+    "section,key,value",
+    [
+        ("scenario", "duration_min", 1.0),  # minutes: no such key, the unit is in the name
+        ("mocap", "latency_ms", 20.0),
+        ("reference", "yaw_rad", 0.1),  # angles are degrees in scenario files
+    ],
+)
 def test_wrong_unit_is_an_unknown_key(section, key, value):
     raw = _raw()
     raw[section][key] = value
     _refused(raw, f"{section}.{key}", "unknown key")
 
 
-@pytest.mark.parametrize("dotted,value,key,words", [
-    ("scenario.duration_s", -5.0, "scenario.duration_s", (">=",)),
-    ("scenario.mode", "fast", "scenario.mode", ("lockstep",)),
-    ("scenario.seed", 1.5, "scenario.seed", ("integer",)),
-    ("scenario.name", "a/b", "scenario.name", ("/",)),
-    ("vehicle.base_link", 12, "vehicle.base_link", ("<= 9",)),
-    ("vehicle.model", "eelume_2030", "vehicle.model", ("eelume_2020",)),
-    ("rates.mocap_hz", 30.0, "rates.mocap_hz", ("divide",)),
-    ("rates.truth_hz", 200.0, "rates.truth_hz", ("divide",)),
-    ("mocap.rate_hz", 50.0, "mocap.rate_hz", ("disagrees",)),
-    ("mocap.jitter_s", 0.5, "mocap.jitter_s", ("frame period",)),
-    ("controller.law", "lqr", "controller.law", ("gsta",)),
-    ("scenario.duration_s", math.nan, "scenario.duration_s", ("finite",)),
-    ("reference.x_m", [0.0, math.inf], "reference.x_m[1]", ("finite",)),
-])
+@pytest.mark.parametrize(
+    "dotted,value,key,words",
+    [
+        ("scenario.duration_s", -5.0, "scenario.duration_s", (">=",)),
+        ("scenario.mode", "fast", "scenario.mode", ("lockstep",)),
+        ("scenario.seed", 1.5, "scenario.seed", ("integer",)),
+        ("scenario.name", "a/b", "scenario.name", ("/",)),
+        ("vehicle.base_link", 12, "vehicle.base_link", ("<= 9",)),
+        ("vehicle.model", "eelume_2030", "vehicle.model", ("eelume_2020",)),
+        ("rates.mocap_hz", 30.0, "rates.mocap_hz", ("divide",)),
+        ("rates.truth_hz", 200.0, "rates.truth_hz", ("divide",)),
+        ("mocap.rate_hz", 50.0, "mocap.rate_hz", ("disagrees",)),
+        ("mocap.jitter_s", 0.5, "mocap.jitter_s", ("frame period",)),
+        ("controller.law", "lqr", "controller.law", ("gsta",)),
+        ("scenario.duration_s", math.nan, "scenario.duration_s", ("finite",)),
+        ("reference.x_m", [0.0, math.inf], "reference.x_m[1]", ("finite",)),
+    ],
+)
 def test_impossible_values_are_refused_naming_the_key(dotted, value, key, words):
     raw = sc.apply_overrides(_raw(), {dotted: value})
     _refused(raw, key, *words)
@@ -124,8 +145,9 @@ def test_unknown_section_and_non_table_section():
 
 def test_faults_are_checked():
     raw = _raw()
-    raw["faults"] = {"events": [{"kind": "kill", "at_s": 5.0, "node": "controller"},
-                                {"kind": "explode", "at_s": 1.0}]}
+    raw["faults"] = {
+        "events": [{"kind": "kill", "at_s": 5.0, "node": "controller"}, {"kind": "explode", "at_s": 1.0}]
+    }
     _refused(raw, "faults.events[1].kind", "kill")
     raw["faults"]["events"][1] = {"kind": "kill", "at_s": 100.0, "node": "controller"}
     _refused(raw, "faults.events[1].at_s", "before the end")
@@ -142,10 +164,14 @@ def test_faults_are_checked():
 
 
 def test_overrides_and_resolved_scenario(tmp_path):
-    s = sc.load(sc.DEFAULT_SCENARIO, {"controller.law": "pid", "scenario.duration_s": 3.0, "scenario.seed": 7,
-                                      "plant.profile": "lab"})
+    s = sc.load(
+        sc.DEFAULT_SCENARIO,
+        {"controller.law": "pid", "scenario.duration_s": 3.0, "scenario.seed": 7, "plant.profile": "lab"},
+    )
     r = s.resolved()
-    assert r["controller"]["law"] == "pid" and r["scenario"]["duration_s"] == 3.0 and r["scenario"]["seed"] == 7
+    assert (
+        r["controller"]["law"] == "pid" and r["scenario"]["duration_s"] == 3.0 and r["scenario"]["seed"] == 7
+    )
     assert r["plant"]["profile"] == "lab"
     assert r["mocap"]["rate_hz"] == 100.0  # filled from [rates]
     assert r["scenario"]["stall_timeout_s"] == 5.0  # own sections carry their defaults
@@ -176,5 +202,7 @@ def test_preset_must_belong_to_the_law_and_law_override_picks_one():
     _refused(raw, "controller.preset", "did you mean", "table_6_4")  # the closest names are offered
     assert sc.load(None, {"controller.law": "pid"}).raw["controller"]["preset"] == "table_6_4"
     assert sc.load(None, {"controller.law": "sta_adaptive"}).raw["controller"]["preset"] == "table_6_2"
-    assert sc.load("c_shape_2016", {"controller.law": "pid"}).raw["controller"]["preset"] == "table_5_1_c_shape"
+    assert (
+        sc.load("c_shape_2016", {"controller.law": "pid"}).raw["controller"]["preset"] == "table_5_1_c_shape"
+    )
     assert sc.preset_for("gsta", "eelume_2016", "table_4_1_i_shape") == "table_4_1_i_shape"
