@@ -12,9 +12,8 @@ included) with the latest command (zero-order hold; zero before the first).
 
 Publishes ``clock`` every tick, ``plant/truth`` and ``robot/sensors`` on the ticks of their rates. The sensors
 are what Eelume Suite reports: the base link's orientation, q ⊗ Exp(δθ) with δθ ~ N(0, σ_θ² I), and the joint
-angles plus N(0, σ_q²), seeded from ``scenario.seed`` and this node's name (σ from PlantConfig's
-``sensor_noise_orientation_deg`` / ``sensor_noise_joint_deg`` when it has them, else 0.05° / 0.05° for the
-lab profile and 0 for ideal: our reconstruction).
+angles plus N(0, σ_q²), seeded from ``scenario.seed`` and this node's name (σ: PlantConfig's
+``sensor_noise_orientation_deg`` / ``sensor_noise_joint_deg``).
 
 Faults of the scenario applied here, in sim time: "thruster_failure" (thruster `index` gives no thrust) and
 "joint_failure" (joint `index` gets no torque; torque-mode joints only), from at_s for duration_s (0: to the
@@ -36,7 +35,6 @@ import numpy as np
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
 
 NAME = "plant_emulator"
-LAB_SENSOR_NOISE_DEG = 0.05
 
 
 def node_seed(seed: int, name: str = NAME) -> np.random.SeedSequence:
@@ -214,8 +212,6 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
     cfg = PlantConfig.from_mapping(section)
     plant = Plant(desc, cfg)
     plant.reset(**initial_state(scenario, desc.n_joints), t=0.0)
-    profile = getattr(cfg, "profile", section.get("profile", "lab"))
-    default = LAB_SENSOR_NOISE_DEG if profile != "ideal" else 0.0
     sc = scenario.get("scenario", {})
     mode = sc.get("mode", "lockstep")
     lockstep = mode == "lockstep"
@@ -224,8 +220,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
         sensors_every=_every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
         truth_every=_every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
         seed=node_seed(sc.get("seed", 0)),
-        noise_orientation_rad=math.radians(getattr(cfg, "sensor_noise_orientation_deg", default)),
-        noise_joint_rad=math.radians(getattr(cfg, "sensor_noise_joint_deg", default)),
+        noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
+        noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
         faults=scenario.get("faults", {}).get("events", ()))
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),

@@ -1,0 +1,243 @@
+"""plant_emulator node: initial state and conversions, then real `python -m plant_emulator` processes on real
+Zenoh (loopback) — alone with the test as the driver, and chained with the mocap bridge and the thruster
+driver with the test as the controller."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from bus import keys
+from bus.codec import decode
+from bus.lifecycle import Control, Outlet, PassiveSubscriber
+from bus.messages import TOPICS, Desired, DriverCommand, OpsEvent
+from bus.session import env_for, launcher_configs
+from plant_emulator.node import euler_to_quaternion, initial_state, matrices_to_quaternions
+
+PERIOD_NS = 10_000_000
+
+
+def test_initial_state_from_the_reference():
+    sc = {"reference": {"x_m": [0.5, 1.0], "y_m": 0.2, "z_m": [-0.7, -0.5], "yaw_deg": [90.0, 0.0],
+                        "shape": "c_shape", "shape_angle_deg": 55.0}}
+    s = initial_state(sc, 8)
+    assert s["position"] == (0.5, 0.2, -0.7)
+    np.testing.assert_allclose(s["quaternion"], [0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
+    np.testing.assert_allclose(np.degrees(s["q"]), [55, 0, 55, 0, 55, 0, 55, 0])
+    s = initial_state({"reference": {"q_deg": [[1, 2, 3, 4, 5, 6, 7, 8], [0] * 8]}}, 8)
+    np.testing.assert_allclose(np.degrees(s["q"]), [1, 2, 3, 4, 5, 6, 7, 8])
+    assert initial_state({}, 8)["position"] == (0.0, 0.0, -1.0)
+    with pytest.raises(ValueError, match="q_deg"):
+        initial_state({"reference": {"q_deg": [[1, 2]]}}, 8)
+
+
+def test_rotation_conversions_agree():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(0)
+    R = Rotation.random(20, random_state=1).as_matrix()
+    q = matrices_to_quaternions(R)
+    assert np.all(q[:, 3] >= 0)
+    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)
+    for _ in range(5):
+        r, p, y = rng.uniform(-1, 1, 3)
+        np.testing.assert_allclose(Rotation.from_quat(euler_to_quaternion(r, p, y)).as_matrix(),
+                                   Rotation.from_euler("ZYX", [y, p, r]).as_matrix(), atol=1e-12)
+
+
+# --- processes -------------------------------------------------------------------------------------------
+
+
+
+def scenario(tmp_path, duration_s, profile="ideal", seed=3, mocap=None, **plant):
+    sc = {"scenario": {"name": "t", "mode": "lockstep", "duration_s": duration_s, "seed": seed},
+          "vehicle": {"model": "eelume_2020", "base_link": 5},
+          "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "truth_hz": 100.0, "mocap_hz": 100.0},
+          "plant": {"profile": profile, **plant}, "mocap": mocap or {"profile": "ideal"},
+          "driver": {"watchdog_timeout_s": 0.1},
+          "reference": {"x_m": 0.0, "y_m": 0.0, "z_m": -1.0, "shape": "c_shape", "shape_angle_deg": 45.0}}
+    path = tmp_path / f"scenario-{uuid.uuid4().hex[:6]}.json"
+    path.write_text(json.dumps(sc))
+    return path
+
+
+class Rig:
+    def __init__(self, tmp_path, path, nodes, publish):
+        self.run_id = f"t-{uuid.uuid4().hex[:8]}"
+        hub, node_cfg = launcher_configs()
+        self.ctl = Control(self.run_id, hub)
+        self.out = Outlet(self.ctl.session, self.run_id, "test", publish)
+        self.sub = PassiveSubscriber(self.ctl.session, self.run_id)
+        self.prefix = keys.run_prefix(self.run_id) + "/"
+        self.logs, self.procs = {}, {}
+        for n in nodes:
+            self.logs[n] = open(tmp_path / f"{n}-{self.run_id}.log", "w+")
+            self.procs[n] = subprocess.Popen([sys.executable, "-m", n, "--scenario", str(path), "--run-id",
+                                              self.run_id], env={**os.environ, **env_for(node_cfg)},
+                                             stdout=self.logs[n], stderr=subprocess.STDOUT)
+        self.got: dict[str, dict[int, object]] = {}
+        self.raw: dict[str, dict[int, bytes]] = {}
+        self.events: list[OpsEvent] = []
+        end = time.monotonic() + 30
+        while not set(nodes) <= self.ctl.alive():
+            dead = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+            assert not dead and time.monotonic() < end, f"not alive: {dead}\n{self.text()}"
+            time.sleep(0.05)
+
+    def pump(self, timeout_s=0.0):
+        item = self.sub.get(timeout_s)
+        while item is not None:
+            key, payload, _ = item
+            suffix = key[len(self.prefix):]
+            if suffix in TOPICS and suffix != "ops/events":
+                m = decode(TOPICS[suffix], payload, key)
+                self.got.setdefault(suffix, {})[m.tick] = m
+                self.raw.setdefault(suffix, {})[m.tick] = payload
+            elif suffix == "ops/events":
+                self.events.append(decode(OpsEvent, payload, key))
+            item = self.sub.get(0.0)
+
+    def wait(self, suffix, tick, timeout_s=15.0):
+        end = time.monotonic() + timeout_s
+        while tick not in self.got.get(suffix, {}):
+            assert time.monotonic() < end, f"no {suffix} for tick {tick}\n{self.text()}"
+            for n, p in self.procs.items():
+                assert p.poll() is None, f"{n} exited {p.returncode}\n{self.text()}"
+            self.pump(0.05)
+        return self.got[suffix][tick]
+
+    def text(self):
+        out = []
+        for n, log in self.logs.items():
+            log.flush()
+            log.seek(0)
+            out.append(f"--- {n}\n{log.read()}")
+        return "\n".join(out)
+
+    def finish(self):
+        codes = {n: p.wait(timeout=15) for n, p in self.procs.items()}
+        self.pump(0.3)
+        return codes
+
+    def close(self):
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        self.sub.close()
+        self.out.close()
+        self.ctl.close()
+        for log in self.logs.values():
+            log.close()
+
+
+def drive_plant(tmp_path, path, ticks, command):
+    """The test plays the driver: driver/command k once the plant's tick k is out."""
+    rig = Rig(tmp_path, path, ["plant_emulator"], ["driver/command"])
+    try:
+        rig.ctl.start(["plant_emulator"])
+        for k in range(ticks):
+            rig.wait("plant/truth", k)
+            if k == 5:  # lockstep: the plant does not run ahead of its command
+                time.sleep(0.2)
+                rig.pump(0.0)
+                assert 6 not in rig.got.get("plant/truth", {})
+            thrust, torque = command(k)
+            rig.out.publish("driver/command", DriverCommand(
+                tick=k, thruster_command=list(thrust), joint_torque=list(torque), joint_reference=[0.0] * 8,
+                armed=True, watchdog=False, desired_age_ns=0), k * PERIOD_NS)
+        codes = rig.finish()
+        assert codes == {"plant_emulator": 0}, rig.text()
+        return rig
+    finally:
+        rig.close()
+
+
+@pytest.mark.slow
+def test_plant_alone_hovers_moves_and_is_deterministic(tmp_path):
+    n = 101  # 1 s
+    hover = drive_plant(tmp_path, scenario(tmp_path, 1.0), n, lambda k: (np.zeros(12), np.zeros(8)))
+    truth = hover.got["plant/truth"]
+    assert sorted(truth) == list(range(n)) and sorted(hover.got["clock"]) == list(range(n))
+    assert hover.got["clock"][40].sim_ns == 40 * PERIOD_NS
+    p0, p1 = np.array(truth[0].position), np.array(truth[n - 1].position)
+    assert np.linalg.norm(p1 - p0) < 1e-4  # ideal, neutrally buoyant, no input: it stays
+    np.testing.assert_allclose(truth[0].q, np.radians([45, 0, 45, 0, 45, 0, 45, 0]), atol=1e-12)
+    np.testing.assert_allclose(truth[0].link_position[4], truth[0].position, atol=1e-12)  # base link 5
+    # ideal sensors: exactly the truth
+    s = hover.got["robot/sensors"][50]
+    assert s.q == truth[50].q and s.quaternion == pytest.approx(truth[50].quaternion, abs=1e-15)
+
+    # joint torque on joint 1 moves joint 1 only in the expected direction; thrust on the body moves it
+    push = drive_plant(tmp_path, scenario(tmp_path, 1.0), n,
+                       lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)))
+    t2 = push.got["plant/truth"]
+    assert t2[n - 1].q[0] > t2[0].q[0] + 1e-3
+    assert np.linalg.norm(np.array(t2[n - 1].position) - t2[0].position) > 1e-3
+    np.testing.assert_allclose(t2[50].thrust, np.full(12, 12.0), atol=1e-9)  # ideal: 20 % of 60 N, at once
+    np.testing.assert_allclose(t2[50].joint_torque[0], 2.0, atol=1e-12)
+
+    again = drive_plant(tmp_path, scenario(tmp_path, 1.0), n,
+                        lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)))
+    assert push.raw["plant/truth"] == again.raw["plant/truth"]  # lockstep: byte-identical
+
+
+@pytest.mark.slow
+def test_lab_sensors_are_noisy_and_seeded(tmp_path):
+    n = 61
+    zero = lambda k: (np.zeros(12), np.zeros(8))  # noqa: E731
+    a = drive_plant(tmp_path, scenario(tmp_path, 0.6, profile="lab", seed=3), n, zero)
+    b = drive_plant(tmp_path, scenario(tmp_path, 0.6, profile="lab", seed=3), n, zero)
+    c = drive_plant(tmp_path, scenario(tmp_path, 0.6, profile="lab", seed=4), n, zero)
+    assert a.raw["robot/sensors"] == b.raw["robot/sensors"]
+    assert a.raw["robot/sensors"] != c.raw["robot/sensors"]
+    dq = np.array([np.subtract(a.got["robot/sensors"][k].q, a.got["plant/truth"][k].q) for k in range(n)])
+    sigma = np.radians(0.05)
+    assert abs(dq.std() - sigma) < 5 * sigma / math.sqrt(2 * dq.size)
+    assert abs(dq.mean()) < 5 * sigma / math.sqrt(dq.size)
+
+
+@pytest.mark.slow
+def test_plant_mocap_driver_chain(tmp_path):
+    """Three real processes in lockstep; the test is the controller: it answers robot/sensors and mocap/pose
+    of tick k with controller/desired k. The desired pushes forward along the base link's x with the 45°
+    thrusters; the chain must move the robot, the driver must map N → command, the mocap must follow."""
+    nodes = ["plant_emulator", "mocap_bridge", "thruster_driver"]
+    mocap = {"profile": "lab", "dropout_p_enter": 0.0, "outlier_p": 0.0}
+    rig = Rig(tmp_path, scenario(tmp_path, 1.0, mocap=mocap), nodes, ["controller/desired"])
+    n = 101
+    try:
+        rig.ctl.arm("thruster_driver")
+        rig.ctl.start(nodes)
+        thrust = np.zeros(12)
+        thrust[[0, 1, 4, 5]] = 30.0  # the (X, ±Z) pairs of links 3 and 5: net +x
+        for k in range(n):
+            rig.wait("robot/sensors", k)
+            rig.wait("mocap/pose", k)
+            rig.out.publish("controller/desired", Desired(tick=k, thrust=list(thrust), joint_torque=[0.0] * 8,
+                                                          joint_reference=[0.0] * 8), k * PERIOD_NS)
+        codes = rig.finish()
+    finally:
+        rig.close()
+    assert codes == dict.fromkeys(nodes, 0), rig.text()
+    cmd, truth, pose = rig.got["driver/command"], rig.got["plant/truth"], rig.got["mocap/pose"]
+    assert sorted(cmd) == sorted(truth) == sorted(pose) == list(range(n))
+    assert cmd[10].armed and cmd[10].thruster_command[0] == pytest.approx(50.0)
+    np.testing.assert_allclose(truth[50].thrust[0], 30.0, atol=1e-9)  # ideal plant: the command's 30 N
+    moved = np.array(truth[n - 1].position) - truth[0].position
+    assert np.linalg.norm(moved) > 1e-3
+    # mocap: 20 ms (+ up to 3 ms) late, and at its exposure within its noise of the interpolated truth
+    for k in range(5, n):
+        m = pose[k]
+        assert m.valid and 20_000_000 <= k * PERIOD_NS - m.sample_ns <= 23_000_000
+        j = m.sample_ns // PERIOD_NS
+        s = (m.sample_ns - j * PERIOD_NS) / PERIOD_NS
+        p = (1 - s) * np.array(truth[j].position) + s * np.array(truth[j + 1].position)
+        assert np.linalg.norm(np.array(m.position) - p) < 0.006
+    assert not [e for e in rig.events if e.kind in ("error", "stall")]
