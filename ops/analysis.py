@@ -124,7 +124,10 @@ def euler_zyx(quaternion: np.ndarray) -> np.ndarray:
     """(N, 4) quaternions [x, y, z, w] -> (N, 3) zyx Euler angles [phi, theta, psi]:
     R = Rz(psi) Ry(theta) Rx(phi)."""
     quaternion = np.atleast_2d(np.asarray(quaternion, dtype=float))
-    return Rotation.from_quat(quaternion).as_euler("ZYX")[:, ::-1]
+    bad = ~(np.linalg.norm(quaternion, axis=1) > 1e-9)  # zero (or NaN) quaternions give NaN angles
+    euler = Rotation.from_quat(np.where(bad[:, None], [0.0, 0.0, 0.0, 1.0], quaternion)).as_euler("ZYX")
+    euler[bad] = np.nan
+    return euler[:, ::-1]
 
 
 def finite_rate(values: np.ndarray, stamps_s: np.ndarray) -> np.ndarray:
@@ -241,17 +244,21 @@ def start_ns(log: RunLog) -> int:
     return 0
 
 
+def usable(truth: list[dict], telemetry: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The matched pairs whose quaternions are usable (a zero quaternion, e.g. a reference not yet set, has
+    no orientation)."""
+    ok = [i for i, (a, b) in enumerate(zip(truth, telemetry, strict=True))
+          if np.linalg.norm(a["quaternion"]) > 0.5 and np.linalg.norm(b["quaternion_d"]) > 0.5]
+    return [truth[i] for i in ok], [telemetry[i] for i in ok]
+
+
 def tracking_errors(truth: list[dict], telemetry: list[dict]) -> dict[str, np.ndarray]:
     """Error arrays (N, k) per group from matched (truth, telemetry) lists: position, orientation, joints."""
     if not truth:
         return {"position": np.empty((0, 3)), "orientation": np.empty((0, 3)), "joints": np.empty((0, 8))}
-    return {
-        "position": _stack(truth, "position") - _stack(telemetry, "position_d"),
-        "orientation": wrap(
-            euler_zyx(_stack(truth, "quaternion")) - euler_zyx(_stack(telemetry, "quaternion_d"))
-        ),
-        "joints": _stack(truth, "q") - _stack(telemetry, "q_d"),
-    }
+    ori = euler_zyx(_stack(truth, "quaternion")) - euler_zyx(_stack(telemetry, "quaternion_d"))
+    return {"position": _stack(truth, "position") - _stack(telemetry, "position_d"),
+            "orientation": wrap(ori), "joints": _stack(truth, "q") - _stack(telemetry, "q_d")}
 
 
 def _task_groups(telemetry: list[dict]) -> list[dict]:
@@ -281,6 +288,8 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     t0 = start_ns(log)
     tel_all = log.get(TELEMETRY)
     truth, tel, used = match(_in_window(log.get(TRUTH), t0, window), _in_window(tel_all, t0, window), how)
+    n_matched = len(truth)
+    truth, tel = usable(truth, tel)
     errors = tracking_errors(truth, tel)
     tracking = {"position": _group(errors["position"], "m"),
                 "orientation": _group(errors["orientation"], "rad", True),
@@ -289,7 +298,7 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     if tasks:
         tracking["tasks"] = tasks
     integrity = _integrity(log)
-    integrity.update(matched_samples=len(truth), match=used)
+    integrity.update(matched_samples=n_matched, unusable_samples=n_matched - len(truth), match=used)
     first = tel_all[0] if tel_all else {}
     last_ns = max((int(m["header"]["stamp_ns"]) for msgs in log.topics.values() for m in msgs), default=t0)
     return {

@@ -238,7 +238,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     t0 = an.start_ns(log)
     truth_all, tel_all = an._by_tick(log.get(an.TRUTH)), an._by_tick(log.get(an.TELEMETRY))
-    truth, tel, _ = an.match(truth_all, tel_all, metrics["integrity"].get("match", "auto"))
+    truth, tel = an.usable(*an.match(truth_all, tel_all, metrics["integrity"].get("match", "auto"))[:2])
     errors = an.tracking_errors(truth, tel)
     figures = [
         ("States and references", plot_states(truth_all, tel_all, t0, out / "states.png")),

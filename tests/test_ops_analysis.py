@@ -251,3 +251,23 @@ def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_rep
     assert an.main([str(run_dir), "--no-report"]) == 0
     again = json.loads((run_dir / "metrics.json").read_text())
     assert again["tracking"] == first["tracking"] and again["inputs"] == first["inputs"]
+
+
+def test_run_without_controller_output_and_unset_references(tmp_path, capsys):
+    log = McapLog(tmp_path / "run.mcap", "bare")
+    for k in range(20):
+        h = bm.Header(seq=k, stamp_ns=k * 10_000_000, source="plant")
+        tick = bm.ClockTick(header=h, tick=k, sim_ns=k * 10_000_000)
+        log.write(keys.key("bare", "clock"), codec.encode(tick))
+    log.finish()
+    assert an.main([str(tmp_path)]) == 0  # a run that died before the controller spoke still gets a report
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["tracking"]["position"]["rmse"] is None and m["inputs"] == {} and m["timing"] == {}
+    assert "0 matched samples" in capsys.readouterr().out
+    assert np.isnan(an.euler_zyx([[0.0, 0.0, 0.0, 0.0]])).all()  # an unset (zero) reference has no angles
+    write_run(tmp_path / "b.mcap", n=40)
+    runlog = an.read_mcap(tmp_path / "b.mcap")
+    for msg in runlog.get("controller/telemetry")[:10]:
+        msg["quaternion_d"] = [0.0, 0.0, 0.0, 0.0]
+    integ = an.compute_metrics(runlog)["integrity"]
+    assert (integ["matched_samples"], integ["unusable_samples"]) == (40, 10)
