@@ -81,16 +81,17 @@ def _first(value, default=0.0) -> float:
 
 def initial_state(scenario: dict, nq: int) -> dict:
     """Reset arguments: the first set-point of ``[reference]`` (x_m, y_m, z_m, roll/pitch/yaw_deg: scalars or
-    lists whose first entry is the start; ``q_deg`` a list, or ``shape`` "c_shape" (every second joint, 1, 3,
-    5, 7, at ``shape_angle_deg``, default 45) / "i_shape" (straight)). Missing values: origin at 1 m depth,
-    level, straight. The robot starts at rest at the start of its reference."""
+    lists whose first entry is the start; ``q_deg`` one row or one row per time, or ``shape`` "c_shape"
+    (joints 1, 3, 5, 7 at ``shape_angle_deg``, default 45; the default shape, as in controller.references)
+    / "i_shape" (straight)). Missing positions and angles: origin at 1 m depth, level. The robot starts at
+    rest at the start of its reference."""
     ref = scenario.get("reference", {}) or {}
     position = (_first(ref.get("x_m"), 0.0), _first(ref.get("y_m"), 0.0), _first(ref.get("z_m"), -1.0))
     rpy = [math.radians(_first(ref.get(k), 0.0)) for k in ("roll_deg", "pitch_deg", "yaw_deg")]
     if "q_deg" in ref and isinstance(ref["q_deg"], (list, tuple)) and ref["q_deg"]:
         first = ref["q_deg"][0]
         q = np.radians(first if isinstance(first, (list, tuple)) else ref["q_deg"])
-    elif ref.get("shape") == "c_shape":
+    elif ref.get("shape", "c_shape") == "c_shape":  # controller.references' default too
         a = math.radians(float(ref.get("shape_angle_deg", 45.0)))
         q = np.array([a if i % 2 == 0 else 0.0 for i in range(nq)])
     else:

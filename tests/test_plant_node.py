@@ -33,6 +33,10 @@ def test_initial_state_from_the_reference():
     s = initial_state({"reference": {"q_deg": [[1, 2, 3, 4, 5, 6, 7, 8], [0] * 8]}}, 8)
     np.testing.assert_allclose(np.degrees(s["q"]), [1, 2, 3, 4, 5, 6, 7, 8])
     assert initial_state({}, 8)["position"] == (0.0, 0.0, -1.0)
+    np.testing.assert_allclose(np.degrees(initial_state({}, 8)["q"]), [45, 0] * 4)  # the default C-shape
+    np.testing.assert_allclose(initial_state({"reference": {"shape": "i_shape"}}, 8)["q"], 0.0)
+    s = initial_state({"reference": {"q_deg": [10, 0, 10, 0, 10, 0, 10, 0]}}, 8)
+    np.testing.assert_allclose(np.degrees(s["q"]), [10, 0] * 4)
     with pytest.raises(ValueError, match="q_deg"):
         initial_state({"reference": {"q_deg": [[1, 2]]}}, 8)
 
@@ -241,3 +245,35 @@ def test_plant_mocap_driver_chain(tmp_path):
         p = (1 - s) * np.array(truth[j].position) + s * np.array(truth[j + 1].position)
         assert np.linalg.norm(np.array(m.position) - p) < 0.006
     assert not [e for e in rig.events if e.kind in ("error", "stall")]
+
+
+@pytest.mark.slow
+def test_realtime_plant_holds_the_latest_command(tmp_path):
+    """Real time: the plant ticks on its own clock, steps with the latest command (zero before the first)."""
+    path = scenario(tmp_path, 0.8)
+    sc = json.loads(path.read_text())
+    sc["scenario"]["mode"] = "realtime"
+    path.write_text(json.dumps(sc))
+    rig = Rig(tmp_path, path, ["plant_emulator"], ["driver/command"])
+    try:
+        start_ns = rig.ctl.start(["plant_emulator"], delay_s=0.2)
+        while time.monotonic_ns() < start_ns + 300_000_000:
+            time.sleep(0.01)
+        # one command at ~0.3 s, then silence: the plant must keep applying it (zero-order hold)
+        rig.out.publish("driver/command", DriverCommand(
+            tick=0, thruster_command=[20.0] * 12, joint_torque=[0.0] * 8, joint_reference=[0.0] * 8,
+            armed=True, watchdog=False, desired_age_ns=0), time.monotonic_ns())
+        codes = rig.finish()
+    finally:
+        rig.close()
+    assert codes == {"plant_emulator": 0}, rig.text()
+    truth = rig.got["plant/truth"]
+    ticks = sorted(truth)
+    assert len(ticks) > 40 and ticks[-1] == 80  # 0.8 s at 100 Hz (a few may be skipped on a busy machine)
+    # the tick is the node's own clock: published stamps track CLOCK_MONOTONIC from the start instant
+    lag = [(truth[k].header.stamp_ns - start_ns) * 1e-9 - 0.01 * k for k in ticks]
+    assert min(lag) >= 0.0 and np.median(lag) < 0.02
+    early = [truth[k].thrust[0] for k in ticks if 0.01 * k < 0.25]
+    late = [truth[k].thrust[0] for k in ticks if 0.01 * k > 0.45]
+    assert early and max(early) == 0.0
+    assert late and np.allclose(late, 12.0)  # ideal: 20 % of 60 N, held to the end
