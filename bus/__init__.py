@@ -31,6 +31,7 @@ _LAZY = {
     "Runner": "bus.node",
     "run_node": "bus.node",
     "PassiveSubscriber": "bus.node",
+    "Control": "bus.lifecycle",
     "wait_for_nodes": "bus.lifecycle",
     "start_run": "bus.lifecycle",
     "stop_run": "bus.lifecycle",

@@ -43,8 +43,7 @@ class _Base:
 
     def _emit(self, out):
         for msg in out.values():
-            payload = encode(msg, check=False)
-            self.digest.update(payload[: payload.rfind(b',"header"')])  # the body, not the wall-clock stamp
+            self.digest.update(encode(msg, check=False))  # before the runner fills the header
         if self.overrun_s:
             time.sleep(self.overrun_s)
         return out

@@ -62,15 +62,11 @@ def main(argv=None) -> int:
     n = 0
     try:
         while not stop and time.monotonic() < end and (args.count == 0 or n < args.count):
-            got = False
             for sub in subs:
                 item = sub.get(0.05 / len(subs))
-                if item is not None:
-                    got = True
+                if item is not None and (args.count == 0 or n < args.count):
                     print(format_sample(args.run_id, *item), flush=True)
                     n += 1
-            if not got:
-                continue
     except BrokenPipeError:
         pass
     finally:

@@ -10,8 +10,8 @@ nanoseconds. Arrays are JSON lists of floats. Lengths that hold for every vehicl
 schema (n = 9 links, nq = 8 joints, 14 = 6 + nq generalized coordinates); the number of thrusters m (12 for
 the 2020 robot, 7 for 2016) is not, so thruster arrays are unconstrained.
 
-Every Struct is keyword-only; ``header`` is filled by the node runner (seq, stamp_ns, source), so node code
-builds messages without it.
+Every Struct is keyword-only (construct with field names; on the wire ``header`` comes first). ``header`` is
+filled by the node runner (seq, stamp_ns, source), so node code builds messages without it.
 """
 
 from typing import Annotated, Literal
@@ -67,14 +67,14 @@ class _Msg(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     header: Header = msgspec.field(default_factory=_header)
 
 
-class ClockTick(_Msg):
+class ClockTick(_Msg, kw_only=True):
     """``clock``: the plant's sim time per tick (lockstep) or the operator's wall tick (real time)."""
 
     tick: Tick
     sim_ns: D(int, "[ns] sim time of the tick, tick * period")
 
 
-class Truth(_Msg):
+class Truth(_Msg, kw_only=True):
     """``plant/truth``: the plant's true state at t_k (for the mocap bridge, the recorder and analysis only;
     no controller may subscribe). ``thrust`` and ``joint_torque`` are the actually produced forces [N] and
     applied torques [Nm]; ``link_position``/``link_quaternion`` are the 9 link centres (inertial frame)."""
@@ -94,7 +94,7 @@ class Truth(_Msg):
                        "orientations of links 1..9, body -> inertial, [x, y, z, w]")
 
 
-class RobotSensors(_Msg):
+class RobotSensors(_Msg, kw_only=True):
     """``robot/sensors``: what the robot itself reports (Eelume Suite): orientation of the base link and the
     joint angles [rad], sampled at ``sample_ns``."""
 
@@ -104,7 +104,7 @@ class RobotSensors(_Msg):
     q: D(Joints, "[rad] joint angles q_1..q_8")
 
 
-class MocapPose(_Msg):
+class MocapPose(_Msg, kw_only=True):
     """``mocap/pose``: one motion-capture frame of the base link, exposed at ``sample_ns`` (earlier than its
     arrival by the latency); ``valid=false`` with a ``reason`` when the frame was lost (the pose fields then
     carry the last value or zeros and must be ignored)."""
@@ -118,7 +118,7 @@ class MocapPose(_Msg):
     reason: D(Literal["", "dropout", "volume", "surface"], "why the frame is invalid (\"\" when valid)") = ""
 
 
-class Desired(_Msg):
+class Desired(_Msg, kw_only=True):
     """``controller/desired``: thruster forces [N], joint torques [Nm] and, for position-mode joints (2016),
     joint angle references [rad]."""
 
@@ -128,7 +128,7 @@ class Desired(_Msg):
     joint_reference: D(Joints, "[rad] joint angle references (position-mode joints, 2016)")
 
 
-class ControllerTelemetry(_Msg):
+class ControllerTelemetry(_Msg, kw_only=True):
     """``controller/telemetry``: the law's internals per tick: sliding variable ``sigma``, adaptive gains
     ``k1``/``k2`` (empty lists when the law has none), reference (``*_d``) and estimate (``*_hat``), commanded
     generalized force ``tau``, allocation residual ``wrench_error`` (requested - achieved), SRMTP task errors
@@ -164,7 +164,7 @@ class ControllerTelemetry(_Msg):
     mocap_valid: D(bool, "the mocap frame used this tick was valid") = True
 
 
-class DriverCommand(_Msg):
+class DriverCommand(_Msg, kw_only=True):
     """``driver/command``: thruster commands in [-100, 100] (current 0.23 A per unit), joint torques [Nm],
     joint references [rad]; ``watchdog`` is true when the watchdog zeroed thrust; ``desired_age_ns`` is the
     age of the desired command used."""
@@ -181,7 +181,7 @@ class DriverCommand(_Msg):
 EventKind = Literal["arm", "disarm", "start", "stop", "stall", "error", "fault", "info"]
 
 
-class OpsEvent(_Msg):
+class OpsEvent(_Msg, kw_only=True):
     """``ops/events``: lifecycle and operator events. ``node`` is the node concerned (the target of
     arm/disarm, the node that stalled), ``text`` free text (for kind="info" from the runner's shutdown: the
     node's perf counters as a JSON object). kind="start" carries ``start_ns``, the common start instant
