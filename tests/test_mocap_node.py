@@ -136,3 +136,53 @@ def test_rate_below_the_tick_and_scheduled_blackout(tmp_path):
         else:
             assert m.valid and m.position == pytest.approx([0.2 * t, 0.0, -0.8], abs=1e-12)
     assert np.sum([not m.valid for m, _ in poses.values()]) == 5 + 3  # blackout 20..28, surface 30..34
+
+
+def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
+    sc = {"scenario": {"name": "t", "mode": "realtime", "duration_s": 0.8, "seed": 2},
+          "vehicle": {"model": "eelume_2020", "base_link": 5},
+          "rates": {"controller_hz": 100.0, "mocap_hz": 50.0, "truth_hz": 100.0},
+          "mocap": {"profile": "ideal", "latency_s": 0.03}}
+    path = tmp_path / "scenario-rt.json"
+    path.write_text(json.dumps(sc))
+    run_id = f"t-{uuid.uuid4().hex[:8]}"
+    hub, node_cfg = launcher_configs()
+    poses = []
+    with Control(run_id, hub) as ctl:
+        out = Outlet(ctl.session, run_id, "plant_emulator", ["plant/truth"])
+        sub = PassiveSubscriber(ctl.session, run_id, keys.key(run_id, "mocap/pose"))
+        with open(tmp_path / "rt.log", "w+") as log:
+            proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", run_id],
+                                    env={**os.environ, **env_for(node_cfg)}, stdout=log,
+                                    stderr=subprocess.STDOUT)
+            try:
+                ctl.wait_for([NAME], timeout_s=20)
+                start_ns = ctl.start([NAME], delay_s=0.1)
+                k = 0
+                while proc.poll() is None and k < 200:  # truth at ~100 Hz of wall time, x = 0.2 m/s · t
+                    now = time.monotonic_ns()
+                    if now >= start_ns:
+                        m = truth(0)
+                        m.tick = k
+                        m.position = [0.2 * (now - start_ns) * 1e-9, 0.0, -0.8]
+                        out.publish("plant/truth", m, now)
+                        k += 1
+                    time.sleep(0.01)
+                assert proc.wait(timeout=10) == 0
+                time.sleep(0.2)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                proc.wait()
+            for _, payload, _ in sub.drain():
+                poses.append(decode(MocapPose, payload, "mocap/pose"))
+            sub.close()
+            out.close()
+    assert 25 <= len(poses) <= 41  # 0.8 s at 50 Hz
+    assert [p.frame for p in poses] == list(range(len(poses)))
+    late = [p for p in poses if (p.sample_ns - start_ns) * 1e-9 > 0.05]
+    assert len(late) > 20
+    for p in late:
+        age = (p.header.stamp_ns - p.sample_ns) * 1e-9
+        assert 0.03 - 1e-3 <= age < 0.03 + 0.03  # the latency, plus at most a truth period and scheduling
+        assert p.valid and abs(p.position[0] - 0.2 * (p.sample_ns - start_ns) * 1e-9) < 1e-3
