@@ -85,6 +85,8 @@ def test_crossflow_strips_against_closed_form():
         scale = k * (r * r * h**3 + v * v * h)
         assert abs(f[1] + k * i0) <= tol * scale + 1e-15
         assert abs(f[5] + k * i1) <= tol * scale * h + 1e-15
+        g = drag_wrenches(np.array([[0, 0, v, 0, -r, 0]]), c)[0]  # the same flow in z: w = v, pitch q = -r
+        assert abs(g[2] - f[1]) < 1e-15 and abs(g[4] + f[5]) < 1e-15
     assert abs(_exact_crossflow(0.05, 0.4, h)[0]) > 0.01  # the reference is not trivially zero
 
 

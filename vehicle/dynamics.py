@@ -19,7 +19,7 @@ import numpy as np
 from scipy.linalg.lapack import dposv
 
 from .hydro import drag_wrenches
-from .kinematics import cross, update
+from .kinematics import update
 from .model import NV, Data, Model, check_state, v_from_pin, v_to_pin, x_to_pin
 
 ZERO3 = np.zeros(3)
@@ -61,14 +61,17 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
         ez = data.R[:, 2, :]  # world up in each link frame
         f[:, :3] -= (model.buoyancy - model.weight)[:, None] * ez
         if hydro.cg_offset_m != 0.0:
-            f[:, 3:] += model.weight[:, None] * cross(model.cg, ez)
+            f[:, 3:] += (model.weight_cg_skew @ ez[:, :, None])[:, :, 0]  # W · cg × ez
     return f
 
 
-def terms_pin(model: Model, data: Data, xp, vp, current=None, mass: bool = True):
-    """(M, h) in Pinocchio order in one kinematic pass; M is None when mass=False. Fills data (kinematics)."""
+def terms_pin(model: Model, data: Data, xp, vp, current=None, mass: bool = True, thrust=None):
+    """(M, h) in Pinocchio order in one kinematic pass; M is None when mass=False. Fills data (kinematics).
+    With `thrust` (m,) [N], h also carries minus the thrusters' generalized force: h − B(q) thrust."""
     a = update(model, data, xp, vp)
     f = link_wrenches(model, data, a, current)
+    if thrust is not None:
+        f -= model.thruster_select @ (model.thruster_wrench * thrust[:, None])
     Jf = data.J.reshape(-1, NV)
     h = Jf.T @ f.reshape(-1)
     if not mass:

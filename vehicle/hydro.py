@@ -82,8 +82,9 @@ class DragCoefficients:
     linear: np.ndarray  # (n, 6) diagonal of D_L
     quadratic: np.ndarray  # (n, 2) [½ρ C_dx π r², ½ρ C_dφ 2π r L r³] for surge and roll
     strip_x: np.ndarray  # (2n, K) strip positions along the link, y rows then z rows
-    strip_w: np.ndarray  # (2n, K) ½ρ C_dc 2r × Gauss weight × half length
-    strip_wx: np.ndarray  # (2n, K) the same times the strip position
+    strip_w: (
+        np.ndarray
+    )  # (2n, K, 2) −½ρ C_dc 2r × Gauss weight × half length × [1, ∓x]: (f_y, m_z), (f_z, m_y)
 
 
 def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
@@ -101,8 +102,11 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
     k = np.tile(0.5 * rho * hydro.c_dc * 2 * r, 2)[:, None]
     x = half * _XI[None, :]
     w = k * half * _W[None, :]
-    out = DragCoefficients(linear, quadratic, x, w, w * x)
-    for a in (linear, quadratic, x, w, out.strip_wx):
+    n = len(length)
+    sign = np.repeat([-1.0, 1.0], n)[:, None]  # m_z = −∫x f_y... see drag_wrenches
+    strip_w = -np.stack([w, -sign * w * x], axis=2)
+    out = DragCoefficients(linear, quadratic, x, strip_w)
+    for a in (linear, quadratic, x, strip_w):
         a.setflags(write=False)
     return out
 
@@ -118,11 +122,7 @@ def drag_wrenches(nu_r: np.ndarray, c: DragCoefficients) -> np.ndarray:
     a = nu_r[:, 1:3].T.reshape(-1, 1)  # (2n, 1): v's then w's
     b = np.concatenate([nu_r[:, 5], -nu_r[:, 4]])[:, None]
     s = a + b * c.strip_x
-    s = np.abs(s) * s
-    force = (s * c.strip_w).sum(axis=1)
-    moment = (s * c.strip_wx).sum(axis=1)
-    f[:, 1] -= force[:n]
-    f[:, 2] -= force[n:]
-    f[:, 5] -= moment[:n]
-    f[:, 4] += moment[n:]
+    cf = np.einsum("nk,nkj->nj", np.abs(s) * s, c.strip_w)  # (2n, 2): rows (f_y, m_z) then (f_z, m_y)
+    f[:, 1::4] += cf[:n]
+    f[:, 2:5:2] += cf[n:]
     return f

@@ -42,6 +42,7 @@ class Model:
     weight: np.ndarray  # (9,) m g, or zeros when restoring is off
     buoyancy: np.ndarray  # (9,) buoyancy_factor m g, or zeros
     cg: np.ndarray  # (9, 3) centre of gravity in the link frame
+    weight_cg_skew: np.ndarray  # (9, 3, 3) W_i S(cg_i): the weight's moment about the centre is −W cg × ez
     thruster_link: np.ndarray  # (m,) 0-based link index
     thruster_wrench: np.ndarray  # (m, 6) wrench per newton at the link centre, link frame
     thruster_select: np.ndarray  # (9, m) 1 where thruster k is on link i
@@ -153,6 +154,7 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
     buoyancy = on * hydro.buoyancy_factor * masses * hydro.g_m_s2
     cg = np.zeros((n, 3))
     cg[:, 2] = -cg_off
+    weight_cg_skew = np.array([w * np.cross(c, np.eye(3)).T for w, c in zip(weight, cg, strict=True)])
 
     m = description.n_thrusters
     t_link = np.array([th.link - 1 for th in description.thrusters], dtype=int)
@@ -166,7 +168,8 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
 
     arrays = dict(
         joint_ids=joint_ids, centre_offset=offset, support=support, inertia_rb=inertia_rb, inertia=inertia,
-        weight=weight, buoyancy=buoyancy, cg=cg, thruster_link=t_link, thruster_wrench=t_wrench,
+        weight=weight, buoyancy=buoyancy, cg=cg, weight_cg_skew=weight_cg_skew, thruster_link=t_link,
+        thruster_wrench=t_wrench,
         thruster_select=t_select, x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
     )  # fmt: skip
     for a in arrays.values():

@@ -1,0 +1,87 @@
+"""Fixed-step integrators on the configuration manifold (DESIGN §4, "Integration").
+
+The state is (x, v): x the free-flyer configuration (position, unit quaternion, joint angles), v the velocity
+in the body frame (2.3). `acc(t, x, v)` returns v̇; `integrate(x, dx)` is x ⊕ dx (pin.integrate: the base
+pose on SE(3), so the quaternion stays unit without renormalising).
+
+`rk4` is Runge-Kutta-Munthe-Kaas of order 4: the classical tableau applied to the increment θ of
+x(t) = x₀ ⊕ θ(t), whose derivative is θ̇ = dexp⁻¹(θ, ξ) ≈ ξ + ½[θ, ξ] + ¹⁄₁₂[θ, [θ, ξ]] for the free-flyer's
+SE(3) body twist ξ (joints are Euclidean: θ̇ = q̇). Summing the stages' body velocities without that
+correction (the naive scheme) drops to second order: momentum drifted 1.1e-6 in 5 s at 1 ms, scaling as h²;
+with it the error falls as h⁴ (tests/test_plant_integrator.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+Acc = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+Integrate = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def dexpinv_free_flyer(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """dexp⁻¹ on the first 6 entries (SE(3) twist [v; ω], Pinocchio LOCAL) truncated after ad_θ², identity on
+    the rest (joints): ξ + ½[θ, ξ] + ¹⁄₁₂[θ, [θ, ξ]], with [(ρ, φ), (v, ω)] = (φ × v + ρ × ω, φ × ω)."""
+    r0, r1, r2, p0, p1, p2 = (float(c) for c in theta[:6])
+    v0, v1, v2, w0, w1, w2 = (float(c) for c in xi[:6])
+
+    def bracket(a0, a1, a2, b0, b1, b2):
+        return (
+            p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1,
+            p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
+            p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
+            p1 * b2 - p2 * b1,
+            p2 * b0 - p0 * b2,
+            p0 * b1 - p1 * b0,
+        )
+
+    c1 = bracket(v0, v1, v2, w0, w1, w2)
+    c2 = bracket(*c1)
+    out = xi.copy()
+    out[:6] += [0.5 * a + b / 12.0 for a, b in zip(c1, c2, strict=True)]
+    return out
+
+
+def rk4(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+    """One RKMK4 step of (x⁻¹ẋ = v on the group, v̇ = acc) (module docstring): returns (x', v')."""
+    a1 = acc(t, x, v)
+    v2 = v + 0.5 * h * a1
+    th2 = 0.5 * h * v
+    a2 = acc(t + 0.5 * h, integrate(x, th2), v2)
+    k2 = dexpinv_free_flyer(th2, v2)
+    v3 = v + 0.5 * h * a2
+    th3 = 0.5 * h * k2
+    a3 = acc(t + 0.5 * h, integrate(x, th3), v3)
+    k3 = dexpinv_free_flyer(th3, v3)
+    v4 = v + h * a3
+    th4 = h * k3
+    a4 = acc(t + h, integrate(x, th4), v4)
+    k4 = dexpinv_free_flyer(th4, v4)
+    x_new = integrate(x, (h / 6.0) * (v + 2.0 * (k2 + k3) + k4))
+    return x_new, v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+
+
+def rk2(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+    """Heun's second-order step: returns (x', v')."""
+    a1 = acc(t, x, v)
+    v2 = v + h * a1
+    a2 = acc(t + h, integrate(x, h * v), v2)
+    return integrate(x, 0.5 * h * (v + v2)), v + 0.5 * h * (a1 + a2)
+
+
+def euler(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+    """Semi-implicit (symplectic) Euler: v' = v + h acc(x, v), x' = x ⊕ h v'. First order; for comparison."""
+    v_new = v + h * acc(t, x, v)
+    return integrate(x, h * v_new), v_new
+
+
+INTEGRATORS = {"rk4": rk4, "rk2": rk2, "euler": euler}
+EVALUATIONS = {"rk4": 4, "rk2": 2, "euler": 1}
+
+
+def substeps(dt: float, step: float) -> tuple[int, float]:
+    """Cut a plant step dt into n equal integrator steps no longer than `step` (1e-9 relative slack)."""
+    n = max(1, int(np.ceil(dt / step - 1e-9)))
+    return n, dt / n

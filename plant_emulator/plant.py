@@ -1,0 +1,210 @@
+"""The plant: the robot and the water, stepped in fixed time (DESIGN §4-5). Pure logic, no Zenoh.
+
+    plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("lab"))
+    plant.reset(position=(0, 0, -1), q=c_shape)
+    plant.step(thruster_commands, joint_inputs, dt=0.01)
+    plant.state, plant.link_states()
+
+A step holds the commands over dt (zero-order hold, like the lockstep rig), cuts dt into integrator steps of
+at most `config.step_s`, and per integrator step advances the actuators first and then the body with
+`config.integrator`. Inside the step the thrust follows the thruster lag exactly (f_ss + (f₀ − f_ss)e^{−s/T},
+checked against the actuator's own end-of-step value), the 2020 joints apply the (limited, delayed) torque
+held over the step, and the 2016 joints' P controller is evaluated inside the right-hand side.
+The state is kept in Pinocchio's order; `state` and `link_states()` convert to the thesis's order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+import vehicle
+from vehicle.dynamics import solve_spd, terms_pin
+from vehicle.kinematics import link_velocities_world, update
+
+from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque, thrust_map
+from .config import PlantConfig
+from .integrator import INTEGRATORS, substeps
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """The plant's state at time t (thesis order; quaternion [x, y, z, w] of the base link, body → world)."""
+
+    t: float
+    position: np.ndarray  # (3,) base-link centre, world [m]
+    quaternion: np.ndarray  # (4,)
+    q: np.ndarray  # (8,) joint angles [rad]
+    v: np.ndarray  # (3,) base linear velocity, base frame [m/s]
+    omega: np.ndarray  # (3,) base angular velocity, base frame [rad/s]
+    qdot: np.ndarray  # (8,) [rad/s]
+    thrust: np.ndarray  # (m,) actual thrust at t [N]
+    joint_torque: np.ndarray  # (8,) actual joint torque [Nm]
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.concatenate([self.position, self.quaternion, self.q])
+
+    @property
+    def zeta(self) -> np.ndarray:
+        return np.concatenate([self.v, self.omega, self.qdot])
+
+
+@dataclass(frozen=True)
+class LinkStates:
+    """Per link (link 1 first): centre position (9,3), rotation link → world (9,3,3), world-frame linear
+    velocity of the centre (9,3) and world-frame angular velocity (9,3)."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    omega: np.ndarray
+
+
+def _input(name: str, value, n: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {np.shape(value)}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: non-finite value in {a.tolist()}")
+    return a
+
+
+class Plant:
+    """One emulated robot in the water. `description`: a vehicle.Description; `config`: a PlantConfig."""
+
+    def __init__(self, description: vehicle.Description, config: PlantConfig | None = None):
+        if not isinstance(description, vehicle.Description):
+            raise ValueError(f"description: expected a vehicle.Description, got {type(description).__name__}")
+        config = PlantConfig() if config is None else config
+        if not isinstance(config, PlantConfig):
+            raise ValueError(f"config: expected a PlantConfig, got {type(config).__name__}")
+        self.description, self.config = description, config
+        self.model = vehicle.build(description, config.hydro())
+        self.data = vehicle.Data(self.model)
+        self.m, self.n_joints = description.n_thrusters, description.n_joints
+        self.thruster_params = config.thruster_params(description)
+        self.thrusters = ThrusterBank(self.thruster_params, self.m)
+        self.position_joints = description.joint_mode == "position"
+        self.joint_params = config.joint_params(description)
+        self.servo_params = config.servo_params(description)
+        self.joints = JointTorqueActuator(self.joint_params, self.n_joints)
+        self._step = INTEGRATORS[config.integrator]
+        self._current = np.array(config.current_m_s, dtype=float) if any(config.current_m_s) else None
+        self._jperm = self.model.v_perm[6:] - 6  # joint (thesis index) for each Pinocchio joint dof
+        self._integrate = lambda x, dx: pin.integrate(self.model.pin, x, dx)
+        self.saturation_count = 0
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------ state
+    def reset(self, position=(0.0, 0.0, -1.0), quaternion=(0.0, 0.0, 0.0, 1.0), q=None, zeta=None, t=0.0):
+        """Put the robot at rest (or at ζ) at the given pose and time; actuators back to zero."""
+        x = vehicle.configuration(position, quaternion, q)
+        zeta = np.zeros(vehicle.NV) if zeta is None else _input("zeta", zeta, vehicle.NV)
+        if not (isinstance(t, (int, float)) and math.isfinite(t)):
+            raise ValueError(f"t: expected a finite time [s], got {t!r}")
+        self._xp = vehicle.model.x_to_pin(self.model, x).copy()
+        self._vp = vehicle.model.v_to_pin(self.model, zeta).copy()
+        self.t = float(t)
+        self.thrusters.reset()
+        self.joints.reset()
+        self._tau_pin = np.zeros(vehicle.NV)  # joint torques held over the step (Pinocchio order)
+        self._q_ref_pin = self._xp[7:].copy()  # 2016: hold the initial shape until told otherwise
+        self.saturation_count = 0
+
+    def set_current(self, current_m_s) -> None:
+        """Change the water current (inertial frame, m/s), e.g. from a schedule."""
+        c = _input("current_m_s", current_m_s, 3)
+        self._current = c if np.any(c) else None
+
+    @property
+    def state(self) -> PlantState:
+        x = vehicle.model.x_from_pin(self.model, self._xp)
+        z = vehicle.model.v_from_pin(self.model, self._vp)
+        return PlantState(
+            t=self.t, position=x[:3].copy(), quaternion=x[3:7].copy(), q=x[7:].copy(), v=z[:3].copy(),
+            omega=z[3:6].copy(), qdot=z[6:].copy(), thrust=self.thrusters.thrust.copy(),
+            joint_torque=self._joint_torque_now(),
+        )  # fmt: skip
+
+    def _joint_torque_now(self) -> np.ndarray:
+        if self.position_joints:
+            tau_pin = joint_servo_torque(self._q_ref_pin, self._xp[7:], self._vp[6:], self.servo_params)
+            out = np.zeros(self.n_joints)
+            out[self._jperm] = tau_pin
+            return out
+        return self.joints.applied.copy()
+
+    def link_states(self) -> LinkStates:
+        """World pose and velocity of each of the 9 link centres."""
+        update(self.model, self.data, self._xp, self._vp)
+        v, w = link_velocities_world(self.model, self.data)
+        return LinkStates(self.data.p.copy(), self.data.R.copy(), v, w)
+
+    def kinetic_energy(self) -> float:
+        """½ζᵀM(q)ζ with this plant's own M (rigid plus, when on, added mass) [J]."""
+        M, _ = terms_pin(self.model, self.data, self._xp, self._vp)
+        return 0.5 * float(self._vp @ M @ self._vp)
+
+    # ------------------------------------------------------------------------------------------- step
+    def step(self, thruster_commands, joint_inputs, dt: float) -> PlantState:
+        """Advance by dt [s] with thruster commands (m,) in [−100, 100] (out-of-range values are clipped and
+        counted in `saturation_count`) and joint inputs (8,): torques [Nm] for torque joints (2020), angle
+        references [rad] for position joints (2016). Returns the new state."""
+        u = _input("thruster_commands", thruster_commands, self.m)
+        joint_in = _input("joint_inputs", joint_inputs, self.n_joints)
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: expected a finite step > 0 s, got {dt!r}")
+        over = np.abs(u) > COMMAND_LIMIT
+        if over.any():
+            self.saturation_count += int(over.sum())
+            u = np.clip(u, -COMMAND_LIMIT, COMMAND_LIMIT)
+        if self.position_joints:
+            self._q_ref_pin = joint_in[self._jperm]
+        n, h = substeps(float(dt), self.config.step_s)
+        for _ in range(n):
+            self._substep(u, joint_in, h)
+        return self.state
+
+    def _thrust_profile(self, u: np.ndarray, h: float):
+        """(f0, target, decay-time or None): the thrust over the coming step, f(s) = target + (f0 − target)
+        e^{−s/T}; falls back to a linear ramp when the actuator's own end value disagrees."""
+        f0 = self.thrusters.thrust.copy()
+        f1 = self.thrusters.step(u, h)
+        p = self.thruster_params
+        if p.ideal or p.tau_s <= 0.0:
+            return f1, f1, None
+        target = thrust_map(u, p)
+        expected = target + (f0 - target) * math.exp(-h / p.tau_s)
+        if float(np.abs(expected - f1).max()) <= 1e-9 * (1.0 + p.max_thrust_n):
+            return f0, target, p.tau_s
+        return f0, f1, -1.0  # linear ramp f0 → f1
+
+    def _substep(self, u: np.ndarray, joint_in: np.ndarray, h: float) -> None:
+        f0, target, tau = self._thrust_profile(u, h)
+        if not self.position_joints:
+            self._tau_pin[6:] = self.joints.step(joint_in, h)[self._jperm]
+        t0 = self.t
+
+        def thrust_at(s: float) -> np.ndarray:
+            if tau is None:
+                return target
+            if tau < 0:
+                return f0 + (target - f0) * (s / h)
+            return target + (f0 - target) * math.exp(-s / tau)
+
+        model, data, current, servo = self.model, self.data, self._current, self.servo_params
+        tau_pin, q_ref = self._tau_pin, self._q_ref_pin
+        position_joints = self.position_joints
+
+        def acc(t, xp, vp):
+            M, hb = terms_pin(model, data, xp, vp, current, thrust=thrust_at(t - t0))
+            if position_joints:
+                tau_pin[6:] = joint_servo_torque(q_ref, xp[7:], vp[6:], servo)
+            return solve_spd(M, tau_pin - hb)
+
+        self._xp, self._vp = self._step(acc, self._integrate, t0, self._xp, self._vp, h)
+        self.t = t0 + h
