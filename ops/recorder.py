@@ -13,9 +13,9 @@ sequence gaps from the ``header.seq`` of each publisher — is written as MCAP m
 and returned.
 
 The chunk size: a lockstep tick of the 2020 rig (truth, sensors, clock, mocap, desired, telemetry, driver
-command) is about 7 kB of JSON, 0.7 MB per second of traffic at 100 Hz; the default 256 kB chunk is therefore
-about 0.4 s of traffic at 100 Hz (measured in tests/test_ops_recorder.py), and the 0.5 s age limit bounds the
-loss when traffic is slower.
+command) is about 5.1 kB of JSON, 0.51 MB per second of traffic at 100 Hz; the default 256 kB chunk is
+therefore about 0.5 s of traffic at 100 Hz (measured in tests/test_ops_recorder.py), and the 0.5 s age
+limit bounds the loss when traffic is slower (measured: a SIGKILL loses at most ~50 ticks = 0.5 s).
 
 The process (``python -m ops.recorder --run-id ID --out FILE.mcap``) subscribes passively to ``aiauv/<ID>/**``
 (``bus.PassiveSubscriber``, reliable, never dropping), declares its liveliness token ``alive/recorder`` only
@@ -47,6 +47,7 @@ from bus.messages import TOPICS, json_schema_bytes
 CHUNK_SIZE = 256 * 1024
 MAX_CHUNK_AGE_S = 0.5
 SUMMARY_NAME = "recorder.summary"
+CLOSE_TIMEOUT_S = 2.0
 
 
 class _Header(msgspec.Struct):
@@ -351,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     session = open_session(resolve(section))
     try:
         sub = PassiveSubscriber(session, args.run_id)
-        token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))
+        _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))  # noqa: F841
         print(f"recorder: recording {keys.run_all(args.run_id)} to {args.out}", flush=True)
         while not stop.is_set():
             item = sub.get(timeout_s=0.1)
@@ -362,13 +363,14 @@ def main(argv: list[str] | None = None) -> int:
             log.maybe_flush()
         for key, payload, recv_ns in sub.drain():
             log.write(key, payload, recv_ns)
-        token.undeclare()
-        sub.close()
     finally:
-        summary = log.finish()
+        summary = log.finish()  # the file is complete before any Zenoh teardown
+        print(format_summary(summary), flush=True)
+        # Closing a Zenoh session was seen to hang (once in ~20 runs, while peers closed at the same time);
+        # the log is finished by now, so a close that takes more than CLOSE_TIMEOUT_S ends the process.
+        threading.Timer(CLOSE_TIMEOUT_S, lambda: os._exit(0)).start()
         session.close()
-    print(format_summary(summary), flush=True)
-    return 0
+    os._exit(0)
 
 
 if __name__ == "__main__":

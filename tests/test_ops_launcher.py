@@ -158,7 +158,9 @@ def test_scheduled_kill_fault_is_applied_at_its_sim_time(tmp_path):
 
 
 def test_sigterm_ignoring_child_is_killed_in_the_stop(tmp_path):
-    sup, _, link = _supervise(tmp_path, "term1", duration=0.5, extra={"controller": ["--ignore-term"]})
+    sup, _, link = _supervise(
+        tmp_path, "term1", duration=0.5, stall_timeout_s=1.0, extra={"controller": ["--ignore-term"]}
+    )
     t0 = time.monotonic()
     out = sup.run(link)
     # the stubborn controller never exits at the end -> the others finish; the run is still alive ... until

@@ -255,3 +255,57 @@ def test_bad_arguments_are_refused(tmp_path):
         McapLog(tmp_path / "x.mcap", "r1", compression="gzip")
     with pytest.raises(ValueError, match="run id"):
         McapLog(tmp_path / "x.mcap", "a/b")
+
+
+def test_two_runs_at_once_never_mix(tmp_path):
+    """Issue 4: two recorders of two runs on one Zenoh network (one hub, as two launches on one machine would
+    share a host), one run id a string prefix of the other: each log holds exactly its own run's messages."""
+    from bus.lifecycle import Control, Outlet
+    from bus.session import env_for, launcher_configs
+
+    hub, node = launcher_configs()
+    env = {**os.environ, **env_for(node), "PYTHONPATH": str(ROOT)}
+    runs = ("iso1", "iso10")
+    with Control(runs[0], hub) as ctl:
+        procs = {
+            r: subprocess.Popen(
+                [sys.executable, "-m", "ops.recorder", "--run-id", r, "--out", str(tmp_path / f"{r}.mcap")],
+                env=env,
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+            for r in runs
+        }
+        other = Control(runs[1], session=ctl.session)
+        try:
+            ctl.wait_for(["recorder"], timeout_s=20)
+            other.wait_for(["recorder"], timeout_s=20)
+            time.sleep(0.3)
+            outlets = {r: Outlet(ctl.session, r, f"pub_{r}", ["clock", "ops/events"]) for r in runs}
+            for k in range(200):
+                for i, r in enumerate(runs):
+                    outlets[r].publish("clock", ClockTick(tick=k, sim_ns=(i + 1) * k), k)
+            outlets[runs[1]].publish("ops/events", OpsEvent(kind="info", text="only in iso10"), 0)
+            time.sleep(0.3)
+            for r in runs:
+                procs[r].send_signal(signal.SIGTERM)
+            logs = {r: procs[r].communicate(timeout=10)[0] for r in runs}
+            for o in outlets.values():
+                o.close()
+        finally:
+            other.close()
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+    for i, r in enumerate(runs):
+        assert procs[r].returncode == 0, logs[r]
+        msgs = list(read_messages(tmp_path / f"{r}.mcap"))
+        assert {m.topic.split("/")[1] for m in msgs} == {r}
+        clock = [json.loads(m.data) for m in msgs if m.topic.endswith("/clock")]
+        assert [c["tick"] for c in clock] == list(range(200))
+        assert all(c["sim_ns"] == (i + 1) * c["tick"] and c["header"]["source"] == f"pub_{r}" for c in clock)
+        s = read_summary(tmp_path / f"{r}.mcap")
+        assert s["foreign"] == 0 and s["gaps"] == 0 and s["topics"]["clock"]["messages"] == 200
+        assert ("ops/events" in s["topics"]) == (r == "iso10")
