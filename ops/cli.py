@@ -2,7 +2,7 @@
 
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
             [--profile ideal|lab] [--mode lockstep|realtime] [--duration S] [--seed N] [--out DIR]
-            [--rerun spawn|connect URL|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
+            [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
     ops scenarios                 one line per scenario file
     ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)
     ops analyze RUN... [--thesis TABLE]      (ops.analysis)
@@ -60,11 +60,9 @@ def _rerun(values: list[str] | None) -> tuple[str, str]:
         return "off", ""
     mode, rest = values[0], values[1:]
     if mode not in ("spawn", "connect", "save", "off"):
-        raise ConfigError("--rerun", f"must be spawn, connect URL, save [FILE.rrd] or off, got {mode!r}")
-    if mode == "connect" and len(rest) != 1:
-        raise ConfigError(
-            "--rerun", "connect needs the viewer's URL (e.g. rerun+http://127.0.0.1:9876/proxy)"
-        )
+        raise ConfigError("--rerun", f"must be spawn, connect [URL], save [FILE.rrd] or off, got {mode!r}")
+    if mode == "connect" and len(rest) > 1:
+        raise ConfigError("--rerun", "connect takes one URL (default: the local viewer)")
     if mode in ("spawn", "off") and rest or mode == "save" and len(rest) > 1:
         raise ConfigError("--rerun", f"unexpected {' '.join(rest)!r} after {mode!r}")
     return mode, rest[0] if rest else ""
@@ -133,8 +131,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sink(values: list[str] | None, default: str = "spawn") -> dict[str, Any]:
-    mode, target = _rerun(values or [default])
+def _sink(values: list[str] | None) -> dict[str, Any]:
+    """ops.monitor's sink arguments; none given: the monitor's default (a viewer, or an .rrd headless)."""
+    if not values:
+        return {"sink": None}
+    mode, target = _rerun(values)
+    if mode == "off":
+        raise ConfigError("--rerun", "'off' makes no sense here")
     return {"sink": mode, "target": target}
 
 
@@ -147,13 +150,15 @@ def cmd_analyze(rest: list[str]) -> int:
 def cmd_monitor(args: argparse.Namespace) -> int:
     from ops import monitor
 
-    return int(monitor.attach(args.run_id, **_sink(args.rerun)) or 0)
+    monitor.attach(args.run_id, **_sink(args.rerun))
+    return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from ops import monitor
 
-    return int(monitor.replay(args.file, **_sink(args.rerun)) or 0)
+    print(monitor.replay(args.file, **_sink(args.rerun)))
+    return 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -173,7 +178,12 @@ def parser() -> argparse.ArgumentParser:
         parser_.add_argument("--seed", type=int, metavar="N")
         parser_.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any scenario key")
     r.add_argument("--out", default="runs", metavar="DIR", help="parent of the run directory (default: runs)")
-    r.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn | connect URL | save [FILE.rrd] | off")
+    r.add_argument(
+        "--rerun",
+        nargs="+",
+        metavar="MODE",
+        help="spawn | connect [URL] | save [FILE.rrd] | off (default off)",
+    )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenarios", help="list the scenarios")
