@@ -57,10 +57,26 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (n, 3, 3) → unit quaternions (n, 4) [x, y, z, w] with w >= 0."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(R).as_quat()  # scalar-last
+    """Rotation matrices (n, 3, 3) → unit quaternions (n, 4) [x, y, z, w] with w >= 0 (Shepperd's method:
+    per matrix, the largest of 4w², 4x², 4y², 4z² picks the well-conditioned formula; vectorized)."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    big = np.stack([m00 + m11 + m22, m00 - m11 - m22, -m00 + m11 - m22, -m00 - m11 + m22], axis=1)
+    case = np.argmax(big, axis=1)
+    s = 2.0 * np.sqrt(np.maximum(1.0 + big[np.arange(len(R)), case], 1e-300))  # = 4 · |largest component|
+    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    s21, s02, s10 = R[:, 2, 1] + R[:, 1, 2], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 0] + R[:, 0, 1]
+    q = np.empty((len(R), 4))
+    cases = [
+        (d21, d02, d10, 0.25 * s * s),  # w largest: [x, y, z, w] · s
+        (0.25 * s * s, s10, s02, d21),  # x largest
+        (s10, 0.25 * s * s, s21, d02),  # y largest
+        (s02, s21, 0.25 * s * s, d10),  # z largest
+    ]
+    for c, (x, y, z, w) in enumerate(cases):
+        sel = case == c
+        q[sel] = np.stack([x[sel], y[sel], z[sel], w[sel]], axis=1) / s[sel, None]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q * np.where(q[:, 3:4] < 0.0, -1.0, 1.0)
 
 

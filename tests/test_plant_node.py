@@ -45,7 +45,9 @@ def test_rotation_conversions_agree():
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(0)
-    R = Rotation.random(20, random_state=1).as_matrix()
+    axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5**0.5, 0.5**0.5, 0], [0, 0, 0]])
+    half_turns = Rotation.from_rotvec(np.pi * axes)  # w = 0: the x, y, z branches (and the identity)
+    R = np.concatenate([Rotation.random(40, random_state=1).as_matrix(), half_turns.as_matrix()])
     q = matrices_to_quaternions(R)
     assert np.all(q[:, 3] >= 0)
     np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)

@@ -58,6 +58,7 @@ class Driver:
         self._thrust = np.zeros(self.m)
         self._torque = np.zeros(self.nq)
         self._reference = np.zeros(self.nq)
+        self._command, self._torque_cmd = np.zeros(self.m), np.zeros(self.nq)
         self._t_desired: float | None = None
         self._t_first: float | None = None
 
@@ -87,6 +88,8 @@ class Driver:
             self.last_rejection = problem
             return False
         self._thrust, self._torque, self._reference = (a.copy() for a in arrays)
+        self._command = force_to_command(self._thrust, self.f_max)  # mapped once, sent while it is live
+        self._torque_cmd = clamp_torque(self._torque, self.torque_limit)
         self._t_desired = float(t)
         self.accepted += 1
         return True
@@ -100,8 +103,7 @@ class Driver:
         stale = self.watchdog.check(age if self._t_desired is not None else None)
         live = self.armed and not stale
         if live:
-            command = force_to_command(self._thrust, self.f_max)
-            torque = clamp_torque(self._torque, self.torque_limit)
+            command, torque = self._command.copy(), self._torque_cmd.copy()
         else:
             command, torque = np.zeros(self.m), np.zeros(self.nq)
         return DriverOutput(command, torque, self._reference.copy(), self.armed, bool(stale), age,
