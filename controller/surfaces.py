@@ -33,11 +33,18 @@ def skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def cross3(a, b) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~20 us per call here, this ~1 us)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a (x) b of [x, y, z, w] quaternions."""
     ea, wa, eb, wb = a[:3], a[3], b[:3], b[3]
     out = np.empty(4)
-    out[:3] = wa * eb + wb * ea + np.cross(ea, eb)
+    out[:3] = wa * eb + wb * ea + cross3(ea, eb)
     out[3] = wa * wb - ea @ eb
     return out
 
@@ -132,7 +139,7 @@ def quaternion_error(p: np.ndarray, p_d: np.ndarray) -> tuple[np.ndarray, float]
     """(eps_tilde, eta_tilde) of p_tilde = p_d^* (x) p, the orientation error of (2.8) (sign: module doc)."""
     e, w = p[:3], p[3]
     ed, wd = p_d[:3], p_d[3]
-    eps = wd * e - w * ed - np.cross(ed, e)
+    eps = wd * e - w * ed - cross3(ed, e)
     return eps, float(w * wd + e @ ed)
 
 
@@ -205,7 +212,7 @@ def t_apply(err: TrackingError, vec: np.ndarray) -> np.ndarray:
         out[0:3] = err.rotation @ vec[0:3]
     e = err.xi_tilde[3:6]
     w = vec[3:6]
-    out[3:6] = 0.5 * (err.eta_tilde * w + np.cross(e, w))
+    out[3:6] = 0.5 * (err.eta_tilde * w + cross3(e, w))
     return out
 
 
@@ -221,7 +228,7 @@ def t_inverse_apply(err: TrackingError, vec: np.ndarray, eta_min: float = 1e-3) 
     if abs(eta) < eta_min:
         eta = math.copysign(eta_min, eta if eta != 0.0 else 1.0)
     w = vec[3:6]
-    out[3:6] = 2.0 * (eta * eta * w + e * (e @ w) - eta * np.cross(e, w)) / (eta * (eta * eta + e @ e))
+    out[3:6] = 2.0 * (eta * eta * w + e * (e @ w) - eta * cross3(e, w)) / (eta * (eta * eta + e @ e))
     return out
 
 

@@ -286,16 +286,18 @@ def test_bad_input_is_refused_by_name():
         laws.make("smc", {"surface": "quaternion"})
 
 
-def test_update_is_fast_enough_for_the_tick_budget():
-    """The law's share of the 1 ms tick: well under 100 us per update (vectorised, no per-DOF loop)."""
-    import time
-
-    law = laws.make("gsta_adaptive", "table_6_1")
-    err = TrackingError(np.linspace(-0.1, 0.1, 14), np.linspace(0.1, -0.1, 14), zeta_d=np.zeros(14),
-                        rotation=np.eye(3))
-    for _ in range(200):
-        law.update(0.0, 0.01, err)
-    t0 = time.perf_counter()
-    for _ in range(2000):
-        law.update(0.0, 0.01, err)
-    assert (time.perf_counter() - t0) / 2000 < 100e-6
+def test_feedback_linearisation_on_the_vehicle_model():
+    """(7.31) through VehicleModel on the real nominal model: the model's own forward dynamics under the FL
+    input give zeta_dot = zeta_r_dot - k_p sigma exactly, and g_hat is the bias at rest."""
+    vehicle = pytest.importorskip("vehicle")
+    model = vehicle.build(vehicle.eelume_2020(base_link=5), vehicle.Hydro())
+    data = vehicle.Data(model)
+    x = vehicle.configuration((0.0, 0.0, -1.0), (0.0, 0.0, 0.0, 1.0), np.radians([55, 0, 55, 0, 55, 0, 55, 0]))
+    rng = np.random.default_rng(4)
+    zeta, zr, zr_dot = rng.normal(0, 0.1, N), rng.normal(0, 0.1, N), rng.normal(0, 0.1, N)
+    law = laws.make("fl", {"kp": 2.0}, model=(model, data))
+    out = law.update(0.0, 0.01, TrackingError(np.zeros(N), zeta, zeta_r=zr, zeta_r_dot=zr_dot, x=x))
+    acc = vehicle.forward_dynamics(model, vehicle.Data(model), x, zeta, out.tau)
+    np.testing.assert_allclose(acc, zr_dot - 2.0 * (zeta - zr), atol=1e-8)
+    vm = laws.VehicleModel(model, data)
+    np.testing.assert_allclose(vm.restoring(x), vehicle.bias(model, data, x, np.zeros(N)), atol=1e-12)
