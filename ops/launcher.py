@@ -146,6 +146,7 @@ class Supervisor:
         self.outcome = Outcome()
         self._paused: dict[str, float] = {}
         self._t0 = time.monotonic()
+        self._last_plain = 0.0
 
     # -- processes --------------------------------------------------------------------------------------
     def spawn(self) -> None:
@@ -247,9 +248,15 @@ class Supervisor:
         return ""
 
     def _print(self, text: str, end: str = "\n") -> None:
-        if self.show_progress:
+        """One updating line on a terminal; on a pipe or file, a plain line every 2 s (and the last one)."""
+        if not self.show_progress:
+            return
+        if getattr(self.out, "isatty", lambda: False)():
             self.out.write("\r" + text + "\x1b[K" + end)
-            self.out.flush()
+        elif end == "\n" or time.monotonic() - self._last_plain >= 2.0:
+            self.out.write(text + "\n")
+            self._last_plain = time.monotonic()
+        self.out.flush()
 
     def run(self, link_factory: Callable[[], RunLink]) -> Outcome:
         """Start, supervise, stop. Never raises for a failed run: the reason is in the outcome."""
