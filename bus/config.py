@@ -58,14 +58,14 @@ def _convert(tp: Any, value: Any, key: str, meta: Mapping[str, Any]) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1:  # Optional[X]: X's own, specific error
+            return _convert(options[0], value, key, meta)
+        for arg in options:
             try:
                 return _convert(arg, value, key, meta)
-            except ConfigError as exc:
-                errors.append(str(exc))
+            except ConfigError:
+                pass
         raise ConfigError(key, f"no accepted type matches {value!r}")
     if origin is typing.Literal:
         if value not in args:

@@ -44,3 +44,15 @@ def test_errors_name_the_key(data, key, words):
         from_mapping(Outer, data, "mocap")
     assert exc.value.key == key
     assert words in str(exc.value)
+
+
+@dataclass(frozen=True)
+class WithOptional:
+    f_max_n: float | None = field(None, min=0.0)
+
+
+def test_optional_field_gives_the_specific_error():
+    assert from_mapping(WithOptional, {"f_max_n": None}).f_max_n is None
+    assert from_mapping(WithOptional, {"f_max_n": 50}).f_max_n == 50.0
+    with pytest.raises(ConfigError, match=r"driver.f_max_n: must be >= 0.0"):
+        from_mapping(WithOptional, {"f_max_n": -1}, "driver")
