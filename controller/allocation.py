@@ -11,6 +11,14 @@ thesis says the I-shape allocation should have done, Section 2.3.3). Thrust limi
 exceeds their limit are fixed at the limit and the remaining wrench is re-solved over the free thrusters
 (pseudo-inverse redistribution), at most `iterations` times, then clipped. The achieved wrench T f and the
 error requested - achieved (Figure 4.4) are returned for logging.
+
+Thruster-joint coupling: a thruster on link 3 or 7 pushes on the joints between it and the base link too:
+the generalized force of the thrusts is B(q) f (vehicle.thruster_jacobian, 14 x m), of which (2.2) keeps
+only T = B[:6]. When the joint rows B_q = B[6:] are given, the joint torques are commanded as tau_q - B_q f,
+so that B f + [0; tau_q,cmd] = tau exactly (within the torque limit): the allocation then delivers the
+generalized force the law asked for on the physical plant, as (2.2) assumes. Without it (B_q = None, the
+thesis's (2.2) literally) the 0.1-0.3 Nm per newton of coupling on joints 3-6 drives the weakly-gained
+joints of the Table 6.x presets away from their set-points (tests/test_controller_closed_loop.py).
 """
 
 from __future__ import annotations
@@ -65,6 +73,7 @@ class Allocation:
     wrench_error: np.ndarray  # (6,) requested - achieved (Figure 4.4)
     saturated: np.ndarray  # (m,) bool: thruster at its limit
     torque_limited: np.ndarray  # (n-1,) bool
+    coupling: np.ndarray  # (n-1,) B_q f, the joint torque the thrusts make (zeros when B_q not given)
 
 
 def damped_inverse(T: np.ndarray, params: AllocationParams) -> np.ndarray:
@@ -76,8 +85,11 @@ def damped_inverse(T: np.ndarray, params: AllocationParams) -> np.ndarray:
     return (Vt.T * inv) @ U.T
 
 
-def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams) -> Allocation:
-    """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2)."""
+def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None):
+    """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2).
+
+    Bq: the joint rows of B(q) (n-1 x m); when given, the thrusts' joint coupling is compensated (module doc).
+    """
     tau = np.asarray(tau, dtype=float)
     T = np.asarray(T, dtype=float)
     f_max = np.asarray(params.f_max)
@@ -111,7 +123,15 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams) -> Alloca
             f = f / r
     f = np.clip(f, -f_max, f_max)
     tq_lim = params.torque_limit
-    tq = np.clip(tau[6:], -tq_lim, tq_lim)
+    tq_des = tau[6:]
+    coupling = np.zeros(tq_des.size)
+    if Bq is not None:
+        Bq = np.asarray(Bq, dtype=float)
+        if Bq.shape != (tq_des.size, m):
+            raise ValueError(f"allocate: Bq has shape {Bq.shape}, expected ({tq_des.size}, {m})")
+        coupling = Bq @ f
+        tq_des = tq_des - coupling
+    tq = np.clip(tq_des, -tq_lim, tq_lim)
     achieved = T @ f
     return Allocation(
         thrust=f,
@@ -119,7 +139,8 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams) -> Alloca
         wrench=achieved,
         wrench_error=w - achieved,
         saturated=np.abs(f) >= f_max * (1 - 1e-9),
-        torque_limited=np.abs(tau[6:]) > tq_lim,
+        torque_limited=np.abs(tq_des) > tq_lim,
+        coupling=coupling,
     )
 
 

@@ -14,7 +14,7 @@ Keys (all optional; defaults are the 2020 inspection case with the adaptive GSTA
     max_input_age_s = 0.05        # inputs older than this are dropped (and reported stale)
     zeta_r_dot_tau_s = 0.05       # filter time constant of d/dt zeta_r
     [controller.ekf]              # controller.ekf.EkfParams fields (noise levels, chi-square gates)
-    [controller.allocation]       # sigma_eps, lambda_max, saturation, iterations
+    [controller.allocation]       # sigma_eps, lambda_max, saturation, iterations, compensate_coupling
     [controller.srmtp]            # eps, lambda_max, rank_tol of the damped pseudo-inverse
 
 `ControllerConfig.from_mapping(section)` (alias `from_dict`) refuses unknown keys and bad values with
@@ -49,6 +49,7 @@ class AllocationConfig:
     lambda_max: float = field(0.05, min=0.0, doc="maximum damping of the inverse of T")
     saturation: str = field("redistribute", choices=("redistribute", "clip", "scale"))
     iterations: int = field(4, min=0, max=12)
+    compensate_coupling: bool = field(True, doc="command tau_q - B_q f (see controller.allocation)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,12 +1,14 @@
 """One controller tick without Zenoh: estimator -> reference -> (SRMTP) -> law -> allocation.
 
+
 The node (controller/node.py) and the offline loop (controller/offline.py) both run this, so what is tested
 offline is what runs on the bus. Per tick the vehicle kinematics are evaluated once at the estimate: T(q)
 always, the end poses and end Jacobians only in SRMTP mode (each vehicle call is one Pinocchio pass).
 
-Reference: any object with `sample(t)` returning a sample with `position`, `quaternion` ([x, y, z, w]),
-`q`, and optionally `velocity` (inertial), `omega` (desired body frame), `qdot` (controller.references
-Schedule does; `SetPoint` here is the constant one). In SRMTP mode the task set-points are the poses of the
+Reference: a controller.references.Schedule (run through its third-order filter, references.Reference), a
+references.Reference, or any object with `sample(t)` (`SetPoint` here, a constant one), each giving a sample
+with `position`, `quaternion` ([x, y, z, w]), `q`, and optionally `velocity` (inertial), `omega` (desired
+body frame), `qdot`. In SRMTP mode the task set-points are the poses of the
 reference configuration: the front and back ends of x_d for (2.13), the centre-link pose and the front/back
 pitch and yaw of x_d for (7.29) (our reconstruction; the thesis sets them by hand through a filter).
 """
@@ -80,8 +82,18 @@ class Controller:
     """The controller's logic: build once from a description + ControllerConfig + reference, then `tick`."""
 
     def __init__(self, description: Any, config: ControllerConfig, reference: Any, hydro: Any = None):
-        if not callable(getattr(reference, "sample", None)):
-            raise ValueError("reference: expected an object with sample(t) (controller.references.Schedule)")
+        from controller import references
+
+        if isinstance(reference, references.Schedule):
+            reference = references.Reference(reference)
+        if isinstance(reference, references.Reference):
+            self._filter = reference
+            self._sample = reference.update
+        elif callable(getattr(reference, "sample", None)):
+            self._filter = None
+            self._sample = reference.sample
+        else:
+            raise ValueError("reference: expected a references.Schedule, a Reference or a sample(t) object")
         self.description = description
         self.config = config
         self.reference = reference
@@ -111,6 +123,8 @@ class Controller:
 
     def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
         self.ekf.reset(x0, zeta0, t)
+        if self._filter is not None:
+            self._filter.reset(t)
         self.law.reset()
         self.rate.reset()
         self._ends_d_cache = None
@@ -131,7 +145,7 @@ class Controller:
         """One control period: estimate, reference, law, allocation. truth = (x, zeta) for observer truth."""
         t0 = time.perf_counter()
         x, zeta = self.estimate(dt, meas, truth)
-        ref = self.reference.sample(t)
+        ref = self._sample(t)
         task_error: list = []
         zeta_r = zeta_r_dot = None
         if self.config.reference == "srmtp":
@@ -145,8 +159,9 @@ class Controller:
             zeta_r=zeta_r, zeta_r_dot=zeta_r_dot,
         )  # fmt: skip
         out = self.law.update(t, dt, err)
-        T = vehicle.thrust_matrix(self.model, self.data, x)
-        a = allocate(out.tau, T, self.alloc)
+        B = vehicle.thruster_jacobian(self.model, self.data, x)
+        Bq = B[6:] if self.config.allocation.compensate_coupling else None
+        a = allocate(out.tau, B[:6], self.alloc, Bq)
         return TickOutput(
             a.thrust, a.joint_torque, out.tau, out.sigma, out.k1, out.k2, a.wrench_error,
             x, zeta, ref, task_error, time.perf_counter() - t0,

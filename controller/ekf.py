@@ -40,14 +40,20 @@ GROUPS = ("position", "orientation", "joints")
 
 @dataclasses.dataclass(frozen=True)
 class EkfParams:
-    """Noise levels (1-sigma, SI units) and gates. Defaults: mm-level mocap, the 2020 robot's sensors."""
+    """Noise levels (1-sigma, SI units) and gates.
 
-    position_std_m: float = 0.002
-    orientation_std_rad: float = 0.005
-    joint_std_rad: float = 0.002
-    linear_accel_std: float = 0.5  # m/s^2, white acceleration driving v
-    angular_accel_std: float = 0.5  # rad/s^2, driving omega
-    joint_accel_std: float = 1.0  # rad/s^2, driving q_dot
+    Defaults: the lab profile's sensors (1 mm mocap, ~0.05 deg robot orientation and joints) and process noise
+    high enough for a fast velocity estimate: the centre link's roll with the joints free (the 'twist' of the
+    C-shape: roll inertia ~0.3 kg m^2, no roll added mass) is a fast mode, and a slow estimate (e.g. 0.5
+    rad/s^2) destabilises it under the Table 6.3 GSTA within a second (tests/test_controller_closed_loop.py).
+    """
+
+    position_std_m: float = 0.001
+    orientation_std_rad: float = 0.001
+    joint_std_rad: float = 0.001
+    linear_accel_std: float = 2.0  # m/s^2, white acceleration driving v
+    angular_accel_std: float = 20.0  # rad/s^2, driving omega
+    joint_accel_std: float = 20.0  # rad/s^2, driving q_dot
     initial_velocity_std: float = 0.05
     gate_position: float = 16.27  # chi-square, 3 dof, p = 0.999
     gate_orientation: float = 16.27  # 3 dof

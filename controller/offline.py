@@ -103,7 +103,8 @@ def run_offline(
     ctrl = Controller(description, controller_config, schedule)
     plant = plant_emulator.Plant(plant_description or description, plant_config)
     if initial is None:
-        r0 = schedule.sample(0.0)
+        ctrl.reset(np.r_[0, 0, 0, 0, 0, 0, 1.0, np.zeros(ctrl.nq)])
+        r0 = ctrl._sample(0.0)
         initial = {"position": r0.position, "quaternion": r0.quaternion, "q": r0.q}
     plant.reset(**initial)
     s = plant.state

@@ -1,5 +1,7 @@
 """controller.ekf: velocities recovered from noisy poses, outliers gated, missing data tolerated."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,9 @@ from controller.ekf import Ekf, EkfParams
 from controller.so3 import exp3, matrix_to_quat, quat_to_matrix
 
 DT = 0.01
+# a filter tuned for these tests' noise (2 mm, 5 mrad, 2 mrad) and their slow motion
+SLOW = EkfParams(position_std_m=0.002, orientation_std_rad=0.005, joint_std_rad=0.002,
+                 linear_accel_std=0.5, angular_accel_std=0.5, joint_accel_std=1.0)
 
 
 def truth(duration, v, w, qd_amp=0.3, qd_freq=0.5, substeps=10):
@@ -51,7 +56,7 @@ W = np.array([0.02, -0.03, 0.06])
 def test_recovers_body_velocities_from_noisy_positions():
     rng = np.random.default_rng(1)
     samples = truth(20.0, V, W)
-    ekf = Ekf(EkfParams())
+    ekf = Ekf(SLOW)
     ekf.reset(np.concatenate([samples[0][1], matrix_to_quat(samples[0][2]), samples[0][3]]))
     est = run(samples, ekf, rng)
     late = slice(1000, None)  # the last 10 s
@@ -71,17 +76,17 @@ def test_recovers_body_velocities_from_noisy_positions():
 def test_rejects_a_10_cm_outlier():
     rng = np.random.default_rng(2)
     samples = truth(6.0, V, W)
-    ekf = Ekf(EkfParams())
+    ekf = Ekf(SLOW)
     ekf.reset(np.concatenate([samples[0][1], matrix_to_quat(samples[0][2]), samples[0][3]]))
     k_out = 400
     est = run(samples, ekf, rng, outliers={k_out: np.array([0.1, 0.0, 0.0])})
     assert ekf.rejected["position"] >= 1
-    assert ekf.last_d2["position"] < EkfParams().gate_position
+    assert ekf.last_d2["position"] < SLOW.gate_position
     jump = np.linalg.norm(est[k_out][0] - samples[k_out][1])
     assert jump < 0.003, jump  # the estimate did not follow the outlier
     # the same run without gating is pulled by centimetres
     rng = np.random.default_rng(2)
-    ekf2 = Ekf(EkfParams(gate=False))
+    ekf2 = Ekf(dataclasses.replace(SLOW, gate=False))
     ekf2.reset(np.concatenate([samples[0][1], matrix_to_quat(samples[0][2]), samples[0][3]]))
     est2 = run(samples, ekf2, rng, outliers={k_out: np.array([0.1, 0.0, 0.0])})
     assert np.linalg.norm(est2[k_out][0] - samples[k_out][1]) > 3 * jump
@@ -90,7 +95,7 @@ def test_rejects_a_10_cm_outlier():
 def test_mocap_dropout_predicts_and_reacquires():
     rng = np.random.default_rng(3)
     samples = truth(8.0, V, W)
-    ekf = Ekf(EkfParams())
+    ekf = Ekf(SLOW)
     ekf.reset(np.concatenate([samples[0][1], matrix_to_quat(samples[0][2]), samples[0][3]]))
     est = run(samples, ekf, rng, drop=[(4.0, 5.0)])
     k_end = 499  # last tick of the 1 s gap: dead reckoning on the velocity estimate
@@ -100,7 +105,7 @@ def test_mocap_dropout_predicts_and_reacquires():
 
 
 def test_reacquires_after_a_real_jump():
-    ekf = Ekf(EkfParams(max_rejections=5))
+    ekf = Ekf(dataclasses.replace(SLOW, max_rejections=5))
     ekf.reset(np.concatenate([[0, 0, -1.0], [0, 0, 0, 1.0], np.zeros(8)]))
     accepted = []
     for _ in range(10):
@@ -116,7 +121,7 @@ def test_latency_compensation_removes_the_lag_bias():
     age = 0.03  # 3 frames late
     errs = {}
     for comp in (True, False):
-        ekf = Ekf(EkfParams(latency_compensation=comp))
+        ekf = Ekf(dataclasses.replace(SLOW, latency_compensation=comp))
         ekf.reset(np.concatenate([samples[0][1], [0, 0, 0, 1.0], samples[0][3]]))
         lag = int(round(age / DT))
         e = []
@@ -135,7 +140,7 @@ def test_latency_compensation_removes_the_lag_bias():
 
 def test_orientation_stays_unit_and_matches():
     samples = truth(3.0, V, np.array([0.3, -0.2, 0.5]))
-    ekf = Ekf()
+    ekf = Ekf(SLOW)
     ekf.reset(np.concatenate([samples[0][1], [0, 0, 0, 1.0], samples[0][3]]))
     run(samples, ekf, np.random.default_rng(5), ori_std=0.0)
     assert abs(np.linalg.norm(ekf.quaternion) - 1.0) < 1e-12
@@ -144,7 +149,7 @@ def test_orientation_stays_unit_and_matches():
 
 
 def test_bad_input_raises():
-    ekf = Ekf()
+    ekf = Ekf(SLOW)
     with pytest.raises(ValueError, match="position"):
         ekf.update_position(np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match="q"):

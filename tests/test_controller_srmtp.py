@@ -42,7 +42,7 @@ def test_lower_priority_task_does_not_disturb_higher():
 
 
 def test_linear_tasks_converge_with_zeta_equal_zeta_r():
-    """chi_i = A_i s for a 14-dim state s: integrating s_dot = zeta_r drives all task errors to zero (7.19)."""
+    """chi_i = A_i s for a 14-dim state s: s_dot = zeta_r drives all task errors to zero (7.19)."""
     rng = np.random.default_rng(3)
     A1, A2, A3 = rng.normal(size=(6, 14)), rng.normal(size=(2, 14)), rng.normal(size=(2, 14))
     d1, d2, d3 = rng.normal(size=6), rng.normal(size=2), rng.normal(size=2)
