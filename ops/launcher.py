@@ -263,6 +263,7 @@ class Supervisor:
         out = self.outcome
         link = None
         failed = True
+        self.run_dir.mkdir(parents=True, exist_ok=True)
         try:
             link = link_factory()
             self.spawn()
@@ -328,6 +329,9 @@ class Supervisor:
         except KeyboardInterrupt:
             out.interrupted = True
             out.reason = f"interrupted by the operator (Ctrl-C) at sim time {self.progress.sim_s:.2f} s"
+            return out
+        except Exception as exc:  # noqa: BLE001 - the launcher's own failure still stops every child
+            out.reason = f"launcher error: {type(exc).__name__}: {exc}"
             return out
         finally:
             # a second Ctrl-C must not leave orphans: ignore SIGINT while stopping

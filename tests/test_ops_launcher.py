@@ -208,3 +208,15 @@ def test_quaternion_angle():
 
     assert abs(quaternion_angle([0, 0, 0, 1], [0, 0, math.sin(0.25), math.cos(0.25)]) - 0.5) < 1e-12
     assert abs(quaternion_angle([0, 0, 0, 1], [0, 0, 0, -1])) < 1e-12  # q and -q are the same rotation
+
+
+def test_a_node_that_cannot_start_is_named(tmp_path):
+    specs = [NodeSpec("plant_emulator", (PY, "-c", "import sys; print('boom'); sys.exit(5)"))]
+    hub, node = launcher_configs()
+    sup = Supervisor(specs, tmp_path / "r", duration_s=1.0, period_s=0.01, env=env_for(node), progress=False)
+    out = sup.run(lambda: BusLink("nostart1", hub))
+    assert not out.ok and out.failed_node == "plant_emulator" and "exited with code 5" in out.reason
+    assert (tmp_path / "r" / "logs" / "plant_emulator.log").read_text().strip() == "boom"
+    sup = Supervisor(specs, tmp_path / "s", duration_s=1.0, period_s=0.01, progress=False)
+    out = sup.run(lambda: 1 / 0)  # the launcher's own failure: a reason, not a traceback
+    assert not out.ok and "ZeroDivisionError" in out.reason and out.exit_code == 1
