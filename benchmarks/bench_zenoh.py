@@ -12,8 +12,8 @@ no clock offset. Three paths, one after the other, in the same run:
   127.0.0.1 with the rig's session config;
 - ``zenoh+queue``: the same, measured where the bus runner's node thread takes it off its queue.
 
-It also runs the three-node lockstep demo chain (``python -m bus.demo``) for 1000 ticks and reports wall time
-per tick and the real-time factor at 100 Hz. Figures go to docs/benchmarks.md under "Zenoh hop latency".
+It also runs the lockstep demo loop (``python -m bus.demo``, 3 and 4 nodes) for 1000 ticks and reports wall
+time per tick and the real-time factor at 100 Hz. Figures go to docs/benchmarks.md under "Zenoh hop latency".
 """
 
 from __future__ import annotations
@@ -123,22 +123,29 @@ def measure_zenoh(n, interval_s) -> tuple[np.ndarray, np.ndarray]:
     return np.array(at_callback), np.array(at_queue)
 
 
-def lockstep_chain(ticks: int = 1000) -> float:
-    """Wall seconds per tick of the three-node lockstep demo chain (3 hops + 3 small on_ticks per tick)."""
-    from bus.lifecycle import Control
+def lockstep_chain(ticks: int = 1000, with_mocap: bool = False) -> float:
+    """Wall seconds per tick of the lockstep demo loop: plant -> controller -> driver -> plant (3 hops), or
+    with mocap plant -> mocap -> controller -> driver -> plant (4 sequential hops, the rig's topology) while
+    this process subscribes to everything of the run, as the recorder does."""
+    from bus.lifecycle import Control, PassiveSubscriber
 
     hub, node = launcher_configs()
     env = dict(os.environ, **env_for(node))
-    names = ["plant", "controller", "driver"]
+    names = ["plant", "mocap", "controller", "driver"] if with_mocap else ["plant", "controller", "driver"]
+    extra = ["--with-mocap"] if with_mocap else []
     with Control("bench_chain", hub) as ctl:
+        rec = PassiveSubscriber(ctl.session, "bench_chain") if with_mocap else None
         procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", r, "--run-id", "bench_chain", "--ticks",
-                                   str(ticks)], env=env, stdout=subprocess.PIPE) for r in names]
+                                   str(ticks), *extra], env=env, stdout=subprocess.PIPE) for r in names]
         ctl.wait_for(names, 30)
         t0 = time.perf_counter()
         ctl.start(names, delay_s=0.0)
         for p in procs:
             p.communicate(timeout=120)
-        return (time.perf_counter() - t0) / ticks
+        per_tick = (time.perf_counter() - t0) / ticks
+        if rec is not None:
+            rec.close()
+        return per_tick
 
 
 def _stats(lat_ns: np.ndarray, warmup: int) -> dict:
@@ -176,6 +183,7 @@ def main(argv=None) -> int:
     cb, qd = measure_zenoh(args.n, args.interval_s)
     zen, zq = _stats(cb, warm), _stats(qd, warm)
     per_tick = lockstep_chain()
+    per_tick4 = lockstep_chain(with_mocap=True)
     import importlib.metadata as md
 
     rows = [("raw TCP socket (baseline)", tcp), ("Zenoh put -> subscriber callback", zen),
@@ -192,10 +200,15 @@ def main(argv=None) -> int:
                      f"{s['p50_us'] / tcp['p50_us']:.2f} | {s['p99_us'] / tcp['p99_us']:.2f} |")
     lines += ["", f"Lockstep demo chain (`python -m bus.demo`: plant -> controller -> driver -> plant, 3 "
               f"hops and three small on_ticks per tick, 1000 ticks): {per_tick * 1e3:.2f} ms of wall time "
-              f"per tick, {0.01 / per_tick:.1f}x real time at 100 Hz.", ""]
+              f"per tick, {0.01 / per_tick:.1f}x real time at 100 Hz. With the rig's topology (plant -> "
+              f"mocap -> controller -> driver -> plant, 4 sequential hops, `plant/truth` on the wire, a "
+              f"recorder-like subscriber to everything): {per_tick4 * 1e3:.2f} ms per tick, "
+              f"{0.01 / per_tick4:.1f}x real time (the bus's share of the 2 ms-per-tick budget of 5x real "
+              f"time).", ""]
     text = "\n".join(lines)
     print(text)
-    print(json.dumps({"tcp": tcp, "zenoh": zen, "zenoh_queue": zq, "chain_ms_per_tick": per_tick * 1e3}))
+    print(json.dumps({"tcp": tcp, "zenoh": zen, "zenoh_queue": zq, "chain_ms_per_tick": per_tick * 1e3,
+                      "chain4_ms_per_tick": per_tick4 * 1e3}))
     if not args.no_write:
         write_section(text, ROOT / "docs" / "benchmarks.md")
     return 0

@@ -1,10 +1,12 @@
-"""A three-node toy loop on the real bus, with the lockstep topology of the rig (for tests and the launcher).
+"""A toy loop on the real bus, with the lockstep topology of the rig (for tests and the launcher).
 
 ``python -m bus.demo ROLE --run-id ID [--mode lockstep|realtime] [--ticks N] [--rate-hz R] [--seed S]``
 
 - ``plant``: gates on ("driver/command", -1); integrates q' = joint torque (explicit Euler) plus seeded noise;
-  publishes ``robot/sensors`` and ``clock``.
-- ``controller``: gates on ("robot/sensors", 0); publishes ``controller/desired`` with torque -gain * q.
+  publishes ``robot/sensors``, ``clock`` and ``plant/truth``.
+- ``mocap``: gates on ("plant/truth", 0); publishes ``mocap/pose`` (the true pose, for timing only).
+- ``controller``: gates on ("robot/sensors", 0) (and ("mocap/pose", 0) with ``--with-mocap``); publishes
+  ``controller/desired`` with torque -gain * q.
 - ``driver``: gates on ("controller/desired", 0); clamps to +-16 Nm; publishes ``driver/command``.
 
 On exit each prints one JSON line to stdout: node, ticks, the perf summary and a SHA-256 digest of every
@@ -23,7 +25,7 @@ import time
 import numpy as np
 
 from bus.codec import encode
-from bus.messages import NQ, ClockTick, Desired, DriverCommand, RobotSensors
+from bus.messages import N_LINKS, NQ, ClockTick, Desired, DriverCommand, MocapPose, RobotSensors, Truth
 from bus.node import Runner
 from bus.session import BusConfig
 
@@ -52,7 +54,7 @@ class _Base:
 class Plant(_Base):
     name = "plant"
     subscriptions = {"driver/command": DriverCommand}
-    publications = {"robot/sensors": RobotSensors, "clock": ClockTick}
+    publications = {"robot/sensors": RobotSensors, "clock": ClockTick, "plant/truth": Truth}
     gates = [("driver/command", -1)]
 
     def __init__(self, rate_hz: float, seed: int, overrun_s: float = 0.0):
@@ -71,7 +73,26 @@ class Plant(_Base):
             "robot/sensors": RobotSensors(tick=tick, sample_ns=round(t * 1e9),
                                           quaternion=[0.0, 0.0, 0.0, 1.0], q=self.q),
             "clock": ClockTick(tick=tick, sim_ns=round(t * 1e9)),
+            "plant/truth": Truth(tick=tick, position=[0.0, 0.0, -1.0], quaternion=[0.0, 0.0, 0.0, 1.0],
+                                 q=self.q, v=[0.0] * 3, omega=[0.0] * 3, qdot=[0.0] * NQ, thrust=[0.0] * 12,
+                                 joint_torque=[0.0] * NQ, link_position=[[0.0, 0.0, -1.0]] * N_LINKS,
+                                 link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * N_LINKS),
         })
+
+
+class Mocap(_Base):
+    name = "mocap"
+    subscriptions = {"plant/truth": Truth}
+    publications = {"mocap/pose": MocapPose}
+    gates = [("plant/truth", 0)]
+
+    def on_tick(self, tick, t, inputs):
+        self._consume(inputs, "plant/truth")
+        tr = inputs["plant/truth"]
+        self.ticks_seen.append(tick)
+        pose = MocapPose(tick=tick, frame=tick, sample_ns=tr.header.stamp_ns, valid=True,
+                         position=tr.position, quaternion=tr.quaternion)
+        return self._emit({"mocap/pose": pose})
 
 
 class Controller(_Base):
@@ -79,6 +100,12 @@ class Controller(_Base):
     subscriptions = {"robot/sensors": RobotSensors}
     publications = {"controller/desired": Desired}
     gates = [("robot/sensors", 0)]
+
+    def __init__(self, rate_hz: float, overrun_s: float = 0.0, with_mocap: bool = False):
+        super().__init__(rate_hz, overrun_s)
+        if with_mocap:  # the rig's topology: also gate on the mocap frame of the tick
+            self.subscriptions = {**self.subscriptions, "mocap/pose": MocapPose}
+            self.gates = [*self.gates, ("mocap/pose", 0)]
 
     def on_tick(self, tick, t, inputs):
         self._consume(inputs, "robot/sensors")
@@ -105,7 +132,7 @@ class Driver(_Base):
             watchdog=False, desired_age_ns=0 if d is None else d.age_ns)})
 
 
-ROLES = {"plant": Plant, "controller": Controller, "driver": Driver}
+ROLES = {"plant": Plant, "mocap": Mocap, "controller": Controller, "driver": Driver}
 
 
 def main(argv=None) -> int:
@@ -119,9 +146,15 @@ def main(argv=None) -> int:
     ap.add_argument("--overrun-s", type=float, default=0.0, help="sleep this long in every on_tick")
     ap.add_argument("--no-wait-start", action="store_true", help="start at once, without the start event")
     ap.add_argument("--lockstep-timeout-s", type=float, default=10.0)
+    ap.add_argument("--with-mocap", action="store_true", help="controller: also gate on mocap/pose")
     args = ap.parse_args(argv)
     cls = ROLES[args.role]
-    node = cls(args.rate_hz, args.seed, args.overrun_s) if cls is Plant else cls(args.rate_hz, args.overrun_s)
+    if cls is Plant:
+        node = cls(args.rate_hz, args.seed, args.overrun_s)
+    elif cls is Controller:
+        node = cls(args.rate_hz, args.overrun_s, args.with_mocap)
+    else:
+        node = cls(args.rate_hz, args.overrun_s)
     bus = BusConfig(lockstep_timeout_s=args.lockstep_timeout_s).with_env()
     runner = Runner(node, args.run_id, args.mode, bus=bus, duration_ticks=args.ticks,
                     wait_start=not args.no_wait_start)
