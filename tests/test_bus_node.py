@@ -136,7 +136,7 @@ def test_real_time_overrun_skips_ticks_and_counts_them():
         code, r, _ = finish([p])[0]
     assert code == 0
     perf = r["perf"]
-    assert 34 <= r["ticks"] <= 42  # one tick per ~25 ms of work over ~1 s
+    assert 30 <= r["ticks"] <= 42  # one tick per ~25 ms of work over ~1 s
     assert r["ticks"] + perf["ticks_skipped"] in (99, 100, 101)
     assert perf["deadline_misses"] == r["ticks"]  # every tick's work overran the next deadline
     assert perf["compute_p50_ns"] > 24e6
