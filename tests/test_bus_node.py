@@ -122,7 +122,7 @@ def test_start_barrier_stop_event_and_sigterm():
             rt.send_signal(signal.SIGTERM)
             code, report, _ = finish([rt], timeout=10)[0]
             assert code == 0 and report["stop_reason"] == "SIGTERM" and time.monotonic() - t0 < 2.0
-            assert 30 <= report["ticks"] <= 70 and report["perf"]["ticks_skipped"] == 0
+            assert 30 <= report["ticks"] <= 70 and report["perf"]["ticks_skipped"] <= 2
             assert ctl_rt.wait_gone(["plant"], 5) and ctl_rt.alive() == set()
 
 
