@@ -252,13 +252,14 @@ def sigma_hosmo(err: TrackingError) -> np.ndarray:
     return d + (h.x2_hat - h.x1_d_dot)
 
 
-def zeta_r_virtual(err: TrackingError, kp: np.ndarray, kq: np.ndarray) -> np.ndarray:
-    """(6.43): zeta_r = zeta_d - Lambda xi_tilde, Lambda = diag(K_p R_I^B(p), sgn(eta_tilde) I3, K_q)."""
+def zeta_r_virtual(err: TrackingError, kp: np.ndarray, kq: np.ndarray, ko=1.0) -> np.ndarray:
+    """(6.43): zeta_r = zeta_d - Lambda xi_tilde, Lambda = diag(K_p R_I^B(p), sgn(eta_tilde) K_o, K_q);
+    K_o = 1 (I3) is the thesis's (6.43), a larger K_o speeds up the attitude on sigma = 0 (our option)."""
     xi = err.xi_tilde
     zr = np.zeros_like(xi) if err.zeta_d is None else err.zeta_d.copy()
     pos = xi[0:3] if err.rotation is None else err.rotation.T @ xi[0:3]
     zr[0:3] -= kp * pos
-    zr[3:6] -= (1.0 if err.eta_tilde >= 0.0 else -1.0) * xi[3:6]
+    zr[3:6] -= (1.0 if err.eta_tilde >= 0.0 else -1.0) * ko * xi[3:6]
     zr[6:] -= kq * xi[6:]
     return zr
 
@@ -270,12 +271,12 @@ def sigma_srmtp(err: TrackingError) -> np.ndarray:
     return err.zeta - err.zeta_r
 
 
-def surface(kind: str, err: TrackingError, kp=None, kq=None) -> tuple[np.ndarray, np.ndarray | None]:
+def surface(kind: str, err: TrackingError, kp=None, kq=None, ko=1.0) -> tuple[np.ndarray, np.ndarray | None]:
     """(sigma, zeta_r) for surface `kind`; zeta_r is None for the surfaces that have none."""
     if kind == "srmtp":
         return sigma_srmtp(err), err.zeta_r
     if kind == "virtual":
-        zr = zeta_r_virtual(err, kp, kq)
+        zr = zeta_r_virtual(err, kp, kq, ko)
         return err.zeta - zr, zr
     if kind == "quaternion":
         return sigma_quaternion(err), None

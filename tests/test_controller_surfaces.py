@@ -103,6 +103,8 @@ def test_surfaces_are_their_formulas():
                    3.0 * err.xi_tilde[6:]]
     np.testing.assert_allclose(zrv, err.zeta_d - lam_xi)
     np.testing.assert_allclose(sig, err.zeta - zrv)
+    zr3 = sf.zeta_r_virtual(err, kp, kq, 3.0)  # K_o (our option; 1 is (6.43))
+    np.testing.assert_allclose(zr3[3:6], err.zeta_d[3:6] - 3.0 * np.sign(err.eta_tilde) * err.xi_tilde[3:6])
     r = np.random.default_rng(1)
     h = HosmoTerms(*(r.normal(size=14) for _ in range(8)), np.eye(14))
     expected = h.x1_hat - h.x1_d + h.x2_hat - h.x1_d_dot

@@ -24,7 +24,7 @@ The sliding surface is a law parameter `surface` (see controller.surfaces):
   "quaternion"  (3.5)/(4.6): sigma = xi_tilde + T(p_tilde) (zeta - zeta_d)
   "hosmo"       (3.15)/(4.35): sigma = (x1_hat - x1_d) + (x2_hat - x1_d_dot), Euler angles, with err.hosmo
   "virtual"     (6.43): sigma = zeta - zeta_r, zeta_r = zeta_d - Lambda xi_tilde,
-                Lambda = diag(K_p R_I^B, sgn(eta_tilde) I3, K_q)   (surface_kp, surface_kq params)
+                Lambda = diag(K_p R_I^B, sgn(eta_tilde) K_o, K_q)  (surface_kp, _kq, _ko; K_o = 1 in (6.43))
   "srmtp"       (7.7): sigma = zeta - zeta_r with zeta_r from SRMTP (7.6) in err.zeta_r
 When a law needs d/dt zeta_r (7.30, 7.31) and err.zeta_r_dot is None, the law differentiates zeta_r over dt.
 
@@ -240,8 +240,9 @@ class Law:
         if self.surface == "virtual":
             self.kp = gain_vector("surface_kp", params.surface_kp, 3)
             self.kq = gain_vector("surface_kq", params.surface_kq, n - 6)
+            self.ko = gain_vector("surface_ko", getattr(params, "surface_ko", 1.0), 3)
         else:
-            self.kp = self.kq = None
+            self.kp = self.kq = self.ko = None
         self.model = as_model(model)
         if self.model is None and (self.needs_model or self.surface == "hosmo"):
             raise ValueError(f"{self.name} with surface {self.surface!r} needs the nominal model (model=...)")
@@ -269,7 +270,7 @@ class Law:
         if self.surface == "none":
             sigma, zeta_r = err.xi_tilde, None
         else:
-            sigma, zeta_r = self._surfaces.surface(self.surface, err, self.kp, self.kq)
+            sigma, zeta_r = self._surfaces.surface(self.surface, err, self.kp, self.kq, self.ko)
         if sigma.shape != (n,) or not np.isfinite(sigma).all():
             raise ValueError(f"err: the {self.surface} surface is not finite (NaN or inf in the inputs)")
         out = self._update(dt, err, sigma, zeta_r)

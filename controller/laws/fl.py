@@ -23,6 +23,7 @@ class FlParams:
     surface: str = "srmtp"
     surface_kp: Gain = 0.5
     surface_kq: Gain = 0.5
+    surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
 
 
 class FeedbackLinearisation(Law):

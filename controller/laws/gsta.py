@@ -40,6 +40,7 @@ class GstaParams:
     surface: str = "quaternion"
     surface_kp: Gain = 0.5
     surface_kq: Gain = 0.5
+    surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
     input_transform: bool = True
 
 

@@ -38,6 +38,7 @@ class GstaAdaptiveParams:
     surface: str = "virtual"
     surface_kp: Gain = 0.5
     surface_kq: Gain = 0.5
+    surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
     input_transform: bool = True
 
 

@@ -33,6 +33,7 @@ class StaParams:
     surface: str = "virtual"
     surface_kp: Gain = 0.5  # K_p, K_q of (6.43) (the thesis prints none: our reconstruction)
     surface_kq: Gain = 0.5
+    surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
     input_transform: bool = False
 
 
