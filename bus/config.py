@@ -8,8 +8,8 @@ mapping (a TOML section, or the resolved scenario JSON) and refuses, naming the 
 - a non-finite number (NaN, inf) anywhere;
 - a value outside the field's declared range (``metadata={"min": 0.0}`` / ``{"max": ...}``).
 
-Nested dataclass fields load recursively; ``tuple[float, ...]`` fields accept lists. Units are in the key names
-(``_s``, ``_m``, ``_hz``, ``_deg``, ``_n``, ``_nm``), so "a wrong unit" shows up as an unknown key.
+Nested dataclass fields load recursively; ``tuple[float, ...]`` fields accept lists. Units are in the key
+names (``_s``, ``_m``, ``_hz``, ``_deg``, ``_n``, ``_nm``), so "a wrong unit" shows up as an unknown key.
 """
 
 from __future__ import annotations
@@ -82,7 +82,8 @@ def _convert(tp: Any, value: Any, key: str, meta: Mapping[str, Any]) -> Any:
             return tuple(_convert(args[0], v, f"{key}[{i}]", meta) for i, v in enumerate(value))
         if len(args) != len(value):
             raise ConfigError(key, f"expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(a, v, f"{key}[{i}]", meta) for i, (a, v) in enumerate(zip(args, value)))
+        pairs = enumerate(zip(args, value, strict=True))
+        return tuple(_convert(a, v, f"{key}[{i}]", meta) for i, (a, v) in pairs)
     if origin in (dict, Mapping) or tp is dict:
         if not isinstance(value, Mapping):
             raise ConfigError(key, f"expected a table, got {value!r}")
@@ -118,7 +119,8 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     for name, value in data.items():
         if name not in fields:
             close = difflib.get_close_matches(str(name), list(fields), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else f" (valid keys: {', '.join(sorted(fields))})"
+            valid = ", ".join(sorted(fields))
+            hint = f" (did you mean '{close[0]}'?)" if close else f" (valid keys: {valid})"
             raise ConfigError(_join(prefix, str(name)), "unknown key" + hint)
         f = fields[name]
         kwargs[name] = _convert(hints[name], value, _join(prefix, name), f.metadata)

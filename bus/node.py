@@ -31,6 +31,7 @@ import time
 from array import array
 from dataclasses import dataclass, field
 
+import msgspec
 import numpy as np
 
 from bus import keys
@@ -99,6 +100,19 @@ class Inputs:
 
 class Stall(RuntimeError):
     pass
+
+
+class _TickOnly(msgspec.Struct):
+    tick: int
+
+
+def _peek_tick(payload: bytes) -> int | None:
+    """The `tick` of a payload that failed to decode, if that much of it is readable."""
+    try:
+        tick = msgspec.json.decode(payload, type=_TickOnly).tick
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+    return tick if tick >= 0 else None
 
 
 class Runner:
@@ -203,6 +217,14 @@ class Runner:
                 self.reported.add(suffix)
                 self.event("info", f"malformed input on {exc.topic}: {exc.reason}"
                                     + (f" at {exc.field}" if exc.field else ""))
+            tick = _peek_tick(payload)
+            if tick is not None and suffix in self.subs:
+                # The publisher did its tick; its message is unusable. Count the gate as met so lockstep goes
+                # on (the node keeps its last good input and its own watchdog/staleness logic decides).
+                if self.lockstep and tick > self.clock.tick >= 0 or self.clock.tick < 0:
+                    self.held.append((tick, suffix, None))
+                else:
+                    self._deliver(suffix, None, tick)
             return
         if suffix == "ops/events":
             if msg.node in ("", self.name):
@@ -219,9 +241,10 @@ class Runner:
         else:
             self._deliver(suffix, r, tick)
 
-    def _deliver(self, suffix: str, r: Received, tick: int) -> None:
-        self.latest[suffix] = r
-        self.new[suffix].append(r)
+    def _deliver(self, suffix: str, r: Received | None, tick: int) -> None:
+        if r is not None:  # None: a malformed message that still marks its tick as done
+            self.latest[suffix] = r
+            self.new[suffix].append(r)
         if tick > self.max_tick.get(suffix, -1):
             self.max_tick[suffix] = tick
 
