@@ -87,6 +87,7 @@ class Ekf:
         self._R_pos = np.eye(3) * p.position_std_m**2
         self._R_ori = np.eye(3) * p.orientation_std_rad**2
         self._R_q = np.eye(n_joints) * p.joint_std_rad**2
+        self._eye, self._eye3, self._eye_q = np.eye(self.ne), np.eye(3), np.eye(n_joints)
         self.reset(np.concatenate([np.zeros(3), [0, 0, 0, 1.0], np.zeros(n_joints)]))
 
     # --- state -----------------------------------------------------------------------------------------
@@ -140,38 +141,40 @@ class Ekf:
         self.quaternion = quat_exp_step(self.quaternion, dt * w)
         self.q = self.q + dt * qd
         # error-state transition
-        F = np.eye(self.ne)
+        F = self._eye.copy()
         ip, ith, iq, iz = self._ip, self._ith, self._iq, self._iz
         F[ip, ith] = -dt * (R @ skew(v))
         F[ip, iz.start : iz.start + 3] = dt * R
         F[ith, ith] = exp3(-dt * w)
-        F[ith, iz.start + 3 : iz.start + 6] = dt * np.eye(3)
-        F[iq, iz.start + 6 : iz.stop] = dt * np.eye(self.nq)
+        F[ith, iz.start + 3 : iz.start + 6] = dt * self._eye3
+        F[iq, iz.start + 6 : iz.stop] = dt * self._eye_q
         self.P = F @ self.P @ F.T + self._Q(dt, R)
         self.t += dt
 
     def _Q(self, dt: float, R: np.ndarray) -> np.ndarray:
-        """White-acceleration process noise: 2x2 blocks [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per coordinate."""
+        """White-acceleration process noise: 2x2 blocks [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per coordinate
+        (filterpy's Q_discrete_white_noise), the position-velocity block rotated by R (v is in the body)."""
         if getattr(self, "_q_dt", None) != dt:
-            self._k = Q_discrete_white_noise(dim=2, dt=dt, var=1.0)
-            self._q_dt = dt
-        k = self._k
-        p = self.params
-        Q = np.zeros((self.ne, self.ne))
+            k = Q_discrete_white_noise(dim=2, dt=dt, var=1.0)
+            p = self.params
+            Q = np.zeros((self.ne, self.ne))
+            z0 = self._iz.start
+            blocks = (
+                (self._ip, slice(z0, z0 + 3), p.linear_accel_std**2),
+                (self._ith, slice(z0 + 3, z0 + 6), p.angular_accel_std**2),
+                (self._iq, slice(z0 + 6, self.ne), p.joint_accel_std**2),
+            )
+            for ia, ib, var in blocks:
+                eye = np.eye(ia.stop - ia.start)
+                Q[ia, ia] = k[0, 0] * var * eye
+                Q[ia, ib] = Q[ib, ia] = k[0, 1] * var * eye
+                Q[ib, ib] = k[1, 1] * var * eye
+            self._Qbase, self._q_dt = Q, dt
+            self._q_cross = k[0, 1] * p.linear_accel_std**2
+        Q = self._Qbase.copy()
         z0 = self._iz.start
-        blocks = (
-            (self._ip, slice(z0, z0 + 3), p.linear_accel_std**2, R),
-            (self._ith, slice(z0 + 3, z0 + 6), p.angular_accel_std**2, None),
-            (self._iq, slice(z0 + 6, self.ne), p.joint_accel_std**2, None),
-        )
-        for ia, ib, var, rot in blocks:
-            nb = ia.stop - ia.start
-            eye = np.eye(nb)
-            Q[ia, ia] = k[0, 0] * var * eye
-            cross = k[0, 1] * var * (eye if rot is None else rot)
-            Q[ia, ib] = cross
-            Q[ib, ia] = cross.T
-            Q[ib, ib] = k[1, 1] * var * eye
+        Q[0:3, z0 : z0 + 3] = self._q_cross * R
+        Q[z0 : z0 + 3, 0:3] = self._q_cross * R.T
         return Q
 
     # --- updates ---------------------------------------------------------------------------------------
@@ -181,17 +184,17 @@ class Ekf:
         z = _vector(position, 3, "Ekf.update_position: position")
         if not (np.isfinite(age) and age >= 0):
             raise ValueError(f"Ekf.update_position: age must be finite and >= 0, got {age!r}")
-        H = np.zeros((3, self.ne))
-        H[:, self._ip] = np.eye(3)
-        h = self.position
         if self.params.latency_compensation and age > 0:
             R = quat_to_matrix(self.quaternion)
             v = self.zeta[:3]
-            h = self.position - age * (R @ v)
+            H = np.zeros((3, self.ne))
+            H[:, self._ip] = np.eye(3)
             H[:, self._ith] = age * (R @ skew(v))
             z0 = self._iz.start
             H[:, z0 : z0 + 3] = -age * R
-        return self._update("position", z - h, H, self._R_pos, self.params.gate_position, self._ip)
+            r = z - (self.position - age * (R @ v))
+            return self._update("position", r, self._R_pos, self.params.gate_position, self._ip, H)
+        return self._update("position", z - self.position, self._R_pos, self.params.gate_position, self._ip)
 
     def update_orientation(self, quaternion: np.ndarray) -> bool:
         """Base-link orientation [x, y, z, w] from the robot. Residual Log(R_hat^T R_meas) (body frame)."""
@@ -200,26 +203,29 @@ class Ekf:
         if abs(nrm - 1.0) > 0.1:
             raise ValueError(f"Ekf.update_orientation: quaternion norm {nrm:.3f} is not ~1")
         r = log3(quat_to_matrix(self.quaternion).T @ quat_to_matrix(pq))
-        H = np.zeros((3, self.ne))
-        H[:, self._ith] = np.eye(3)
-        return self._update("orientation", r, H, self._R_ori, self.params.gate_orientation, self._ith)
+        return self._update("orientation", r, self._R_ori, self.params.gate_orientation, self._ith)
 
     def update_joints(self, q: np.ndarray) -> bool:
         """Joint angles from the robot."""
         z = _vector(q, self.nq, "Ekf.update_joints: q")
-        H = np.zeros((self.nq, self.ne))
-        H[:, self._iq] = np.eye(self.nq)
-        return self._update("joints", z - self.q, H, self._R_q, self.params.gate_joints, self._iq)
+        return self._update("joints", z - self.q, self._R_q, self.params.gate_joints, self._iq)
 
-    def _update(self, group: str, r, H, Rm, gate: float, idx: slice) -> bool:
+    def _update(self, group: str, r, Rm, gate: float, idx: slice, H: np.ndarray | None = None) -> bool:
+        """Gated update. H = None: the measurement selects the error-state block `idx` (H = [0 I 0])."""
         if self.params.gate and self._streak[group] >= self.params.max_rejections:
             # re-acquisition: forget what the filter believed about this group, then accept
             self.P[idx, :] = 0.0
             self.P[:, idx] = 0.0
             self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
-        PHt = self.P @ H.T
-        S = H @ PHt + Rm
-        S_inv_r = np.linalg.solve(S, r)
+        P = self.P
+        if H is None:
+            PHt = P[:, idx]
+            S = PHt[idx] + Rm
+        else:
+            PHt = P @ H.T
+            S = H @ PHt + Rm
+        S_inv = np.linalg.inv(S)
+        S_inv_r = S_inv @ r
         d2 = float(r @ S_inv_r)
         self.last_d2[group] = d2
         if self.params.gate and d2 > gate and self._streak[group] < self.params.max_rejections:
@@ -228,11 +234,10 @@ class Ekf:
             return False
         self._streak[group] = 0
         self.accepted[group] += 1
-        K = np.linalg.solve(S, PHt.T).T  # P H^T S^-1 (S symmetric)
-        dx = PHt @ S_inv_r
-        IKH = np.eye(self.ne) - K @ H
-        self.P = IKH @ self.P @ IKH.T + K @ Rm @ K.T  # Joseph form: stays symmetric positive definite
-        self._inject(dx)
+        K = PHt @ S_inv
+        P = P - K @ PHt.T  # (I - K H) P
+        self.P = 0.5 * (P + P.T)
+        self._inject(PHt @ S_inv_r)
         return True
 
     def _inject(self, dx: np.ndarray):
