@@ -13,6 +13,7 @@ with it the error falls as h⁴ (tests/test_plant_integrator.py).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -24,8 +25,8 @@ Integrate = Callable[[np.ndarray, np.ndarray], np.ndarray]
 def dexpinv_free_flyer(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """dexp⁻¹ on the first 6 entries (SE(3) twist [v; ω], Pinocchio LOCAL) truncated after ad_θ², identity on
     the rest (joints): ξ + ½[θ, ξ] + ¹⁄₁₂[θ, [θ, ξ]], with [(ρ, φ), (v, ω)] = (φ × v + ρ × ω, φ × ω)."""
-    r0, r1, r2, p0, p1, p2 = (float(c) for c in theta[:6])
-    v0, v1, v2, w0, w1, w2 = (float(c) for c in xi[:6])
+    r0, r1, r2, p0, p1, p2 = theta[:6].tolist()
+    v0, v1, v2, w0, w1, w2 = xi[:6].tolist()
 
     def bracket(a0, a1, a2, b0, b1, b2):
         return (
@@ -83,5 +84,5 @@ EVALUATIONS = {"rk4": 4, "rk2": 2, "euler": 1}
 
 def substeps(dt: float, step: float) -> tuple[int, float]:
     """Cut a plant step dt into n equal integrator steps no longer than `step` (1e-9 relative slack)."""
-    n = max(1, int(np.ceil(dt / step - 1e-9)))
+    n = max(1, math.ceil(dt / step - 1e-9))
     return n, dt / n

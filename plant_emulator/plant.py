@@ -8,7 +8,7 @@
 A step holds the commands over dt (zero-order hold, like the lockstep rig), cuts dt into integrator steps of
 at most `config.step_s`, and per integrator step advances the actuators first and then the body with
 `config.integrator`. Inside the step the thrust follows the thruster lag exactly (f_ss + (f₀ − f_ss)e^{−s/T},
-checked against the actuator's own end-of-step value), the 2020 joints apply the (limited, delayed) torque
+meeting the actuator's own start and end values), the 2020 joints apply the (limited, delayed) torque
 held over the step, and the 2016 joints' P controller is evaluated inside the right-hand side.
 The state is kept in Pinocchio's order; `state` and `link_states()` convert to the thesis's order.
 """
@@ -25,7 +25,7 @@ import vehicle
 from vehicle.dynamics import solve_spd, terms_pin
 from vehicle.kinematics import link_velocities_world, update
 
-from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque, thrust_map
+from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque
 from .config import PlantConfig
 from .integrator import INTEGRATORS, substeps
 
@@ -150,10 +150,10 @@ class Plant:
         return 0.5 * float(self._vp @ M @ self._vp)
 
     # ------------------------------------------------------------------------------------------- step
-    def step(self, thruster_commands, joint_inputs, dt: float) -> PlantState:
+    def step(self, thruster_commands, joint_inputs, dt: float) -> None:
         """Advance by dt [s] with thruster commands (m,) in [−100, 100] (out-of-range values are clipped and
         counted in `saturation_count`) and joint inputs (8,): torques [Nm] for torque joints (2020), angle
-        references [rad] for position joints (2016). Returns the new state."""
+        references [rad] for position joints (2016). Read the result from `state` / `link_states()`."""
         u = _input("thruster_commands", thruster_commands, self.m)
         joint_in = _input("joint_inputs", joint_inputs, self.n_joints)
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
@@ -167,21 +167,18 @@ class Plant:
         n, h = substeps(float(dt), self.config.step_s)
         for _ in range(n):
             self._substep(u, joint_in, h)
-        return self.state
 
     def _thrust_profile(self, u: np.ndarray, h: float):
-        """(f0, target, decay-time or None): the thrust over the coming step, f(s) = target + (f0 − target)
-        e^{−s/T}; falls back to a linear ramp when the actuator's own end value disagrees."""
+        """(f0, target, T or None): the thrust over the coming step, f(s) = target + (f0 − target)e^{−s/T},
+        the first-order lag's exact solution, with `target` solved from the actuator's own start and end
+        values (f1 = target + (f0 − target) e^{−h/T}), so the profile meets the actuator at both ends."""
         f0 = self.thrusters.thrust.copy()
         f1 = self.thrusters.step(u, h)
         p = self.thruster_params
         if p.ideal or p.tau_s <= 0.0:
             return f1, f1, None
-        target = thrust_map(u, p)
-        expected = target + (f0 - target) * math.exp(-h / p.tau_s)
-        if float(np.abs(expected - f1).max()) <= 1e-9 * (1.0 + p.max_thrust_n):
-            return f0, target, p.tau_s
-        return f0, f1, -1.0  # linear ramp f0 → f1
+        e = math.exp(-h / p.tau_s)
+        return f0, (f1 - e * f0) / (1.0 - e), p.tau_s
 
     def _substep(self, u: np.ndarray, joint_in: np.ndarray, h: float) -> None:
         f0, target, tau = self._thrust_profile(u, h)
@@ -192,8 +189,6 @@ class Plant:
         def thrust_at(s: float) -> np.ndarray:
             if tau is None:
                 return target
-            if tau < 0:
-                return f0 + (target - f0) * (s / h)
             return target + (f0 - target) * math.exp(-s / tau)
 
         model, data, current, servo = self.model, self.data, self._current, self.servo_params

@@ -58,10 +58,8 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
             nu_r[:, :3] -= np.einsum("nji,j->ni", data.R, current)
         f -= drag_wrenches(nu_r, model.drag)
     if hydro.restoring:
-        ez = data.R[:, 2, :]  # world up in each link frame
-        f[:, :3] -= (model.buoyancy - model.weight)[:, None] * ez
-        if hydro.cg_offset_m != 0.0:
-            f[:, 3:] += (model.weight_cg_skew @ ez[:, :, None])[:, :, 0]  # W · cg × ez
+        # world up in each link frame, ez = Rᵀ e_z: force (B − W) ez, moment cg × (−W ez)
+        f -= (model.restoring_map @ data.R[:, 2, :, None])[:, :, 0]
     return f
 
 

@@ -77,14 +77,12 @@ _XI, _W = np.polynomial.legendre.leggauss(N_STRIPS)
 
 @dataclass(frozen=True, eq=False)
 class DragCoefficients:
-    """Per-link constants of the drag laws, precomputed by `drag_coefficients` (n links)."""
+    """Per-link constants of the drag laws, precomputed by `drag_coefficients` (n links, K strips)."""
 
     linear: np.ndarray  # (n, 6) diagonal of D_L
-    quadratic: np.ndarray  # (n, 2) [½ρ C_dx π r², ½ρ C_dφ 2π r L r³] for surge and roll
-    strip_x: np.ndarray  # (2n, K) strip positions along the link, y rows then z rows
-    strip_w: (
-        np.ndarray
-    )  # (2n, K, 2) −½ρ C_dc 2r × Gauss weight × half length × [1, ∓x]: (f_y, m_z), (f_z, m_y)
+    quadratic: np.ndarray  # (n, 6) ½ρ C_dx π r² (surge), ½ρ C_dφ 2π r L r³ (roll), zeros elsewhere
+    strip_x: np.ndarray  # (n, 2, K) strip positions x along the link for the y flow, −x for the z flow
+    strip_w: np.ndarray  # (n, 2, 2, K) weights giving (f_y, m_z) and (f_z, m_y) from |s|s at the strips
 
 
 def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
@@ -94,19 +92,19 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
     linear = np.stack(
         [hydro.beta * dl, dl, dl, hydro.gamma * dl * r**2, dl * length**2 / 12, dl * length**2 / 12], 1
     )
-    quadratic = np.stack(
-        [0.5 * rho * hydro.c_dx * math.pi * r**2, 0.5 * rho * hydro.c_dphi * 2 * math.pi * r * length * r**3],
-        1,
-    )
-    half = np.tile(length / 2, 2)[:, None]
-    k = np.tile(0.5 * rho * hydro.c_dc * 2 * r, 2)[:, None]
-    x = half * _XI[None, :]
-    w = k * half * _W[None, :]
-    n = len(length)
-    sign = np.repeat([-1.0, 1.0], n)[:, None]  # m_z = −∫x f_y... see drag_wrenches
-    strip_w = -np.stack([w, -sign * w * x], axis=2)
-    out = DragCoefficients(linear, quadratic, x, strip_w)
-    for a in (linear, quadratic, x, strip_w):
+    quadratic = np.zeros((len(length), 6))
+    quadratic[:, 0] = 0.5 * rho * hydro.c_dx * math.pi * r**2
+    quadratic[:, 3] = 0.5 * rho * hydro.c_dphi * 2 * math.pi * r * length * r**3
+    half = (length / 2)[:, None]
+    k = (0.5 * rho * hydro.c_dc * 2 * r)[:, None]
+    x = half * _XI[None, :]  # (n, K)
+    w = k * half * _W[None, :]  # ½ρ C_dc 2r × Gauss weight × half length
+    # y flow v + x r: f_y = −Σ w|s|s, m_z = ∫ x f_y = −Σ w x|s|s;  z flow w − x q: f_z = −Σ w|s|s,
+    # m_y = −∫ x f_z = +Σ w x|s|s
+    strip_x = np.stack([x, -x], axis=1)
+    strip_w = np.stack([np.stack([-w, -w * x], axis=1), np.stack([-w, w * x], axis=1)], axis=1)
+    out = DragCoefficients(linear, quadratic, strip_x, strip_w)
+    for a in (linear, quadratic, strip_x, strip_w):
         a.setflags(write=False)
     return out
 
@@ -114,15 +112,10 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
 def drag_wrenches(nu_r: np.ndarray, c: DragCoefficients) -> np.ndarray:
     """(n, 6) drag wrench [force; moment] on each link at its centre, body frame, for relative velocities
     ν_r (n, 6) (DESIGN §4, module docstring). The drag power ν_rᵀ w is never positive."""
-    n = nu_r.shape[0]
-    f = -c.linear * nu_r
-    sq = nu_r[:, 0::3]  # surge u and roll p
-    f[:, 0::3] -= c.quadratic * np.abs(sq) * sq
-    # cross-flow: y velocity along the link v + x r, z velocity w − x q
-    a = nu_r[:, 1:3].T.reshape(-1, 1)  # (2n, 1): v's then w's
-    b = np.concatenate([nu_r[:, 5], -nu_r[:, 4]])[:, None]
-    s = a + b * c.strip_x
-    cf = np.einsum("nk,nkj->nj", np.abs(s) * s, c.strip_w)  # (2n, 2): rows (f_y, m_z) then (f_z, m_y)
-    f[:, 1::4] += cf[:n]
-    f[:, 2:5:2] += cf[n:]
+    f = -(c.linear + c.quadratic * np.abs(nu_r)) * nu_r  # linear, and quadratic in surge and roll
+    # cross-flow at the strips: (v, w) + (r, q) × (x, −x)
+    s = nu_r[:, 1:3, None] + nu_r[:, 5:3:-1, None] * c.strip_x
+    cf = (c.strip_w @ (np.abs(s) * s)[..., None])[..., 0]  # (n, 2, 2): (f_y, m_z), (f_z, m_y)
+    f[:, 1::4] += cf[:, 0]
+    f[:, 2:5:2] += cf[:, 1]
     return f

@@ -47,18 +47,18 @@ def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = Non
     oMi = pd.oMi
     H = np.array([oMi[j].homogeneous for j in model.joint_list])
     R = H[:, :3, :3]
-    p = H[:, :3, 3] + R[:, :, 0] * model.centre_offset[:, None]
+    p = H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
     RT = R.transpose(0, 2, 1)
-    X = np.zeros((len(R), 6, 6))
+    X = data.X  # its lower-left block stays zero
     X[:, :3, :3] = RT
     X[:, 3:, 3:] = RT
-    X[:, :3, 3:] = -RT @ _skew(p)
-    J = (X @ pd.J) * model.support[:, None, :]
+    X[:, :3, 3:] = RT @ _skew(-p)
+    J = (X @ pd.J) * model.support_b
     data.R, data.p, data.J = R, p, J
     if vp is None:
         return None
     data.nu = J @ vp
-    accel_world = ((pd.dJ * vp) @ model.support.T).T  # (9, 6): Σ_j∈support J̇_j ζ_j, world frame
+    accel_world = ((pd.dJ * vp) @ model.support_T).T  # (9, 6): Σ_j∈support J̇_j ζ_j, world frame
     return np.einsum("nij,nj->ni", X, accel_world)
 
 

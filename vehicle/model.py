@@ -42,7 +42,7 @@ class Model:
     weight: np.ndarray  # (9,) m g, or zeros when restoring is off
     buoyancy: np.ndarray  # (9,) buoyancy_factor m g, or zeros
     cg: np.ndarray  # (9, 3) centre of gravity in the link frame
-    weight_cg_skew: np.ndarray  # (9, 3, 3) W_i S(cg_i): the weight's moment about the centre is −W cg × ez
+    restoring_map: np.ndarray  # (9, 6, 3): restoring wrench = restoring_map @ (Rᵀ e_z)
     thruster_link: np.ndarray  # (m,) 0-based link index
     thruster_wrench: np.ndarray  # (m, 6) wrench per newton at the link centre, link frame
     thruster_select: np.ndarray  # (9, m) 1 where thruster k is on link i
@@ -51,6 +51,9 @@ class Model:
     v_perm: np.ndarray  # (14,) zeta_pin = zeta[v_perm]
     v_inv: np.ndarray  # (14,) zeta = zeta_pin[v_inv]
     identity_order: bool
+    centre_offset_col: np.ndarray  # (9, 1) the same shaped for broadcasting
+    support_b: np.ndarray  # (9, 1, 14)
+    support_T: np.ndarray  # (14, 9)
     joint_list: tuple[int, ...]  # joint_ids as Python ints (Pinocchio's vectors refuse numpy integers)
 
     @property
@@ -76,6 +79,7 @@ class Data:
         self.p = np.zeros((model.n_links, 3))
         self.J = np.zeros((model.n_links, 6, NV))  # Pinocchio column order
         self.nu = np.zeros((model.n_links, 6))
+        self.X = np.zeros((model.n_links, 6, 6))  # scratch: link-centre body transforms of the last update
 
 
 def _cylinder(link, cg_offset_m: float, centre_offset: float) -> pin.Inertia:
@@ -154,7 +158,9 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
     buoyancy = on * hydro.buoyancy_factor * masses * hydro.g_m_s2
     cg = np.zeros((n, 3))
     cg[:, 2] = -cg_off
-    weight_cg_skew = np.array([w * np.cross(c, np.eye(3)).T for w, c in zip(weight, cg, strict=True)])
+    restoring_map = np.zeros((n, 6, 3))
+    restoring_map[:, :3, :] = (buoyancy - weight)[:, None, None] * np.eye(3)
+    restoring_map[:, 3:, :] = [-w * np.cross(c, np.eye(3)).T for w, c in zip(weight, cg, strict=True)]
 
     m = description.n_thrusters
     t_link = np.array([th.link - 1 for th in description.thrusters], dtype=int)
@@ -168,9 +174,11 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
 
     arrays = dict(
         joint_ids=joint_ids, centre_offset=offset, support=support, inertia_rb=inertia_rb, inertia=inertia,
-        weight=weight, buoyancy=buoyancy, cg=cg, weight_cg_skew=weight_cg_skew, thruster_link=t_link,
+        weight=weight, buoyancy=buoyancy, cg=cg, restoring_map=restoring_map, thruster_link=t_link,
         thruster_wrench=t_wrench,
         thruster_select=t_select, x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
+        centre_offset_col=offset[:, None].copy(), support_b=support[:, None, :].copy(),
+        support_T=np.ascontiguousarray(support.T),
     )  # fmt: skip
     for a in arrays.values():
         a.setflags(write=False)
