@@ -99,9 +99,9 @@ def report(r: dict, where: str) -> str:
         HEADING,
         "",
         f"Eelume 2020, default integrator and step (RK4 at {dt * 1e3:g} ms: 4 RHS evaluations per step), "
-        "a moving C-shaped robot under constant commands; interleaved rounds, median (best) per call, one core "
-        f"({where}), 2 cores shared with the rest of the team's work. Baseline: `pinocchio.aba` on the same "
-        "Pinocchio model in the same run. Bar: the full model at >= 20x real time (median). "
+        "a moving C-shaped robot under constant commands; interleaved rounds, median (best) per call, "
+        f"one core ({where}), 2 cores shared with the rest of the team's work. Baseline: `pinocchio.aba` "
+        "on the same Pinocchio model in the same run. Bar: the full model at >= 20x real time (median). "
         f"Reproduce: `{COMMAND}`.",
         "",
         "| item | µs per call, median (best) | median / aba median | real-time factor, median (best) |",
