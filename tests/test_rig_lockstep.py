@@ -1,0 +1,132 @@
+"""The rig end to end in lockstep (issue 4): the five processes of ``ops run`` (plant, mocap bridge,
+controller, thruster driver, recorder) on real Zenoh, 30 s of sim time of the 2020 C-shape (55 deg, Section
+2.4.3) with the adaptive GSTA (Table 6.1) in the ideal profile, stopped cleanly; the MCAP log holds every topic
+at its rate with no sequence gap, the loop closes tick by tick (desired k -> command k -> thrust of step k),
+the tracking meets the offline closed-loop test's bounds after the transient, and the trajectory is the offline
+loop's (controller.offline.run_offline: the same logic without the bus).
+
+The reference: the C-shape at (0, 0, -1 m), then a 0.2 m surge and a 5 deg yaw set-point change at 5 s
+through the third-order filter (ops/scenarios/inspection_2020_short.toml without its joint circle). The
+controller is tuned as tests/test_controller_closed_loop.py tunes it (its adaptive gains' starting point and
+the EKF noise levels of noise-free sensors), and that test's bounds are the ones asserted here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rig_helpers import PER_TICK, expected_count, launch, load, needs_rig, quaternion_angle_deg, tracking_errors
+
+import vehicle
+from bus.messages import TOPICS
+
+pytestmark = [pytest.mark.slow, needs_rig]
+
+DURATION_S = 30.0
+START_GAINS = [10.0] * 6 + [5.0] * 8  # tests/test_controller_closed_loop.py START (k1(0) of (6.7)-(6.9))
+IDEAL_EKF = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}  # same file
+TRANSIENT_S = 15.0  # the set-point change at 5 s has settled (the filter at 0.8 rad/s: ~10 s)
+BOUND_POSITION_M, BOUND_ORIENTATION_DEG, BOUND_JOINT_DEG = 0.01, 1.0, 1.0  # the closed-loop test's bounds
+PUBLISHER = {"clock": "plant_emulator", "plant/truth": "plant_emulator", "robot/sensors": "plant_emulator",
+             "mocap/pose": "mocap_bridge", "controller/desired": "controller",
+             "controller/telemetry": "controller", "driver/command": "thruster_driver"}
+"""docs/ARCHITECTURE.md's key table: who publishes what."""
+
+
+def scenario():
+    return load("inspection_2020_short", scenario__duration_s=DURATION_S, reference__pattern="none",
+                controller__gains={"k1_0": START_GAINS}, controller__ekf=IDEAL_EKF)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return launch(scenario(), tmp_path_factory.mktemp("lockstep"))
+
+
+def test_the_run_completes_and_every_process_stops_cleanly(run):
+    assert run.outcome.ok, run.explain()
+    assert run.outcome.reason == "completed"
+    assert run.outcome.sim_time_s == pytest.approx(DURATION_S)
+    assert run.outcome.exit_codes == {n: 0 for n in {*PUBLISHER.values(), "recorder"}}
+    for node in set(PUBLISHER.values()):  # each runner closed normally: its shutdown perf counters are logged
+        perf = run.log.perf(node)
+        assert perf is not None, f"{node} logged no shutdown counters"
+        assert perf["malformed"] == 0 and perf["stale"] == 0
+    assert run.log.summary is not None, "the recorder did not finish its file"
+
+
+def test_every_topic_at_its_rate_without_gaps(run):
+    log, resolved = run.log, run.resolved
+    assert log.run_ids == {run.run_dir.name}
+    assert log.suffixes() == set(TOPICS)
+    n_ticks = expected_count(resolved, "clock")
+    assert n_ticks == round(DURATION_S * 100) + 1
+    for suffix in (*PER_TICK, "mocap/pose"):
+        want = expected_count(resolved, suffix)
+        assert log.count(suffix) == want, (suffix, log.count(suffix), want)
+        assert log.ticks(suffix) == list(range(want)), suffix  # one per tick, in order, none twice
+        assert log.seq_gaps(suffix) == {PUBLISHER[suffix]: []}, suffix
+    assert log.summary["gaps"] == 0
+    assert log.summary["messages"] == len(log.messages)
+    for suffix, stats in log.summary["topics"].items():  # the recorder's own count agrees with the file
+        assert stats["messages"] == log.count(suffix) and stats["gaps"] == 0 and stats["reordered"] == 0
+    clocks = log.decoded("clock")  # the stamps are sim time: tick * 10 ms
+    assert [c.sim_ns for c in clocks] == [k * 10_000_000 for k in range(n_ticks)]
+    assert all(c.header.stamp_ns == c.sim_ns for c in clocks)
+
+
+def test_the_loop_closes_tick_by_tick(run):
+    """desired k -> driver command k -> the thrust the plant produced over step k (truth k+1): the ideal
+    thrusters are f = u/100 F_max (DESIGN §5) and the driver's map is u = 100 f / F_max (Section 2.4.2)."""
+    log = run.log
+    f_max = np.array([th.max_thrust_n for th in vehicle.eelume_2020().thrusters])
+    desired = np.array([m.thrust for m in log.decoded("controller/desired")])
+    commands = log.decoded("driver/command")
+    command = np.array([m.thruster_command for m in commands])
+    thrust = np.array([m.thrust for m in log.decoded("plant/truth")])
+    assert all(m.armed and not m.watchdog for m in commands[1:])
+    assert np.abs(desired).max() > 1.0  # the controller worked for its living
+    np.testing.assert_allclose(command, np.clip(100.0 * desired / f_max, -100.0, 100.0), atol=1e-9)
+    np.testing.assert_allclose(thrust[1:], command[:-1] / 100.0 * f_max, atol=1e-9)
+    np.testing.assert_array_equal(thrust[0], 0.0)
+    torque = np.array([m.joint_torque for m in log.decoded("plant/truth")])
+    cmd_torque = np.array([m.joint_torque for m in commands])
+    np.testing.assert_allclose(torque[1:], cmd_torque[:-1], atol=1e-9)
+
+
+def test_tracking_within_the_offline_bounds_after_the_transient(run):
+    t, e_pos, e_ori = tracking_errors(run.log)
+    late = t >= TRANSIENT_S
+    assert late.sum() == round((DURATION_S - TRANSIENT_S) * 100) + 1
+    assert e_pos[late].max() < BOUND_POSITION_M, e_pos[late].max()
+    assert e_ori[late].max() < BOUND_ORIENTATION_DEG, e_ori[late].max()
+    truth = run.log.decoded("plant/truth")
+    tel = run.log.decoded("controller/telemetry")
+    e_q = np.degrees(np.abs(np.array([m.q for m in truth]) - np.array([m.q_d for m in tel])))
+    assert e_q[late].max() < BOUND_JOINT_DEG
+    # the reference did move: the surge of 0.2 m and the yaw of 5 deg happened inside the run
+    pd = np.array([m.position_d for m in tel])
+    assert pd[-1, 0] == pytest.approx(0.2, abs=0.01) and pd[0, 0] == pytest.approx(0.0, abs=1e-9)
+    qd = np.array([m.quaternion_d for m in tel])
+    assert quaternion_angle_deg(qd[0], qd[-1]) == pytest.approx(5.0, abs=0.3)
+
+
+def test_the_rig_reproduces_the_offline_loop(run):
+    """Same plant, same controller logic, no bus: the lockstep rig's trajectory is the offline loop's."""
+    from controller.config import ControllerConfig
+    from controller.offline import run_offline
+    from controller.references import Schedule
+    from plant_emulator import PlantConfig
+
+    sc = run.resolved
+    off = run_offline(vehicle.eelume_2020(base_link=5), PlantConfig.from_mapping(sc["plant"]),
+                      ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]),
+                      DURATION_S, control_hz=100.0)
+    truth = run.log.decoded("plant/truth")[: len(off.t)]
+    assert len(truth) == len(off.t)
+    p = np.array([m.position for m in truth])
+    quat = np.array([m.quaternion for m in truth])
+    q = np.array([m.q for m in truth])
+    assert np.linalg.norm(p - off.position, axis=1).max() < 1e-3
+    assert quaternion_angle_deg(quat, off.quaternion).max() < 0.05
+    assert np.degrees(np.abs(q - off.q)).max() < 0.05
