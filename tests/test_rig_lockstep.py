@@ -1,9 +1,10 @@
 """The rig end to end in lockstep (issue 4): the five processes of ``ops run`` (plant, mocap bridge,
 controller, thruster driver, recorder) on real Zenoh, 30 s of sim time of the 2020 C-shape (55 deg, Section
-2.4.3) with the adaptive GSTA (Table 6.1) in the ideal profile, stopped cleanly; the MCAP log holds every topic
-at its rate with no sequence gap, the loop closes tick by tick (desired k -> command k -> thrust of step k),
-the tracking meets the offline closed-loop test's bounds after the transient, and the trajectory is the offline
-loop's (controller.offline.run_offline: the same logic without the bus).
+2.4.3) with the adaptive GSTA (Table 6.1) in the ideal profile, stopped cleanly; the MCAP log holds every
+topic at its rate with no sequence gap, the loop closes tick by tick (desired k -> command k -> thrust of
+step k), the tracking meets the offline closed-loop test's bounds after the transient, and the trajectory is
+the offline loop's (controller.offline.run_offline: the same logic without the bus). Then determinism in the
+lab profile: two runs with one seed record the same bytes, another seed gives other mocap noise.
 
 The reference: the C-shape at (0, 0, -1 m), then a 0.2 m surge and a 5 deg yaw set-point change at 5 s
 through the third-order filter (ops/scenarios/inspection_2020_short.toml without its joint circle). The
@@ -13,12 +14,23 @@ the EKF noise levels of noise-free sensors), and that test's bounds are the ones
 
 from __future__ import annotations
 
+import msgspec
 import numpy as np
 import pytest
-from rig_helpers import PER_TICK, expected_count, launch, load, needs_rig, quaternion_angle_deg, tracking_errors
+from rig_helpers import (
+    PER_TICK,
+    WALL_CLOCK_FIELDS,
+    expected_count,
+    launch,
+    load,
+    needs_rig,
+    quaternion_angle_deg,
+    tracking_errors,
+)
 
 import vehicle
 from bus.messages import TOPICS
+from mocap_bridge.config import MocapConfig
 
 pytestmark = [pytest.mark.slow, needs_rig]
 
@@ -130,3 +142,53 @@ def test_the_rig_reproduces_the_offline_loop(run):
     assert np.linalg.norm(p - off.position, axis=1).max() < 1e-3
     assert quaternion_angle_deg(quat, off.quaternion).max() < 0.05
     assert np.degrees(np.abs(q - off.q)).max() < 0.05
+
+
+# --- determinism (lab profile) ----------------------------------------------------------------------------
+
+DET_DURATION_S = 1.5
+
+
+def lab_run(tmp_path, seed):
+    sc = load("inspection_2020_short", scenario__duration_s=DET_DURATION_S, scenario__seed=seed,
+              plant__profile="lab", mocap__profile="lab")
+    r = launch(sc, tmp_path)
+    assert r.outcome.ok, r.explain()
+    return r
+
+
+def without_wall_clock(log, suffix):
+    """The payloads of `suffix`; for topics with wall-clock fields, decoded with those fields removed."""
+    fields = WALL_CLOCK_FIELDS.get(suffix)
+    if not fields:
+        return log.payloads(suffix)
+    out = []
+    for data in log.payloads(suffix):
+        d = msgspec.json.decode(data)
+        for f in fields:
+            d.pop(f)
+        out.append(d)
+    return out
+
+
+def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
+    a, b, c = (lab_run(tmp_path, seed) for seed in (7, 7, 8))
+    assert a.log.run_ids != b.log.run_ids
+    for suffix in set(TOPICS) - {"ops/events"}:  # ops/events: the runners' wall-clock perf counters
+        pa, pb = without_wall_clock(a.log, suffix), without_wall_clock(b.log, suffix)
+        assert len(pa) == expected_count(a.resolved, suffix)
+        assert pa == pb, f"{suffix}: same seed, different payloads"
+    # the lab profile is noisy, so the equality above is not that of two noise-free runs
+    pose_a, pose_c = a.log.decoded("mocap/pose"), c.log.decoded("mocap/pose")
+    truth = {m.tick: m for m in a.log.decoded("plant/truth")}
+    valid = [(m, n) for m, n in zip(pose_a, pose_c, strict=True) if m.valid and n.valid]
+    assert len(valid) > 0.9 * len(pose_a)
+    noise_a = np.array([np.subtract(m.position, truth[m.tick].position) for m, _ in valid])
+    sigma = MocapConfig.from_mapping(a.resolved["mocap"]).noise_position_m  # lab profile: 1 mm per axis
+    assert sigma > 0
+    assert np.all(np.abs(noise_a.std(axis=0) / sigma - 1.0) < 0.3), noise_a.std(axis=0)
+    diff = np.array([np.subtract(m.position, n.position) for m, n in valid])
+    assert np.all(np.linalg.norm(diff, axis=1) > 0.0), "another seed repeated a mocap frame exactly"
+    assert np.all(diff.std(axis=0) > 0.7 * np.sqrt(2.0) * sigma)  # two independent draws, at least
+    sensors_a, sensors_c = a.log.payloads("robot/sensors"), c.log.payloads("robot/sensors")
+    assert sum(x != y for x, y in zip(sensors_a, sensors_c, strict=True)) == len(sensors_a)
