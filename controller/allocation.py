@@ -42,7 +42,7 @@ class AllocationParams:
 
     def __post_init__(self):
         f = np.asarray(self.f_max, dtype=float)
-        if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        if f.ndim != 1 or f.size == 0 or not np.isfinite(f).all() or np.any(f <= 0):
             raise ValueError(f"AllocationParams.f_max must be positive numbers, got {self.f_max!r}")
         for name in ("torque_limit", "sigma_eps", "lambda_max", "rank_tol"):
             v = getattr(self, name)
@@ -98,9 +98,9 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
         raise ValueError(f"allocate: T has shape {T.shape}, expected (6, {m})")
     if tau.ndim != 1 or tau.size < 6:
         raise ValueError(f"allocate: tau must be a vector of 6 + n-1 entries, got shape {tau.shape}")
-    if not np.all(np.isfinite(tau)):
+    if not np.isfinite(tau).all():
         raise ValueError(f"allocate: tau is not finite: {tau}")
-    if not np.all(np.isfinite(T)):
+    if not np.isfinite(T).all():
         raise ValueError("allocate: T is not finite")
     w = tau[:6]
     f = damped_inverse(T, params) @ w

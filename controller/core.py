@@ -145,6 +145,7 @@ class Controller:
         """One control period: estimate, reference, law, allocation. truth = (x, zeta) for observer truth."""
         t0 = time.perf_counter()
         x, zeta = self.estimate(dt, meas, truth)
+        self._kinematics(x)
         ref = self._sample(t)
         task_error: list = []
         zeta_r = zeta_r_dot = None
@@ -159,7 +160,7 @@ class Controller:
             zeta_r=zeta_r, zeta_r_dot=zeta_r_dot,
         )  # fmt: skip
         out = self.law.update(t, dt, err)
-        B = vehicle.thruster_jacobian(self.model, self.data, x)
+        B = self._B
         Bq = B[6:] if self.config.allocation.compensate_coupling else None
         a = allocate(out.tau, B[:6], self.alloc, Bq)
         return TickOutput(
@@ -169,19 +170,38 @@ class Controller:
 
     # ---------------------------------------------------------------------------------------------------
 
+    def _kinematics(self, x: np.ndarray) -> None:
+        """One vehicle pass per tick: link body Jacobians J (9, 6, 14), link poses, B(q) (14 x m).
+
+        vehicle.link_jacobians fills data.p / data.R (the link poses, vehicle.kinematics.update) in the same
+        Pinocchio pass; B = sum over thrusters of J_link^T [d; s x d] is vehicle.thruster_jacobian's formula
+        evaluated on those Jacobians (tests/test_controller_offline.py checks both against vehicle)."""
+        m = self.model
+        J = vehicle.link_jacobians(m, self.data, x)
+        self._J, self._p, self._R = J, self.data.p, self.data.R
+        self._B = np.einsum("kji,kj->ik", J[m.thruster_link], m.thruster_wrench)
+
+    def _end_poses(self):
+        """((p_front, R_front), (p_back, R_back), J_front, J_back) from this tick's kinematics (2.13)."""
+        lf = self.description.links[-1].length_m / 2
+        lb = self.description.links[0].length_m / 2
+        Rf, Rb = self._R[-1], self._R[0]
+        Jf, Jb = self._J[-1].copy(), self._J[0].copy()
+        Jf[:3] -= np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]]) @ Jf[3:]  # v' = v - S(s) w, s = [lf, 0, 0]
+        Jb[:3] -= np.array([[0, 0, 0], [0, 0, lb], [0, -lb, 0]]) @ Jb[3:]  # s = [-lb, 0, 0]
+        return (self._p[-1] + lf * Rf[:, 0], Rf), (self._p[0] - lb * Rb[:, 0], Rb), Jf, Jb
+
     def _reference_poses(self, ref):
         """Set-points of the tasks from the reference configuration x_d (cached while x_d is unchanged)."""
         key = (tuple(ref.position), tuple(ref.quaternion), tuple(ref.q))
         if self._ends_d_cache is None or self._ends_d_cache[0] != key:
             xd = np.concatenate([ref.position, ref.quaternion, ref.q])
-            self._ends_d_cache = (key, vehicle.end_poses(self.model, self.data, xd))
+            self._ends_d_cache = (key, vehicle.end_poses(self.model, self.law_data, xd))
         return self._ends_d_cache[1]
 
     def _tasks(self, x: np.ndarray, ref) -> list:
         (pf_d, Rf_d), (pb_d, Rb_d) = self._reference_poses(ref)
-        (pf, Rf), (pb, Rb) = vehicle.end_poses(self.model, self.data, x)
-        Jf = vehicle.front_end_jacobian(self.model, self.data, x)
-        Jb = vehicle.back_end_jacobian(self.model, self.data, x)
+        (pf, Rf), (pb, Rb), Jf, Jb = self._end_poses()
         L = self._lambdas
         if self.config.tasks == "front_back_pose":  # (2.13)
             return [

@@ -261,6 +261,6 @@ def _vector(a, n: int, what: str) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{what} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{what} is not finite: {a}")
     return a

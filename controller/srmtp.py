@@ -71,14 +71,14 @@ class Task:
         if L.shape not in ((e.shape[0],), (e.shape[0], e.shape[0])):
             raise ValueError(f"{label}: gain shape {L.shape} does not match task dimension {e.shape[0]}")
         for what, a in (("error", e), ("jacobian", J), ("gain", L)):
-            if not np.all(np.isfinite(a)):
+            if not np.isfinite(a).all():
                 raise ValueError(f"{label}: {what} is not finite")
         object.__setattr__(self, "error", e)
         object.__setattr__(self, "jacobian", J)
         object.__setattr__(self, "gain", L)
         if self.chi_d_dot is not None:
             c = np.asarray(self.chi_d_dot, dtype=float)
-            if c.shape != e.shape or not np.all(np.isfinite(c)):
+            if c.shape != e.shape or not np.isfinite(c).all():
                 raise ValueError(f"{label}: chi_d_dot must be finite with shape {e.shape}")
             object.__setattr__(self, "chi_d_dot", c)
 
@@ -90,7 +90,11 @@ class Task:
 
 def damped_pinv(J: np.ndarray, params: SrmtpParams = SrmtpParams()) -> np.ndarray:
     """Damped right pseudo-inverse (see module docstring); equals J^T (J J^T)^-1 when s_min >= eps."""
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    return _damped_pinv_svd(np.linalg.svd(J, full_matrices=False), params)
+
+
+def _damped_pinv_svd(svd, params: SrmtpParams) -> np.ndarray:
+    U, s, Vt = svd
     smin = s[-1] if s.size else 0.0
     lam2 = 0.0
     if params.eps > 0.0 and smin < params.eps:
@@ -104,9 +108,13 @@ def damped_pinv(J: np.ndarray, params: SrmtpParams = SrmtpParams()) -> np.ndarra
 
 def null_projector(J: np.ndarray, params: SrmtpParams = SrmtpParams()) -> np.ndarray:
     """N = I - V_r V_r^T, the orthogonal projector onto the null space of J (N_i of (7.6))."""
-    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    return _projector_svd(np.linalg.svd(J, full_matrices=False), J.shape[1], params)
+
+
+def _projector_svd(svd, nv: int, params: SrmtpParams) -> np.ndarray:
+    _, s, Vt = svd
     Vr = Vt[s > params.rank_tol]
-    return np.eye(J.shape[1]) - Vr.T @ Vr
+    return np.eye(nv) - Vr.T @ Vr
 
 
 def srmtp(tasks: Sequence[Task], params: SrmtpParams = SrmtpParams()) -> np.ndarray:
@@ -123,11 +131,15 @@ def srmtp(tasks: Sequence[Task], params: SrmtpParams = SrmtpParams()) -> np.ndar
     for k, level in enumerate(levels):
         here = [t for t in tasks if t.level == level]
         for t in here:
-            term = damped_pinv(t.jacobian, params) @ t.command()
+            svd = np.linalg.svd(t.jacobian, full_matrices=False)
+            term = _damped_pinv_svd(svd, params) @ t.command()
             zeta_r += term if N is None else N @ term
         if k + 1 < len(levels):
-            stacked = np.vstack([t.jacobian for t in tasks if t.level <= level])
-            N = null_projector(stacked, params)
+            above = [t for t in tasks if t.level <= level]
+            if len(above) == 1:  # N_1 from the SVD already made for J_1^+
+                N = _projector_svd(svd, nv, params)
+            else:
+                N = null_projector(np.vstack([t.jacobian for t in above]), params)
     return zeta_r
 
 

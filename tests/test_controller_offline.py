@@ -1,0 +1,82 @@
+"""controller.offline / controller.core: the loop's plumbing, checked against the plant and the vehicle."""
+
+import math
+
+import numpy as np
+import pytest
+
+import vehicle
+from controller.config import ControllerConfig
+from controller.core import Controller, Measurements, SetPoint
+from controller.offline import MeasurementNoise, run_offline
+from controller.references import Schedule, shape_joints
+from plant_emulator import PlantConfig
+
+Q55 = shape_joints("c_shape", 8, math.radians(55.0))
+IDEAL_EKF = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
+
+
+def _cfg(**kw):
+    return ControllerConfig.from_mapping({"law": "gsta", "preset": "table_6_3", "ekf": IDEAL_EKF, **kw})
+
+
+def test_tick_kinematics_match_the_vehicle_functions():
+    desc = vehicle.eelume_2020()
+    ctrl = Controller(desc, _cfg(reference="srmtp"), SetPoint([0, 0, -1.0], [0, 0, 0, 1.0], Q55))
+    rng = np.random.default_rng(0)
+    quat = np.array([0.1, 0.05, -0.02, 0.99])
+    x = vehicle.configuration((0.1, -0.2, -1.0), quat / np.linalg.norm(quat), Q55 + rng.normal(0, 0.2, 8))
+    ctrl._kinematics(x)
+    m, d = ctrl.model, vehicle.Data(ctrl.model)
+    assert np.allclose(ctrl._B, vehicle.thruster_jacobian(m, d, x), atol=1e-12)
+    (pf, Rf), (pb, Rb), Jf, Jb = ctrl._end_poses()
+    (pf2, Rf2), (pb2, Rb2) = vehicle.end_poses(m, d, x)
+    assert np.allclose(pf, pf2) and np.allclose(pb, pb2) and np.allclose(Rf, Rf2) and np.allclose(Rb, Rb2)
+    assert np.allclose(Jf, vehicle.front_end_jacobian(m, d, x), atol=1e-12)
+    assert np.allclose(Jb, vehicle.back_end_jacobian(m, d, x), atol=1e-12)
+
+
+def test_driver_map_and_ideal_thrusters_and_determinism():
+    sched = Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)
+    init = {"position": [0.05, 0.0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55}
+    noise = MeasurementNoise(position_std_m=5e-4, orientation_std_rad=2e-4, joint_std_rad=2e-4)
+    runs = [
+        run_offline(vehicle.eelume_2020(), PlantConfig.profile("ideal"), _cfg(), sched, 2.0, seed=s,
+                    initial=init, noise=noise)
+        for s in (1, 1, 2)
+    ]  # fmt: skip
+    r = runs[0]
+    assert r.t.shape == (200,) and r.thrust.shape == (200, 12) and r.tau.shape == (200, 14)
+    assert np.allclose(r.command, np.clip(100.0 * r.thrust / 60.0, -100, 100))
+    # ideal profile: instantaneous linear thrusters, so the plant delivers the previous tick's desired thrust
+    assert np.allclose(r.actual_thrust[1:], r.thrust[:-1], atol=1e-9)
+    assert np.array_equal(runs[0].tau, runs[1].tau)  # same seed: the same run
+    assert not np.array_equal(runs[0].tau, runs[2].tau)  # another seed: other noise
+    assert r.position_error()[-1] < r.position_error()[0]
+
+
+def test_srmtp_mode_reduces_the_front_and_back_task_errors():
+    """(2.13) on the plant: front- and back-end poses of a shifted, turned C-shape, Table 7.4's GSTA."""
+    sched = Schedule.constant([0.1, 0.05, -0.95], np.radians([0, 0, 5.0]), Q55)
+    r = run_offline(vehicle.eelume_2020(), PlantConfig.profile("ideal"),
+                    _cfg(preset="table_7_4", reference="srmtp"), sched, 20.0,
+                    initial={"position": [0, 0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55})  # fmt: skip
+    e = np.array([[np.linalg.norm(te) for te in tes] for tes in r.task_error])
+    assert e.shape == (2000, 2) and e[0, 0] > 0.15 and e[0, 1] > 0.1
+    assert e[-500:, 0].max() < 0.3 * e[0, 0] and e[-500:, 1].max() < 0.3 * e[0, 1]
+    assert np.abs(r.thrust).max() < 60.0  # (the joint torques do reach the 16 Nm limit here: chattering)
+
+
+def test_bad_use_raises():
+    desc = vehicle.eelume_2020()
+    ctrl = Controller(desc, _cfg(observer="truth"), SetPoint([0, 0, -1.0], [0, 0, 0, 1.0], Q55))
+    with pytest.raises(ValueError, match="truth"):
+        ctrl.tick(0.0, 0.01, Measurements())
+    with pytest.raises(ValueError, match="reference"):
+        Controller(desc, _cfg(), object())
+    with pytest.raises(ValueError, match="centre link"):
+        Controller(desc.with_base(1), _cfg(reference="srmtp", tasks="centre_pitch_yaw"), Schedule.constant(
+            [0, 0, -1.0], np.zeros(3), Q55))
+    hold = Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)
+    with pytest.raises(ValueError, match="duration"):
+        run_offline(desc, PlantConfig.profile("ideal"), _cfg(), hold, 0.0)
