@@ -13,7 +13,8 @@ quaternion, renormalised after every step; the filter's 28-dim error state is
 the error is injected into the nominal state and reset to zero (the small reset Jacobian is neglected).
 
 Measurements are applied when they arrive (predict every tick, update with what came): each group is gated
-with its Mahalanobis distance d^2 = r^T S^-1 r against a chi-square threshold, and rejections are counted.
+with its Mahalanobis distance d^2 = r^T S_gg^-1 r (its own block of the innovation covariance) against a
+chi-square threshold, rejections are counted, and the accepted groups are applied in one stacked update.
 After `max_rejections` consecutive rejections of one group the next measurement of that group is accepted
 with that group's covariance re-initialised (re-acquisition after a real jump, so one bad patch cannot
 lock the filter out). The mocap position may be older than the filter time (its exposure instant): with
@@ -29,6 +30,7 @@ discrete white-noise process covariance blocks (filterpy.common.Q_discrete_white
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -181,64 +183,94 @@ class Ekf:
 
     def update_position(self, position: np.ndarray, age: float = 0.0) -> bool:
         """Mocap position of the base link, exposed `age` seconds before the filter time. True if accepted."""
-        z = _vector(position, 3, "Ekf.update_position: position")
-        if not (np.isfinite(age) and age >= 0):
-            raise ValueError(f"Ekf.update_position: age must be finite and >= 0, got {age!r}")
-        if self.params.latency_compensation and age > 0:
-            R = quat_to_matrix(self.quaternion)
-            v = self.zeta[:3]
-            H = np.zeros((3, self.ne))
-            H[:, self._ip] = np.eye(3)
-            H[:, self._ith] = age * (R @ skew(v))
-            z0 = self._iz.start
-            H[:, z0 : z0 + 3] = -age * R
-            r = z - (self.position - age * (R @ v))
-            return self._update("position", r, self._R_pos, self.params.gate_position, self._ip, H)
-        return self._update("position", z - self.position, self._R_pos, self.params.gate_position, self._ip)
+        return self.update(position=position, position_age=age)["position"]
 
     def update_orientation(self, quaternion: np.ndarray) -> bool:
         """Base-link orientation [x, y, z, w] from the robot. Residual Log(R_hat^T R_meas) (body frame)."""
-        pq = _vector(quaternion, 4, "Ekf.update_orientation: quaternion")
-        nrm = np.linalg.norm(pq)
-        if abs(nrm - 1.0) > 0.1:
-            raise ValueError(f"Ekf.update_orientation: quaternion norm {nrm:.3f} is not ~1")
-        r = log3(quat_to_matrix(self.quaternion).T @ quat_to_matrix(pq))
-        return self._update("orientation", r, self._R_ori, self.params.gate_orientation, self._ith)
+        return self.update(quaternion=quaternion)["orientation"]
 
     def update_joints(self, q: np.ndarray) -> bool:
         """Joint angles from the robot."""
-        z = _vector(q, self.nq, "Ekf.update_joints: q")
-        return self._update("joints", z - self.q, self._R_q, self.params.gate_joints, self._iq)
+        return self.update(q=q)["joints"]
 
-    def _update(self, group: str, r, Rm, gate: float, idx: slice, H: np.ndarray | None = None) -> bool:
-        """Gated update. H = None: the measurement selects the error-state block `idx` (H = [0 I 0])."""
-        if self.params.gate and self._streak[group] >= self.params.max_rejections:
-            # re-acquisition: forget what the filter believed about this group, then accept
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
-        P = self.P
-        if H is None:
-            PHt = P[:, idx]
-            S = PHt[idx] + Rm
-        else:
-            PHt = P @ H.T
-            S = H @ PHt + Rm
-        S_inv = np.linalg.inv(S)
-        S_inv_r = S_inv @ r
-        d2 = float(r @ S_inv_r)
-        self.last_d2[group] = d2
-        if self.params.gate and d2 > gate and self._streak[group] < self.params.max_rejections:
-            self.rejected[group] += 1
-            self._streak[group] += 1
-            return False
-        self._streak[group] = 0
-        self.accepted[group] += 1
-        K = PHt @ S_inv
-        P = P - K @ PHt.T  # (I - K H) P
-        self.P = 0.5 * (P + P.T)
-        self._inject(PHt @ S_inv_r)
-        return True
+    def update(self, position=None, position_age: float = 0.0, quaternion=None, q=None) -> dict:
+        """One update with whichever measurements are given (None = missing); returns {group: accepted}.
+
+        Each group is gated on its own (its marginal Mahalanobis distance, with the diagonal block of S),
+        then the accepted groups are applied together in one stacked update."""
+        groups = []  # (name, residual, H block rows (k, ne), R block, gate, state slice)
+        if quaternion is not None:
+            pq = _vector(quaternion, 4, "Ekf.update_orientation: quaternion")
+            nrm = math.sqrt(float(pq @ pq))
+            if abs(nrm - 1.0) > 0.1:
+                raise ValueError(f"Ekf.update_orientation: quaternion norm {nrm:.3f} is not ~1")
+            r = log3(quat_to_matrix(self.quaternion).T @ quat_to_matrix(pq))
+            groups.append(("orientation", r, None, self._R_ori, self.params.gate_orientation, self._ith))
+        if q is not None:
+            z = _vector(q, self.nq, "Ekf.update_joints: q")
+            groups.append(("joints", z - self.q, None, self._R_q, self.params.gate_joints, self._iq))
+        if position is not None:
+            z = _vector(position, 3, "Ekf.update_position: position")
+            age = float(position_age)
+            if not (math.isfinite(age) and age >= 0):
+                raise ValueError(f"Ekf.update_position: age must be finite and >= 0, got {position_age!r}")
+            H = None
+            r = z - self.position
+            if self.params.latency_compensation and age > 0:
+                R = quat_to_matrix(self.quaternion)
+                v = self.zeta[:3]
+                H = np.zeros((3, self.ne))
+                H[:, self._ip] = self._eye3
+                H[:, self._ith] = age * (R @ skew(v))
+                z0 = self._iz.start
+                H[:, z0 : z0 + 3] = -age * R
+                r = r + age * (R @ v)
+            groups.append(("position", r, H, self._R_pos, self.params.gate_position, self._ip))
+        result = {}
+        keep = []
+        p = self.params
+        for name, r, H, Rm, gate, idx in groups:
+            if p.gate and self._streak[name] >= p.max_rejections:
+                # re-acquisition: forget what the filter believed about this group, then accept
+                self.P[idx, :] = 0.0
+                self.P[:, idx] = 0.0
+                self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
+            if H is None:
+                Sg = self.P[idx, idx] + Rm
+            else:
+                Sg = H @ self.P @ H.T + Rm
+            d2 = float(r @ np.linalg.solve(Sg, r))
+            self.last_d2[name] = d2
+            if p.gate and d2 > gate and self._streak[name] < p.max_rejections:
+                self.rejected[name] += 1
+                self._streak[name] += 1
+                result[name] = False
+                continue
+            self._streak[name] = 0
+            self.accepted[name] += 1
+            result[name] = True
+            keep.append((r, H, Rm, idx))
+        if keep:
+            k = sum(len(r) for r, *_ in keep)
+            Hs = np.zeros((k, self.ne))
+            Rs = np.zeros((k, k))
+            row = 0
+            for r, H, Rm, idx in keep:
+                n = len(r)
+                if H is None:
+                    Hs[row : row + n, idx] = np.eye(n)
+                else:
+                    Hs[row : row + n] = H
+                Rs[row : row + n, row : row + n] = Rm
+                row += n
+            rs = np.concatenate([r for r, *_ in keep])
+            PHt = self.P @ Hs.T
+            S_inv = np.linalg.inv(Hs @ PHt + Rs)
+            K = PHt @ S_inv
+            P = self.P - K @ PHt.T  # (I - K H) P
+            self.P = 0.5 * (P + P.T)
+            self._inject(K @ rs)
+        return result
 
     def _inject(self, dx: np.ndarray):
         self.position = self.position + dx[self._ip]
@@ -246,15 +278,10 @@ class Ekf:
         self.q = self.q + dx[self._iq]
         self.zeta = self.zeta + dx[self._iz]
 
-    def step(self, dt: float, position=None, position_age: float = 0.0, quaternion=None, q=None) -> None:
+    def step(self, dt: float, position=None, position_age: float = 0.0, quaternion=None, q=None) -> dict:
         """One tick: predict by dt, then update with whichever measurements arrived (None = missing)."""
         self.predict(dt)
-        if quaternion is not None:
-            self.update_orientation(quaternion)
-        if q is not None:
-            self.update_joints(q)
-        if position is not None:
-            self.update_position(position, position_age)
+        return self.update(position, position_age, quaternion, q)
 
 
 def _vector(a, n: int, what: str) -> np.ndarray:

@@ -1,0 +1,166 @@
+"""Controller compute per tick: adaptive GSTA + EKF + SRMTP + allocation, 2020 robot (the bar: p99 <= 1 ms).
+
+The controller (controller.core.Controller, the code the node runs) closes the loop around the plant
+(plant_emulator.Plant, ideal profile, its default integrator) for --ticks ticks at 100 Hz; each tick's
+controller compute and plant step are timed separately, so the plant's step time is the baseline measured in
+the same run. Also measured: the EKF alone (controller.ekf.Ekf.step, three measurement groups) beside
+filterpy's ExtendedKalmanFilter doing one predict + update on the same 28-state model (see controller/ekf.py
+for why the update is written out). Figures go to docs/benchmarks.md under "## Controller tick".
+
+Reproduce: /work/venv/bin/python benchmarks/bench_controller.py            (--ticks 10000 by default)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import vehicle  # noqa: E402
+from controller.config import ControllerConfig  # noqa: E402
+from controller.core import Controller, Measurements  # noqa: E402
+from controller.ekf import Ekf  # noqa: E402
+from controller.offline import thrust_to_command  # noqa: E402
+from controller.references import Schedule, shape_joints  # noqa: E402
+from plant_emulator import Plant, PlantConfig  # noqa: E402
+
+HEADING = "## Controller tick"
+CMD = "/work/venv/bin/python benchmarks/bench_controller.py"
+
+
+def loop(config: ControllerConfig, ticks: int):
+    q = shape_joints("c_shape", 8, math.radians(55.0))
+    sched = Schedule.constant([0.05, 0.0, -0.98], np.radians([0.0, 0.0, 3.0]), q)
+    desc = vehicle.eelume_2020()
+    ctrl = Controller(desc, config, sched)
+    plant = Plant(desc, PlantConfig.profile("ideal"))
+    plant.reset(position=(0.0, 0.0, -1.0), quaternion=(0, 0, 0, 1.0), q=q)
+    s = plant.state
+    ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]))
+    dt = 0.01
+    t_ctrl, t_plant = np.empty(ticks), np.empty(ticks)
+    for k in range(ticks):
+        s = plant.state
+        meas = Measurements(s.quaternion, s.q, s.position)
+        t0 = time.perf_counter_ns()
+        out = ctrl.tick(k * dt, dt, meas)
+        t1 = time.perf_counter_ns()
+        plant.step(thrust_to_command(out.thrust, ctrl.f_max), out.joint_torque, dt)
+        t2 = time.perf_counter_ns()
+        t_ctrl[k], t_plant[k] = t1 - t0, t2 - t1
+    return t_ctrl[200:] / 1e3, t_plant[200:] / 1e3  # drop warm-up
+
+
+def ekf_compare(n: int):
+    """Our Ekf.step vs filterpy's ExtendedKalmanFilter (same F, Q, H, R; 28 states, 14 measurements)."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    rng = np.random.default_rng(0)
+    ekf = Ekf()
+    x0 = np.r_[0, 0, -1.0, 0, 0, 0, 1.0, np.zeros(8)]
+    ekf.reset(x0)
+    ours = np.empty(n)
+    for i in range(n):
+        z = x0 + np.r_[rng.normal(0, 1e-3, 3), np.zeros(4), rng.normal(0, 1e-3, 8)]
+        t0 = time.perf_counter_ns()
+        ekf.step(0.01, z[:3], 0.0, z[3:7], z[7:])
+        ours[i] = time.perf_counter_ns() - t0
+    f = ExtendedKalmanFilter(dim_x=28, dim_z=14)
+    f.P, f.R = ekf.P.copy(), np.diag(np.r_[np.full(3, 1e-6), np.full(3, 1e-6), np.full(8, 1e-6)])
+    F = np.eye(28)
+    F[0:3, 14:17] = F[3:6, 17:20] = 0.01 * np.eye(3)
+    F[6:14, 20:28] = 0.01 * np.eye(8)
+    f.F, f.Q = F, ekf._Q(0.01, np.eye(3))
+    H = np.zeros((14, 28))
+    H[:, :14] = np.eye(14)
+    theirs = np.empty(n)
+    for i in range(n):
+        z = rng.normal(0, 1e-3, 14)
+        t0 = time.perf_counter_ns()
+        f.predict()
+        f.update(z, lambda x: H, lambda x: H @ x)
+        theirs[i] = time.perf_counter_ns() - t0
+    return ours[100:] / 1e3, theirs[100:] / 1e3
+
+
+def pct(a):
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def write_section(text: str, path: Path) -> None:
+    old = path.read_text() if path.exists() else "# Benchmarks\n"
+    if HEADING in old:
+        head, rest = old.split(HEADING, 1)
+        nxt = rest.find("\n## ")
+        tail = rest[nxt + 1 :] if nxt >= 0 else ""
+        new = head + text + ("\n" + tail if tail else "")
+    else:
+        new = old.rstrip("\n") + "\n\n" + text
+    path.write_text(new.rstrip("\n") + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ticks", type=int, default=10000)
+    ap.add_argument("--no-write", action="store_true")
+    args = ap.parse_args(argv)
+    ekf_ideal = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
+    cases = [
+        ("adaptive GSTA (Table 7.2) + EKF + SRMTP (2.13) + allocation", {"law": "gsta_adaptive",
+         "preset": "table_7_2", "reference": "srmtp", "ekf": ekf_ideal}),
+        ("adaptive GSTA (Table 6.1) + EKF + allocation, surface (6.43)", {"law": "gsta_adaptive",
+         "preset": "table_6_1", "gains": {"k1_0": [10.0] * 6 + [5.0] * 8}, "ekf": ekf_ideal}),
+    ]  # fmt: skip
+    rows = []
+    for name, cfg in cases:
+        tc, tp = loop(ControllerConfig.from_mapping(cfg), args.ticks)
+        rows.append((name, pct(tc), pct(tp), float(tc.max())))
+        print(f"{name}: controller p50 {pct(tc)[0]:.0f} us p99 {pct(tc)[1]:.0f} us max {tc.max():.0f} us; "
+              f"plant step p50 {pct(tp)[0]:.0f} us p99 {pct(tp)[1]:.0f} us")
+    ours, theirs = ekf_compare(5000)
+    print(f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
+          f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}")
+    (pp50, pp99) = rows[0][2]
+    lines = [
+        HEADING, "",
+        f"Per tick, {args.ticks} ticks at 100 Hz (first 200 dropped), the controller "
+        "(`controller.core.Controller`, what the node runs) closing the loop around the plant (2020 robot, "
+        "ideal profile, C-shape at 55 deg moving to a 5 cm / 3 deg set-point). Baseline: the plant's own step (10 ms of simulated time) timed "
+        "in the same run. 2 cores shared with the rest of the team's work. "
+        f"Reproduce: `{CMD}`.", "",
+        "| tick | p50 [µs] | p99 [µs] | max [µs] | p50 / plant p50 | p99 / plant p99 | p99 <= 1 ms |",
+        "|---|---|---|---|---|---|---|",
+        f"| plant step (baseline) | {pp50:.0f} | {pp99:.0f} | | 1.00 | 1.00 | |",
+    ]  # fmt: skip
+    for name, (c50, c99), (p50, p99), cmax in rows:
+        lines.append(f"| {name} | {c50:.0f} | {c99:.0f} | {cmax:.0f} | {c50 / p50:.2f} | {c99 / p99:.2f} | "
+                     f"{'yes' if c99 <= 1000 else 'no'} |")  # fmt: skip
+    lines += [
+        "",
+        "EKF alone (`Ekf.step`: predict + gated orientation, joints and position update), 5000 steps, "
+        "beside filterpy's `ExtendedKalmanFilter` doing one predict + one 14-row update on the same "
+        "28-state model:",
+        "",
+        "| filter | p50 [µs] | p99 [µs] | p50 / filterpy p50 |",
+        "|---|---|---|---|",
+        f"| filterpy ExtendedKalmanFilter (baseline) | {pct(theirs)[0]:.0f} | {pct(theirs)[1]:.0f} | 1.00 |",
+        f"| controller.ekf.Ekf.step | {pct(ours)[0]:.0f} | {pct(ours)[1]:.0f} | "
+        f"{pct(ours)[0] / pct(theirs)[0]:.2f} |",
+    ]  # fmt: skip
+    text = "\n".join(lines) + "\n"
+    print(text)
+    print("reproduce:", CMD)
+    if not args.no_write:
+        write_section(text, ROOT / "docs" / "benchmarks.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
