@@ -132,7 +132,8 @@ def main(argv=None) -> int:
         HEADING, "",
         f"Per tick, {args.ticks} ticks at 100 Hz (first 200 dropped), the controller "
         "(`controller.core.Controller`, what the node runs) closing the loop around the plant (2020 robot, "
-        "ideal profile, C-shape at 55 deg moving to a 5 cm / 3 deg set-point). Baseline: the plant's own step (10 ms of simulated time) timed "
+        "ideal profile, C-shape at 55 deg moving to a 5 cm / 3 deg set-point). Baseline: the plant's own "
+        "step (10 ms of simulated time) timed "
         "in the same run. 2 cores shared with the rest of the team's work. "
         f"Reproduce: `{CMD}`.", "",
         "| tick | p50 [µs] | p99 [µs] | max [µs] | p50 / plant p50 | p99 / plant p99 | p99 <= 1 ms |",
