@@ -6,7 +6,7 @@ Keys (all optional; defaults are the 2020 inspection case with the adaptive GSTA
     law = "gsta_adaptive"         # one of controller.laws NAMES
     preset = "table_6_1"          # a controller.presets key for that law ("" = the law's own defaults)
     gains = {}                    # law-parameter overrides on top of the preset (e.g. {surface_kp = 0.4})
-    observer = "ekf"              # "ekf" (the 2020 rig) | "truth" (perfect state: offline studies only)
+    observer = "ekf"              # "ekf" (the 2020 rig) | "truth" = "truth-velocity" (true state: sims)
     reference = "trajectory"      # "trajectory": the law's surface on the reference; "srmtp": (7.6) tasks
     tasks = "front_back_pose"     # srmtp task set: "front_back_pose" (2.13) | "centre_pitch_yaw" (7.29)
     task_gains = []               # per-task Lambda diagonals; [] = the thesis's values for the task set
@@ -57,7 +57,7 @@ class ControllerConfig:
     law: str = field("gsta_adaptive", choices=LAWS)
     preset: str = "table_6_1"
     gains: dict[str, Any] = field({})
-    observer: str = field("ekf", choices=("ekf", "truth"))
+    observer: str = field("ekf", choices=("ekf", "truth", "truth-velocity"))
     reference: str = field("trajectory", choices=("trajectory", "srmtp"))
     tasks: str = field("front_back_pose", choices=TASK_SETS)
     task_gains: tuple[tuple[float, ...], ...] = ()

@@ -133,7 +133,7 @@ class Controller:
 
     def estimate(self, dt: float, meas: Measurements | None, truth=None) -> tuple[np.ndarray, np.ndarray]:
         """(x_hat, zeta_hat): the EKF step, or the plant's own state with observer = "truth"."""
-        if self.config.observer == "truth":
+        if self.config.observer in ("truth", "truth-velocity"):
             if truth is None:
                 raise ValueError("observer 'truth' needs the plant state (offline studies only)")
             return np.asarray(truth[0], dtype=float), np.asarray(truth[1], dtype=float)
