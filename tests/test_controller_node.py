@@ -1,0 +1,73 @@
+"""controller.node: on_tick wiring with real bus messages and the real plant (the Zenoh runner itself is
+exercised by the ops launcher tests); messages round-trip through the bus codec."""
+
+import math
+
+import numpy as np
+
+import vehicle
+from bus.codec import decode, encode
+from bus.messages import ControllerTelemetry, Desired, MocapPose, RobotSensors
+from bus.node import Inputs, Perf, Received
+from controller.node import ControllerNode, build
+from plant_emulator import Plant, PlantConfig
+
+SCENARIO = {
+    "scenario": {"mode": "lockstep", "duration_s": 5.0},
+    "vehicle": {"model": "eelume_2020", "base_link": 5},
+    "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "mocap_hz": 100.0},
+    "controller": {"law": "gsta", "preset": "table_6_3", "observer": "ekf",
+                   "ekf": {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}},
+    "reference": {"x_m": 0.0, "y_m": 0.0, "z_m": -1.0, "shape": "c_shape", "shape_angle_deg": 55.0},
+}  # fmt: skip
+
+
+def _inputs(tick, msgs, perf):
+    latest = {k: Received(m, 0) for k, m in msgs.items()}
+    return Inputs(latest, {k: [r] for k, r in latest.items()}, perf, tick)
+
+
+def _messages(plant, tick, valid=True):
+    s = plant.state
+    ns = round(tick * 0.01 * 1e9)
+    sensors = RobotSensors(tick=tick, sample_ns=ns, quaternion=list(s.quaternion), q=list(s.q))
+    mocap = MocapPose(tick=tick, frame=tick, sample_ns=ns - 10_000_000, valid=valid,
+                      position=list(s.position), quaternion=list(s.quaternion),
+                      reason="" if valid else "dropout")  # fmt: skip
+    return {"robot/sensors": sensors, "mocap/pose": mocap}
+
+
+def test_node_closes_the_loop_on_the_plant():
+    node, kwargs = build(SCENARIO)
+    assert isinstance(node, ControllerNode) and kwargs["duration_ticks"] == 501
+    assert node.gates == [("robot/sensors", 0, 1), ("mocap/pose", 0, 1)]
+    assert "plant/truth" not in node.subscriptions
+    plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("ideal"))
+    q = [math.radians(55.0) if i % 2 == 0 else 0.0 for i in range(8)]
+    plant.reset(position=(0.08, 0.0, -1.0), q=q)
+    node.on_start(0)
+    perf = Perf()
+    # tick 0 without a valid mocap frame: no estimator state yet, zero output
+    out = node.on_tick(0, 0.0, _inputs(0, {"robot/sensors": _messages(plant, 0)["robot/sensors"]}, perf))
+    assert not node.started and not any(out["controller/desired"].thrust)
+    err0 = np.linalg.norm(plant.state.position - [0, 0, -1.0])
+    for tick in range(1, 500):
+        msgs = _messages(plant, tick, valid=not (200 <= tick < 230))  # a 0.3 s mocap dropout
+        out = node.on_tick(tick, tick * 0.01, _inputs(tick, msgs, perf))
+        d, tel = out["controller/desired"], out["controller/telemetry"]
+        assert tel.mocap_valid == (not (200 <= tick < 230))
+        # what goes on the wire decodes back to the same message
+        assert decode(Desired, encode(d), "controller/desired") == d
+        assert decode(ControllerTelemetry, encode(tel), "controller/telemetry").tick == tick
+        thrust = np.array(d.thrust)
+        plant.step(np.clip(100 * thrust / 60.0, -100, 100), np.array(d.joint_torque), 0.01)
+    assert node.mocap_invalid == 30 and node.ctrl.ekf.rejected["position"] == 0
+    assert len(tel.sigma) == 14 and tel.budget_ns == 1_000_000 and tel.compute_ns > 0
+    assert np.linalg.norm(plant.state.position - [0, 0, -1.0]) < 0.2 * err0
+    assert np.allclose(tel.position_hat, plant.state.position, atol=2e-3)
+
+
+def test_truth_observer_subscribes_to_truth():
+    sc = {**SCENARIO, "controller": {**SCENARIO["controller"], "observer": "truth"}}
+    node, _ = build(sc)
+    assert "plant/truth" in node.subscriptions and ("plant/truth", 0, 1) in node.gates
