@@ -21,10 +21,12 @@ lock the filter out). The mocap position may be older than the filter time (its 
 `latency_compensation` the predicted measurement is eta_1 - age R v (first order), and its Jacobian includes
 the orientation and velocity columns.
 
-Why not filterpy's ExtendedKalmanFilter: gating needs S before the update is committed, the error-state reset
-needs the update outside the filter, and its generic dense Joseph update over 28 states costs several times
-the sparse update here (measured in benchmarks/bench_controller.py). filterpy is used where it fits: the
-discrete white-noise process covariance blocks (filterpy.common.Q_discrete_white_noise).
+Why not filterpy's ExtendedKalmanFilter: gating needs each group's innovation covariance before the update is
+committed, the error-state injection and reset live outside an additive filter, and groups come and go
+(missing mocap, latency). filterpy's filter does one plain predict + update faster (about 2x, measured in
+benchmarks/bench_controller.py) but none of that; this step costs ~0.15 ms, inside the 1 ms tick budget.
+filterpy is used where it fits: the discrete white-noise process covariance blocks
+(filterpy.common.Q_discrete_white_noise).
 """
 
 from __future__ import annotations
@@ -90,6 +92,9 @@ class Ekf:
         self._R_ori = np.eye(3) * p.orientation_std_rad**2
         self._R_q = np.eye(n_joints) * p.joint_std_rad**2
         self._eye, self._eye3, self._eye_q = np.eye(self.ne), np.eye(3), np.eye(n_joints)
+        self._eye_k = np.eye(max(3, n_joints))
+        self._stacks: dict = {}
+        self._gates = dict(groups_gate(params))
         self.reset(np.concatenate([np.zeros(3), [0, 0, 0, 1.0], np.zeros(n_joints)]))
 
     # --- state -----------------------------------------------------------------------------------------
@@ -226,51 +231,70 @@ class Ekf:
                 H[:, z0 : z0 + 3] = -age * R
                 r = r + age * (R @ v)
             groups.append(("position", r, H, self._R_pos, self.params.gate_position, self._ip))
-        result = {}
-        keep = []
+        result: dict = {}
+        if not groups:
+            return result
         p = self.params
-        for name, r, H, Rm, gate, idx in groups:
+        for name, _r, _H, Rm, _g, idx in groups:
             if p.gate and self._streak[name] >= p.max_rejections:
                 # re-acquisition: forget what the filter believed about this group, then accept
                 self.P[idx, :] = 0.0
                 self.P[:, idx] = 0.0
                 self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
-            if H is None:
-                Sg = self.P[idx, idx] + Rm
-            else:
-                Sg = H @ self.P @ H.T + Rm
-            d2 = float(r @ np.linalg.solve(Sg, r))
-            self.last_d2[name] = d2
-            if p.gate and d2 > gate and self._streak[name] < p.max_rejections:
+        sizes = [len(g[1]) for g in groups]
+        key = tuple((g[0], g[2] is None) for g in groups)
+        Hs, Rs, block, starts = self._stack(key, groups, sizes)
+        rs = np.concatenate([g[1] for g in groups])
+        PHt = self.P @ Hs.T
+        S = Hs @ PHt + Rs
+        # each group's own Mahalanobis distance r_g^T S_gg^-1 r_g, all groups in one block-diagonal solve
+        w = np.linalg.solve(np.where(block, S, 0.0), rs)
+        d2s = np.add.reduceat(rs * w, starts)
+        accept = np.ones(len(rs), dtype=bool)
+        row = 0
+        for (name, *_), n, d2 in zip(groups, sizes, d2s, strict=True):
+            self.last_d2[name] = float(d2)
+            if p.gate and d2 > self._gates[name] and self._streak[name] < p.max_rejections:
                 self.rejected[name] += 1
                 self._streak[name] += 1
                 result[name] = False
-                continue
-            self._streak[name] = 0
-            self.accepted[name] += 1
-            result[name] = True
-            keep.append((r, H, Rm, idx))
-        if keep:
-            k = sum(len(r) for r, *_ in keep)
-            Hs = np.zeros((k, self.ne))
-            Rs = np.zeros((k, k))
-            row = 0
-            for r, H, Rm, idx in keep:
-                n = len(r)
-                if H is None:
-                    Hs[row : row + n, idx] = np.eye(n)
-                else:
-                    Hs[row : row + n] = H
-                Rs[row : row + n, row : row + n] = Rm
-                row += n
-            rs = np.concatenate([r for r, *_ in keep])
-            PHt = self.P @ Hs.T
-            S_inv = np.linalg.inv(Hs @ PHt + Rs)
-            K = PHt @ S_inv
+                accept[row : row + n] = False
+            else:
+                self._streak[name] = 0
+                self.accepted[name] += 1
+                result[name] = True
+            row += n
+        if accept.any():
+            if not accept.all():
+                PHt, S, rs = PHt[:, accept], S[np.ix_(accept, accept)], rs[accept]
+            K = np.linalg.solve(S, PHt.T).T  # P H^T S^-1 (S symmetric)
             P = self.P - K @ PHt.T  # (I - K H) P
             self.P = 0.5 * (P + P.T)
             self._inject(K @ rs)
         return result
+
+    def _stack(self, key, groups, sizes):
+        """Stacked H, R, the block-diagonal mask and group starts; cached when every H is a selection."""
+        cached = self._stacks.get(key)
+        if cached is not None:
+            return cached
+        k = sum(sizes)
+        Hs = np.zeros((k, self.ne))
+        Rs = np.zeros((k, k))
+        block = np.zeros((k, k), dtype=bool)
+        row = 0
+        for (_n, _r, H, Rm, _g, idx), n in zip(groups, sizes, strict=True):
+            if H is None:
+                Hs[row : row + n, idx] = self._eye_k[:n, :n]
+            else:
+                Hs[row : row + n] = H
+            Rs[row : row + n, row : row + n] = Rm
+            block[row : row + n, row : row + n] = True
+            row += n
+        out = (Hs, Rs, block, np.cumsum([0] + sizes[:-1]))
+        if all(sel for _name, sel in key):
+            self._stacks[key] = out
+        return out
 
     def _inject(self, dx: np.ndarray):
         self.position = self.position + dx[self._ip]
@@ -282,6 +306,11 @@ class Ekf:
         """One tick: predict by dt, then update with whichever measurements arrived (None = missing)."""
         self.predict(dt)
         return self.update(position, position_age, quaternion, q)
+
+
+def groups_gate(p: EkfParams) -> tuple[tuple[str, float], ...]:
+    """Chi-square gate per measurement group."""
+    return (("position", p.gate_position), ("orientation", p.gate_orientation), ("joints", p.gate_joints))
 
 
 def _vector(a, n: int, what: str) -> np.ndarray:
