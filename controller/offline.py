@@ -105,14 +105,13 @@ def run_offline(
     if initial is None:
         ctrl.reset(np.r_[0, 0, 0, 0, 0, 0, 1.0, np.zeros(ctrl.nq)])
         r0 = ctrl._sample(0.0)
-        initial = {"position": r0.position, "quaternion": r0.quaternion, "q": r0.q}
+        initial = {"position": r0.position, "quaternion": r0.quaternion, "q": r0.q}  # at rest on it
     plant.reset(**initial)
     s = plant.state
     x0 = np.concatenate([s.position, s.quaternion, s.q])
     ctrl.reset(x0, None, 0.0)
 
     K = int(round(duration * control_hz))
-    nq, nv, m = ctrl.nq, ctrl.nv, ctrl.f_max.size
     rec = {k: [] for k in OfflineResult.__dataclass_fields__ if k not in ("task_error", "ekf_rejected")}
     task_errors = []
     for k in range(K):
@@ -133,11 +132,7 @@ def run_offline(
             rec[name].append(np.array(val, dtype=float, copy=True))
         task_errors.append(out.task_error)
         plant.step(cmd, out.joint_torque, dt)
-    arrays = {k: np.array(v) for k, v in rec.items()}
-    for name, width in (("k1", nv), ("k2", nv)):
-        if arrays[name].ndim == 1:
-            arrays[name] = arrays[name].reshape(K, 0 if arrays[name].size == 0 else width)
-    del nq, m
+    arrays = {k: np.array(v) for k, v in rec.items()}  # k1, k2: (K, n), or (K, 0) for laws without gains
     return OfflineResult(**arrays, task_error=task_errors, ekf_rejected=dict(ctrl.ekf.rejected))
 
 
