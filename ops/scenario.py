@@ -181,8 +181,8 @@ class Scenario:
 
 
 def _attr(sc: Scenario, section: str, name: str, default: Any) -> Any:
-    cfg = sc.configs.get(section)
-    return getattr(cfg, name, default) if cfg is not None else default
+    value = getattr(sc.configs.get(section), name, default)
+    return default if callable(value) else value
 
 
 def _has_field(obj: Any, name: str) -> bool:
