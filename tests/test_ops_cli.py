@@ -5,7 +5,6 @@ child killed mid-run makes `ops run` exit non-zero within 2 s, naming it, with a
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -20,13 +19,6 @@ from ops import scenario as sc
 from ops.recorder import read_messages
 
 ROOT = Path(__file__).resolve().parents[1]
-RIG_READY = all(
-    importlib.util.find_spec(f"{p}.__main__") is not None
-    for p in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
-)
-needs_rig = pytest.mark.skipif(not RIG_READY, reason="the four process packages are not all runnable yet")
-
-
 def ops(*args, timeout=120, cwd=ROOT):
     return subprocess.run(
         [sys.executable, "-m", "ops", *map(str, args)],
@@ -103,7 +95,6 @@ def test_check_prints_the_resolved_summary():
     assert "12 s" in r.stdout and "observer truth" in r.stdout and r.stdout.strip().endswith("ok")
 
 
-@needs_rig
 @pytest.mark.slow
 def test_default_run_leaves_a_complete_run_directory(tmp_path):
     r = ops("run", "--duration", "3", "--out", tmp_path, timeout=300)
@@ -132,7 +123,6 @@ def test_default_run_leaves_a_complete_run_directory(tmp_path):
     assert status["ok"] and all(rc == 0 for rc in status["exit_codes"].values())
 
 
-@needs_rig
 @pytest.mark.slow
 def test_killing_a_child_mid_run_fails_within_2_s_naming_it(tmp_path):
     proc = subprocess.Popen(
