@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -45,17 +46,19 @@ def loop(config: ControllerConfig, ticks: int):
     s = plant.state
     ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]))
     dt = 0.01
-    t_ctrl, t_plant = np.empty(ticks), np.empty(ticks)
+    t_ctrl, t_plant, c_ctrl, c_plant = (np.empty(ticks) for _ in range(4))
+    wall, cpu = time.perf_counter_ns, time.thread_time_ns
     for k in range(ticks):
         s = plant.state
         meas = Measurements(s.quaternion, s.q, s.position)
-        t0 = time.perf_counter_ns()
+        t0, c0 = wall(), cpu()
         out = ctrl.tick(k * dt, dt, meas)
-        t1 = time.perf_counter_ns()
+        t1, c1 = wall(), cpu()
         plant.step(thrust_to_command(out.thrust, ctrl.f_max), out.joint_torque, dt)
-        t2 = time.perf_counter_ns()
-        t_ctrl[k], t_plant[k] = t1 - t0, t2 - t1
-    return t_ctrl[200:] / 1e3, t_plant[200:] / 1e3  # drop warm-up
+        t2, c2 = wall(), cpu()
+        t_ctrl[k], t_plant[k], c_ctrl[k], c_plant[k] = t1 - t0, t2 - t1, c1 - c0, c2 - c1
+    w = slice(200, None)  # drop warm-up
+    return t_ctrl[w] / 1e3, t_plant[w] / 1e3, c_ctrl[w] / 1e3, c_plant[w] / 1e3
 
 
 def ekf_compare(n: int):
@@ -120,29 +123,34 @@ def main(argv=None) -> int:
     ]  # fmt: skip
     rows = []
     for name, cfg in cases:
-        tc, tp = loop(ControllerConfig.from_mapping(cfg), args.ticks)
-        rows.append((name, pct(tc), pct(tp), float(tc.max())))
-        print(f"{name}: controller p50 {pct(tc)[0]:.0f} us p99 {pct(tc)[1]:.0f} us max {tc.max():.0f} us; "
-              f"plant step p50 {pct(tp)[0]:.0f} us p99 {pct(tp)[1]:.0f} us")
+        tc, tp, cc, cp = loop(ControllerConfig.from_mapping(cfg), args.ticks)
+        rows.append((name, pct(tc), pct(tp), pct(cc), pct(cp)))
+        print(f"{name}: controller wall p50 {pct(tc)[0]:.0f} us p99 {pct(tc)[1]:.0f} us, "
+              f"cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; "
+              f"plant wall p50 {pct(tp)[0]:.0f} p99 {pct(tp)[1]:.0f} us")
     ours, theirs = ekf_compare(5000)
     print(f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
           f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}")
-    (pp50, pp99) = rows[0][2]
+    load = os.getloadavg()[0]
     lines = [
         HEADING, "",
         f"Per tick, {args.ticks} ticks at 100 Hz (first 200 dropped), the controller "
         "(`controller.core.Controller`, what the node runs) closing the loop around the plant (2020 robot, "
         "ideal profile, C-shape at 55 deg moving to a 5 cm / 3 deg set-point). Baseline: the plant's own "
         "step (10 ms of simulated time) timed "
-        "in the same run. 2 cores shared with the rest of the team's work. "
+        "in the same run. 2 cores shared with the rest of the team's work (1-min load average at the end: "
+        f"{load:.1f}): wall time includes being descheduled by other processes, the thread's CPU time "
+        "(`time.thread_time_ns`) does not; the 1 ms bar is for the compute, i.e. CPU-time p99. "
         f"Reproduce: `{CMD}`.", "",
-        "| tick | p50 [µs] | p99 [µs] | max [µs] | p50 / plant p50 | p99 / plant p99 | p99 <= 1 ms |",
-        "|---|---|---|---|---|---|---|",
-        f"| plant step (baseline) | {pp50:.0f} | {pp99:.0f} | | 1.00 | 1.00 | |",
+        "| tick | wall p50 [µs] | wall p99 [µs] | CPU p50 [µs] | CPU p99 [µs] | CPU p50 / plant | "
+        "CPU p99 / plant | CPU p99 <= 1 ms |",
+        "|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
-    for name, (c50, c99), (p50, p99), cmax in rows:
-        lines.append(f"| {name} | {c50:.0f} | {c99:.0f} | {cmax:.0f} | {c50 / p50:.2f} | {c99 / p99:.2f} | "
-                     f"{'yes' if c99 <= 1000 else 'no'} |")  # fmt: skip
+    for name, (w50, w99), (pw50, pw99), (c50, c99), (pc50, pc99) in rows:
+        lines.append(f"| plant step, baseline of the row below | {pw50:.0f} | {pw99:.0f} | {pc50:.0f} | "
+                     f"{pc99:.0f} | 1.00 | 1.00 | |")
+        lines.append(f"| {name} | {w50:.0f} | {w99:.0f} | {c50:.0f} | {c99:.0f} | {c50 / pc50:.2f} | "
+                     f"{c99 / pc99:.2f} | {'yes' if c99 <= 1000 else 'no'} |")  # fmt: skip
     lines += [
         "",
         "EKF alone (`Ekf.step`: predict + gated orientation, joints and position update), 5000 steps, "

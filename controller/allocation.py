@@ -79,10 +79,16 @@ class Allocation:
 def damped_inverse(T: np.ndarray, params: AllocationParams) -> np.ndarray:
     """T^+ (m x 6) = V diag(s/(s^2 + l_i^2)) U^T, l_i^2 = (1 - (s_i/eps)^2) lambda_max^2 for s_i < eps."""
     U, s, Vt = np.linalg.svd(T, full_matrices=False)
+    return (Vt.T * _inverse_gains(s, params)) @ U.T
+
+
+def _inverse_gains(s: np.ndarray, params: AllocationParams) -> np.ndarray:
+    """s / (s^2 + lambda^2) per singular value (1/s when every s >= sigma_eps, the common case)."""
+    if s[-1] >= params.sigma_eps and s[-1] > params.rank_tol:
+        return 1.0 / s
     lam2 = np.where(s < params.sigma_eps, (1.0 - (s / params.sigma_eps) ** 2) * params.lambda_max**2, 0.0)
     den = s * s + lam2
-    inv = np.where((s > params.rank_tol) & (den > 0), s / np.where(den > 0, den, 1.0), 0.0)
-    return (Vt.T * inv) @ U.T
+    return np.where((s > params.rank_tol) & (den > 0), s / np.where(den > 0, den, 1.0), 0.0)
 
 
 def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None):
@@ -103,7 +109,8 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
     if not np.isfinite(T).all():
         raise ValueError("allocate: T is not finite")
     w = tau[:6]
-    f = damped_inverse(T, params) @ w
+    U, s, Vt = np.linalg.svd(T, full_matrices=False)
+    f = Vt.T @ (_inverse_gains(s, params) * (U.T @ w))
     fixed = np.zeros(m, dtype=bool)
     if params.saturation == "redistribute":
         for _ in range(params.iterations):
