@@ -221,7 +221,7 @@ t0 = time.monotonic()
 for k in range(100000):
     for suffix, msg in tick_messages(k):
         log.write(keys.key("rk", suffix), codec.encode(msg))
-    print(k, flush=True)
+    print(k, time.monotonic(), flush=True)
     time.sleep(max(0.0, t0 + (k + 1) * 0.01 - time.monotonic()))   # 100 Hz, real time
 """
 
@@ -230,21 +230,28 @@ def test_sigkilled_writer_leaves_a_readable_prefix_losing_under_a_second(tmp_pat
     path = tmp_path / "killed.mcap"
     code = WRITER.format(root=str(ROOT), path=str(path), age=MAX_CHUNK_AGE_S)
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=ROOT)
-    last_written = -1
-    t_end = time.monotonic() + 2.3
-    while time.monotonic() < t_end:
+    written: dict[int, float] = {}  # tick -> the writer's CLOCK_MONOTONIC when write() returned
+    kill_at = None
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
         line = proc.stdout.readline()
         if not line:
             break
-        last_written = int(line)
+        k, t = line.split()
+        written[int(k)] = float(t)
+        if kill_at is None and int(k) >= 150:  # >= 1.5 s of traffic, then 0.77 s more: mid-chunk
+            kill_at = time.monotonic() + 0.77
+        if kill_at is not None and time.monotonic() >= kill_at:
+            break
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=5)
-    assert proc.returncode == -signal.SIGKILL and last_written > 150
+    last = max(written)
+    assert proc.returncode == -signal.SIGKILL and last > 150
     msgs = list(read_messages(path))
     ticks = [json.loads(m.data)["tick"] for m in msgs if m.topic.endswith("/clock")]
     assert ticks == list(range(len(ticks)))  # a clean prefix, nothing torn or reordered
-    lost_ticks = last_written - ticks[-1]
-    assert 0 <= lost_ticks <= 100, f"lost {lost_ticks} ticks (> 1 s at 100 Hz)"
+    lost_s = written[last] - written[ticks[-1]]  # wall time of traffic lost (load-proof, unlike tick counts)
+    assert 0.0 <= lost_s <= 1.0, f"lost {lost_s:.2f} s of traffic ({last - ticks[-1]} ticks)"
     assert read_summary(path) is None  # no finish(): no summary, and the reader copes
 
 
