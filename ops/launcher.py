@@ -161,6 +161,7 @@ class Supervisor:
                 stdin=subprocess.DEVNULL,
                 env=self.env,
                 start_new_session=True,
+                preexec_fn=_die_with_parent,
                 cwd=os.getcwd(),
             )
         self._write_processes()
@@ -362,6 +363,15 @@ class Supervisor:
             finally:
                 if old is not None:
                     signal.signal(signal.SIGINT, old)
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the launcher dies, even by SIGKILL (Linux PR_SET_PDEATHSIG),
+    so a killed `ops run` leaves no orphans (children in their own sessions see no Ctrl-C)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
 
 
 def _main_thread() -> bool:

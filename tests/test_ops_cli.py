@@ -150,3 +150,38 @@ def test_killing_a_child_mid_run_fails_within_2_s_naming_it(tmp_path):
     assert elapsed < 2.0, f"ops run took {elapsed:.2f} s to end"
     assert "mocap_bridge killed by SIGKILL" in err
     assert len([m for m in read_messages(mcap) if m.topic.endswith("/plant/truth")]) > 10
+
+
+@pytest.mark.slow
+def test_a_killed_ops_run_leaves_no_orphans_and_a_finished_log(tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ops", "run", "--duration", "600", "--out", str(tmp_path), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=ROOT,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (
+        list(tmp_path.glob("*/run.mcap")) and list(tmp_path.glob("*/run.mcap"))[0].stat().st_size > 20_000
+    ):
+        time.sleep(0.2)
+    run_dir = list(tmp_path.glob("*/run.mcap"))[0].parent
+    pids = {n: v["pid"] for n, v in json.loads((run_dir / "processes.json").read_text()).items()}
+    proc.kill()  # SIGKILL: the launcher gets no chance to stop anything
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + 10
+    alive = dict(pids)
+    while alive and time.monotonic() < deadline:
+        for n, pid in list(alive.items()):
+            try:
+                os.kill(pid, 0)
+                with open(f"/proc/{pid}/stat") as f:
+                    if f.read().split()[2] == "Z":  # a zombie is dead (reaped by init later)
+                        del alive[n]
+            except (ProcessLookupError, FileNotFoundError):
+                del alive[n]
+        time.sleep(0.1)
+    assert not alive, f"orphans left running: {alive}"
+    from ops.recorder import read_summary
+
+    assert read_summary(run_dir / "run.mcap")["messages"] > 100  # SIGTERMed, the recorder finished its file
