@@ -381,8 +381,12 @@ def _main_thread() -> bool:
 
 
 class BusLink:
-    """`RunLink` on Zenoh: the launcher's `bus.lifecycle.Control` (listening on the run's hub endpoint) and a
-    passive subscription to ``aiauv/<run>/**`` for progress, events and clock."""
+    """`RunLink` on Zenoh: the launcher's `bus.lifecycle.Control` (listening on the run's hub endpoint) and
+    passive subscriptions to the topics the progress line and the supervisor read (`WATCHED`), not to
+    ``aiauv/<run>/**``: every extra subscriber costs each publisher a put and this process a decode (measured
+    0.6 ms of CPU per tick on 2 cores for the whole key space, a tenth of the rig's real-time factor)."""
+
+    WATCHED = ("clock", "ops/events", "plant/truth", "controller/telemetry")
 
     def __init__(self, run_id: str, config: Any):
         from bus import keys
@@ -390,7 +394,8 @@ class BusLink:
 
         self.run_id = run_id
         self.control = Control(run_id, config)
-        self.sub = PassiveSubscriber(self.control.session, run_id)
+        self.subs = [PassiveSubscriber(self.control.session, run_id, keys.key(run_id, suffix))
+                     for suffix in self.WATCHED]
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
 
@@ -412,11 +417,13 @@ class BusLink:
 
     def drain(self) -> list[tuple[str, bytes]]:
         n = len(self._prefix)
-        return [(key[n:], payload) for key, payload, _ in self.sub.drain() if key.startswith(self._prefix)]
+        samples = sorted((s for sub in self.subs for s in sub.drain()), key=lambda s: s[2])  # arrival order
+        return [(key[n:], payload) for key, payload, _ in samples if key.startswith(self._prefix)]
 
     def close(self) -> None:
         try:
-            self.sub.close()
+            for sub in self.subs:
+                sub.close()
         finally:
             self.control.close()
 
