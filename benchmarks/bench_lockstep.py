@@ -165,6 +165,7 @@ def main(argv=None) -> int:
         seg_rows.append(f"| {node} | {p50:.0f} | {p99:.0f} | {comp:.0f} | {p50 - comp:.0f} |")
     seg_sum = sum(float(np.percentile(r["segments"][n], 50)) for n, *_ in SEGMENTS)
     verdict = "meets" if r["rtf"] >= BAR else "misses"
+    floor_ms = 10.0 / off + demo * 1e3
     section = "\n".join([
         HEADING, "",
         f"`{SCENARIO}` (2020 robot, ideal profile, adaptive GSTA with the EKF, 100 Hz ticks), "
@@ -176,7 +177,10 @@ def main(argv=None) -> int:
         "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",
         f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.1f}x; the whole `ops run`, "
         f"start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
-        f"{args.duration:g} s).",
+        f"{args.duration:g} s). The two floors measured beside it add up to {floor_ms:.2f} ms per tick "
+        f"(compute {10.0 / off:.2f} + bus {demo * 1e3:.2f}) against the {10.0 / BAR:.1f} ms per tick of "
+        f"{BAR:g}x; the rest ({r['per_tick'] * 1e3 - floor_ms:.2f} ms) is the five processes, the recorder "
+        f"and the launcher competing for the 2 cores.",
         "",
         "Where a tick goes (the lockstep chain's segments from the recorder's receive times; each is one hop "
         "plus the node's runner work; compute is on_tick alone):", "",

@@ -194,6 +194,7 @@ class ManualRig:
         self.ctl = Control(self.run_id, hub)
         self.procs: dict[str, subprocess.Popen] = {}
         self.killed_ns: dict[str, int] = {}
+        self._closed = False
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         for spec in self.specs:
             with open(self.run_dir / "logs" / f"{spec.name}.log", "wb") as out:
@@ -228,6 +229,9 @@ class ManualRig:
         return Log(self.run_dir / launcher.MCAP_NAME)
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         for spec in sorted(self.specs, key=lambda s: s.rank):
             proc = self.procs[spec.name]
             if proc.poll() is None:
@@ -243,5 +247,4 @@ class ManualRig:
         return self
 
     def __exit__(self, *exc) -> None:
-        if any(p.poll() is None for p in self.procs.values()):
-            self.close()
+        self.close()
