@@ -401,11 +401,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", nargs="+", metavar="SINK", help="spawn | connect [URL] | save PATH")
     p.add_argument("--replay", metavar="FILE.mcap", help="send a finished log instead of following a run")
     p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
+    p.add_argument("--plot-hz", type=float, default=50.0, help="plots logged at most this often (sim time)")
+    p.add_argument("--scene-hz", type=float, default=20.0, help="3D scene logged at most this often")
     args = p.parse_args(argv)
     try:
         sink = args.rerun or None
+        rates = {"plot_hz": args.plot_hz, "scene_hz": args.scene_hz}
         if args.replay:
-            stats = replay(args.replay, sink)
+            stats = replay(args.replay, sink, **rates)
         else:
             if not args.run_id:
                 raise ValueError("--run-id is required (or --replay FILE.mcap)")
@@ -415,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
                 signal.signal(sig, lambda *_: stop.set())
             rrd = Path(args.scenario).parent / "run.rrd" if args.scenario else None
             stats = attach(args.run_id, sink, scenario=scenario, duration_s=args.duration, stop=stop,
-                           rrd_default=rrd)
+                           rrd_default=rrd, **rates)
     except (ValueError, OSError) as exc:
         print(f"ops.monitor: {exc}", file=sys.stderr)
         return 2
