@@ -300,7 +300,8 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     integrity = _integrity(log)
     integrity.update(matched_samples=n_matched, unusable_samples=n_matched - len(truth), match=used)
     first = tel_all[0] if tel_all else {}
-    last_ns = max((int(m["header"]["stamp_ns"]) for msgs in log.topics.values() for m in msgs), default=t0)
+    last_ns = max((int(m["header"]["stamp_ns"]) for suffix, msgs in log.topics.items() if suffix != EVENTS
+                   for m in msgs), default=t0)  # ops/events may be stamped on another clock
     return {
         "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
                    "stop_reason": log.stop_reason, "decode_errors": log.decode_errors},

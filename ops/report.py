@@ -310,7 +310,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
 
 
 def run_label(metrics: dict, run) -> str:
-    return f"{tt.algorithm_of(metrics['run']['law'] or '?')} ({Path(str(run)).name})"
+    return f"{tt.algorithm_of(metrics['run']['law'] or '?')} ({Path(str(run)).resolve().name})"
 
 
 def _conv(x, unit: str, angles: str):
