@@ -6,16 +6,15 @@
   subscriber with history (its callback only updates a set under a lock).
 - `Control`: the launcher's side: wait for N nodes, publish ``OpsEvent(kind="start", start_ns, nodes)``,
   arm/disarm/stop.
-- `PassiveSubscriber`: every sample under ``aiauv/<run>/**`` as (key, payload bytes, receive time ns) into an
-  unbounded queue, never dropped (for the recorder, the monitor, `python -m bus.echo`).
+- `PassiveSubscriber`: every sample under ``aiauv/<run>/**`` as (key, payload bytes, receive time ns) from
+  Zenoh FIFO channels, never dropped (for the recorder, the monitor, `python -m bus.echo`).
 
-Zenoh callbacks run on Zenoh's threads: here they only append to a queue or a set, never block or call Zenoh
+Zenoh callbacks (liveliness only) run on Zenoh's threads: they only update a set, never block or call Zenoh
 (DESIGN §11).
 """
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
 from collections.abc import Iterable
@@ -27,6 +26,9 @@ from bus import keys
 from bus.codec import encode
 from bus.messages import Header, OpsEvent, type_for
 from bus.session import BusConfig, open_session
+
+PASSIVE_CAPACITY = 65536
+"""Samples a passive subscriber holds per key expression before Zenoh applies back-pressure."""
 
 
 def _publisher(session: zenoh.Session, key_expr: str) -> zenoh.Publisher:
@@ -123,34 +125,58 @@ class Liveliness:
 
 
 class PassiveSubscriber:
-    """Every sample of a run, as (key, payload bytes, CLOCK_MONOTONIC receive ns), in an unbounded FIFO."""
+    """Every sample of a run (or of `key_expr`: one key expression or several), as (key, payload bytes,
+    CLOCK_MONOTONIC receive ns), never dropped.
 
-    def __init__(self, session: zenoh.Session, run_id: str, key_expr: str | None = None):
-        self.queue: queue.SimpleQueue = queue.SimpleQueue()
-        put, mono = self.queue.put, time.monotonic_ns
+    Samples wait in Zenoh FIFO channels of `capacity` each (no Python code on Zenoh's thread; a full channel
+    blocks Zenoh's network thread, hence the publishers' blocking puts: back-pressure, never a loss; see
+    `bus.inbox`). `drain()` takes everything waiting; `get(timeout_s)` the next sample, polling
+    (zenoh-python's blocking ``recv()`` has no timeout) every `poll_s` while samples flow, backing off to
+    8 x `poll_s` while the run is idle. ``recv_ns`` is when the sample is taken off the channel (within
+    about `poll_s` of its arrival for a consumer that waits in `get`)."""
 
-        def callback(sample: zenoh.Sample) -> None:
-            put((str(sample.key_expr), sample.payload.to_bytes(), mono()))
+    def __init__(self, session: zenoh.Session, run_id: str, key_expr: str | Iterable[str] | None = None,
+                 capacity: int = PASSIVE_CAPACITY, poll_s: float = 0.0002):
+        exprs = [key_expr or keys.run_all(run_id)] if key_expr is None or isinstance(key_expr, str) \
+            else list(key_expr)
+        self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(capacity)) for k in exprs]
+        self.poll_s = float(poll_s)
 
-        self._sub = session.declare_subscriber(key_expr or keys.run_all(run_id), callback)
+    def _next(self):
+        for sub in self._subs:
+            s = sub.try_recv()
+            if s is not None:
+                return str(s.key_expr), s.payload.to_bytes(), time.monotonic_ns()
+        return None
 
     def get(self, timeout_s: float | None = None):
-        """The next (key, payload, recv_ns), or None after `timeout_s` with nothing."""
-        try:
-            return self.queue.get(timeout=timeout_s)
-        except queue.Empty:
-            return None
+        """The next (key, payload, recv_ns), or None after `timeout_s` with nothing (None: wait for ever)."""
+        item = self._next()
+        if item is not None:
+            return item
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        pause = self.poll_s
+        while True:
+            now = time.monotonic()
+            if end is not None and now >= end:
+                return None
+            time.sleep(pause if end is None else min(pause, end - now))
+            item = self._next()
+            if item is not None:
+                return item
+            pause = min(pause * 2.0, 8.0 * self.poll_s)
 
     def drain(self) -> list:
         out = []
-        while True:
-            try:
-                out.append(self.queue.get_nowait())
-            except queue.Empty:
-                return out
+        mono = time.monotonic_ns
+        for sub in self._subs:
+            while (s := sub.try_recv()) is not None:
+                out.append((str(s.key_expr), s.payload.to_bytes(), mono()))
+        return out
 
     def close(self) -> None:
-        self._sub.undeclare()
+        for sub in self._subs:
+            sub.undeclare()
 
 
 class Control:

@@ -10,7 +10,8 @@ A node's logic is a plain object that declares, up front:
 - ``on_tick(tick, t, inputs) -> {suffix: msg or [msgs]}`` (None for nothing);
 - optionally ``on_start(start_ns)`` and ``on_stop()``.
 
-The `Runner` owns everything else: the session; subscriptions (callbacks only enqueue bytes) and decoding
+The `Runner` owns everything else: the session; subscriptions (Zenoh FIFO channels read on the node's thread,
+`bus.inbox`) and decoding
 (malformed input is counted and reported once per topic on ops/events, never a crash); headers (seq, stamp_ns,
 source); the clock; per-node perf counters; the liveliness token; the start barrier; the stop conditions
 (``duration_ticks``, OpsEvent kind="stop", SIGINT/SIGTERM); a clean close.
@@ -37,6 +38,7 @@ import numpy as np
 from bus import keys
 from bus.clock import Clock, LockstepClock, RealTimeClock
 from bus.codec import DecodeError, decode
+from bus.inbox import Inbox
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
 from bus.session import BusConfig, open_session
@@ -152,7 +154,6 @@ class Runner:
         self.clock, self.lockstep = clock, clock.lockstep
         self.budget_ns = round(1e9 / rate)
         self.perf = Perf()
-        self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.latest: dict[str, Received] = {}
         self.new: dict[str, list[Received]] = {s: [] for s in self.subs}
         self.max_tick: dict[str, int] = {}
@@ -173,16 +174,12 @@ class Runner:
 
     # --- setup -----------------------------------------------------------------------------------------
     def open(self) -> None:
-        """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8)."""
+        """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8). Data
+        topics arrive through Zenoh FIFO channels read on this thread, ops/events through a callback
+        (`bus.inbox.Inbox`)."""
         self.session = open_session(self.bus)
-        prefix = keys.run_prefix(self.run_id) + "/"
-        topics = set(self.subs) | {"ops/events"}
-        self._subs = []
-        put, mono = self.q.put, time.monotonic_ns
-        for suffix in sorted(topics):
-            def callback(sample, suffix=suffix):
-                put((suffix, sample.payload.to_bytes(), mono()))
-            self._subs.append(self.session.declare_subscriber(prefix + suffix, callback))
+        data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != "ops/events"}
+        self.inbox = Inbox(self.session, data, ("ops/events", keys.key(self.run_id, "ops/events")))
         self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"])
         self.liveliness = Liveliness(self.session, self.run_id)
         self.token = self.session.liveliness().declare_token(keys.alive_key(self.run_id, self.name))
@@ -194,8 +191,7 @@ class Runner:
         try:
             self.token.undeclare()
             self.liveliness.close()
-            for s in self._subs:
-                s.undeclare()
+            self.inbox.close()
             self.outlet.close()
         finally:
             self.session.close()
@@ -259,12 +255,8 @@ class Runner:
             self.held = keep
 
     def _drain(self) -> None:
-        get = self.q.get_nowait
-        while True:
-            try:
-                self._ingest(get())
-            except queue.Empty:
-                return
+        for item in self.inbox.poll():
+            self._ingest(item)
 
     def _missing(self, k: int) -> list[tuple[str, int]]:
         out = []
@@ -275,6 +267,8 @@ class Runner:
         return out
 
     def _wait_gates(self, k: int) -> None:
+        """Block until every gate of tick k is met: on the channel of the first missing gate (the node
+        thread sleeps in Zenoh's recv), draining everything else after each sample."""
         self._drain()
         self._release(k)
         missing = self._missing(k)
@@ -282,13 +276,11 @@ class Runner:
             return
         end = time.monotonic() + self.bus.lockstep_timeout_s
         while missing and not self.stop_requested:
-            remaining = end - time.monotonic()
-            if remaining <= 0:
+            if time.monotonic() >= end:
                 raise Stall(", ".join(f"{s} tick {j}" for s, j in missing))
-            try:
-                self._ingest(self.q.get(timeout=min(remaining, 0.1)))
-            except queue.Empty:
-                continue
+            item = self.inbox.wait(missing[0][0], end)
+            if item is not None:
+                self._ingest(item)
             self._drain()
             self._release(k)
             missing = self._missing(k)
@@ -300,7 +292,7 @@ class Runner:
             if remaining <= 0:
                 raise TimeoutError(f"no start event after {self.bus.start_timeout_s} s")
             try:
-                self._ingest(self.q.get(timeout=min(remaining, 0.1)))
+                self._ingest(self.inbox.events.get(timeout=min(remaining, 0.1)))
             except queue.Empty:
                 pass
         if self.stop_requested:
@@ -359,6 +351,8 @@ class Runner:
         if threading.current_thread() is threading.main_thread():
             def on_signal(signum, frame):
                 self.stop_requested, self.stop_reason = True, signal.Signals(signum).name
+                if self.session is not None:
+                    self.inbox.wake()  # a lockstep wait blocked in Zenoh's recv returns
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         code = EXIT_OK
