@@ -129,9 +129,11 @@ def test_disarm_zeroes_and_arm_restores(tmp_path):
         rig.ctl.start([NAME])
         thrust = np.full(12, 30.0)
         for k in range(31):
-            if k == 10:
+            # Events stamped with the tick they take effect at, sent a few ticks early: they travel on another
+            # publisher than controller/desired, so sent at tick k itself they could arrive after desired k.
+            if k == 5:
                 rig.ctl.arm(NAME, tick=10)
-            if k == 20:
+            if k == 15:
                 rig.ctl.disarm("", tick=20)  # addressed to every node
             rig.out.publish("controller/desired", desired(k, thrust), k * PERIOD_NS)
             rig.wait_command(k)
