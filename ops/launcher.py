@@ -287,8 +287,10 @@ class Supervisor:
                 )
                 return out
             time.sleep(SETTLE_S)
-            link.start()
+            # Arm before start: the driver holds the event until its tick 0, so every run arms at tick 0
+            # (sent after start, it could land at tick 0 or 1 depending on scheduling: not deterministic).
             link.event("arm", "thruster_driver")
+            link.start()
             self.progress.started_wall = time.monotonic()
             self.progress.last_progress_wall = time.monotonic()
             last_draw = 0.0
