@@ -1,0 +1,219 @@
+"""The five-process lockstep rig, before and after a change of the bus and node wiring, in the same run:
+real-time factor, wall time per tick and CPU per tick of every process.
+
+    /work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref REF [--duration 20] [--rounds 3] [--no-doc]
+
+Two source trees are built from ``HEAD`` (``git archive``): "before" with the files of this work
+(``bus/``, ``plant_emulator/node.py``, ``mocap_bridge/node.py``, ``thruster_driver/node.py``) taken from
+`--base-ref`, "after" with them taken from the working tree; everything else (controller, ops, vehicle) is the
+same in both. Rounds alternate before/after; each round runs ``ops.launcher.run_scenario`` of
+``inspection_2020`` (lockstep) in a child process whose PYTHONPATH is that tree (the node processes inherit
+it), while a sampler thread reads /proc utime+stime of the launcher and of each child process every 0.1 s.
+The real-time factor is sim time over the wall time between the recorder's receipt of the first and the last
+clock tick (as benchmarks/bench_lockstep.py); CPU per tick is each process's CPU over the same window
+(interpolated) divided by the ticks in it; "launcher" is the `ops run` process itself (its passive
+subscription to the run and its supervision). Medians over the rounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+HEADING = "## Rig performance work"
+SCENARIO = "inspection_2020"
+OWNED = ("bus", "plant_emulator/node.py", "mocap_bridge/node.py", "thruster_driver/node.py")
+PROCS = {"plant_emulator": "plant", "mocap_bridge": "mocap", "controller": "controller",
+         "thruster_driver": "driver", "ops.recorder": "recorder"}
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_ns(pid: int) -> int | None:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) * 1_000_000_000 // TICK
+
+
+def _children() -> dict[int, str]:
+    me, out = os.getpid(), {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid != me:
+                continue
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        for i, a in enumerate(cmd):
+            if a == b"-m" and i + 1 < len(cmd):
+                name = PROCS.get(cmd[i + 1].decode())
+                if name:
+                    out[int(d.name)] = name
+    return out
+
+
+def round_child(duration_s: float) -> dict:
+    """One rig run in this process (PYTHONPATH decides which tree), with the /proc sampler."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from rig_helpers import launch, load
+
+    series: dict[str, list[tuple[int, int]]] = {"launcher": []}
+    stop = threading.Event()
+
+    def sample():
+        pids: dict[int, str] = {}
+        while not stop.is_set():
+            pids.update(_children())
+            now = time.monotonic_ns()
+            series["launcher"].append((now, _cpu_ns(os.getpid())))
+            for pid, name in pids.items():
+                c = _cpu_ns(pid)
+                if c is not None:
+                    series.setdefault(name, []).append((now, c))
+            time.sleep(0.1)
+
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    with tempfile.TemporaryDirectory() as tmp:
+        run = launch(load(SCENARIO, scenario__duration_s=duration_s), Path(tmp))
+        stop.set()
+        th.join()
+        if not run.outcome.ok:
+            raise SystemExit(f"the rig run failed: {run.explain()}")
+        clock = [r.log_ns for r in run.log.by_suffix["clock"]]
+        perf = {n: run.log.perf(n) for n in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")}
+    t0, t1 = clock[0], clock[-1]
+    ticks = len(clock) - 1
+    cpu = {}
+    for name, s in series.items():
+        t = np.array([a for a, _ in s], dtype=float)
+        c = np.array([b for _, b in s], dtype=float)
+        if len(t) > 1 and t[0] <= t0 and t[-1] >= t1:
+            cpu[name] = (np.interp(t1, t, c) - np.interp(t0, t, c)) / ticks / 1e3  # us per tick
+    wall = (t1 - t0) * 1e-9
+    return {"rtf": ticks * 0.01 / wall, "per_tick_ms": wall / ticks * 1e3, "cpu_us": cpu,
+            "compute_p50_us": {n: p["compute_p50_ns"] / 1e3 for n, p in perf.items() if p}}
+
+
+def build_tree(dest: Path, ref_for_owned: str | None) -> None:
+    """HEAD, with the owned files from `ref_for_owned` (a git ref) or from the working tree (None)."""
+    dest.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    for path in OWNED:
+        target = dest / path
+        if target.is_dir():
+            shutil.rmtree(target)
+        elif target.exists():
+            target.unlink()
+        if ref_for_owned is None:
+            src = ROOT / path
+            if src.is_dir():
+                shutil.copytree(src, target, ignore=shutil.ignore_patterns("__pycache__"))
+            else:
+                shutil.copy2(src, target)
+        else:
+            data = subprocess.run(["git", "archive", ref_for_owned, path], cwd=ROOT, check=True,
+                                  capture_output=True).stdout
+            subprocess.run(["tar", "-x", "-C", str(dest)], input=data, check=True)
+
+
+def run_round(tree: Path, duration_s: float) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s)], env=env, cwd=tree,
+                         capture_output=True, text=True, timeout=600)
+    if out.returncode != 0:
+        raise SystemExit(f"round failed in {tree}:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def summarize(rounds: list[dict]) -> dict:
+    names = sorted({n for r in rounds for n in r["cpu_us"]})
+    return {"rtf": float(np.median([r["rtf"] for r in rounds])),
+            "per_tick_ms": float(np.median([r["per_tick_ms"] for r in rounds])),
+            "cpu_us": {n: float(np.median([r["cpu_us"].get(n, np.nan) for r in rounds])) for n in names},
+            "compute_p50_us": {n: float(np.median([r["compute_p50_us"].get(n, np.nan) for r in rounds]))
+                               for n in rounds[0]["compute_p50_us"]}}
+
+
+def write_doc(block: str, label: str) -> None:
+    """Add (or replace) the sub-section `label` under HEADING in docs/benchmarks.md."""
+    doc = ROOT / "docs" / "benchmarks.md"
+    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
+    m = re.search(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", text, re.S)
+    section = m.group(0) if m else HEADING + "\n"
+    sub = re.compile(rf"\n### {re.escape(label)}\n.*?(?=\n### |\Z)", re.S)
+    new_sub = f"\n### {label}\n\n{block.rstrip()}\n"
+    section = sub.sub(lambda _m: new_sub.rstrip("\n"), section) if sub.search(section) else \
+        section.rstrip("\n") + "\n" + new_sub
+    text = text.replace(m.group(0), section.rstrip("\n")) if m else text.rstrip("\n") + "\n\n" + section
+    doc.write_text(text.rstrip("\n") + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base-ref", default="HEAD", help="git ref of the 'before' versions of the owned files")
+    ap.add_argument("--duration", type=float, default=20.0, help="sim time per rig run [s]")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds per variant, interleaved")
+    ap.add_argument("--label", default="", help="docs sub-heading (what changed); empty: print only")
+    ap.add_argument("--no-doc", action="store_true")
+    ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child is not None:
+        print(json.dumps(round_child(args.child)), flush=True)
+        return 0
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory(prefix="bench_rig_cpu_") as tmp:
+        before, after = Path(tmp) / "before", Path(tmp) / "after"
+        build_tree(before, args.base_ref)
+        build_tree(after, None)
+        res = {"before": [], "after": []}
+        for _ in range(args.rounds):
+            for name, tree in (("before", before), ("after", after)):
+                r = run_round(tree, args.duration)
+                res[name].append(r)
+                print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps({k: round(v) for k, v in r['cpu_us'].items()})}",
+                      flush=True)
+    s = {k: summarize(v) for k, v in res.items()}
+    names = [n for n in ("plant", "mocap", "controller", "driver", "recorder", "launcher")
+             if n in s["before"]["cpu_us"]]
+    head = "| variant | RTF | wall per tick [ms] | " + " | ".join(f"{n} CPU" for n in names) + " | total CPU |"
+    rows = [head, "|---" * (len(names) + 4) + "|"]
+    for v in ("before", "after"):
+        c = s[v]["cpu_us"]
+        rows.append(f"| {v} | {s[v]['rtf']:.2f}x | {s[v]['per_tick_ms']:.2f} | "
+                    + " | ".join(f"{c[n]:.0f}" for n in names) + f" | {sum(c[n] for n in names):.0f} |")
+    ratio = s["after"]["rtf"] / s["before"]["rtf"]
+    cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
+           f"{args.duration:g} --rounds {args.rounds}")
+    block = "\n".join([
+        f"`{SCENARIO}` lockstep, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds per "
+        f"variant (median); CPU in µs per tick (/proc utime+stime over the window between the first and last "
+        f"clock tick the recorder received). Before: the owned files at `{args.base_ref}`; after: the working "
+        f"tree; all other packages identical. Load average {load:.1f} at the start (2 shared cores). "
+        f"RTF after / before: {ratio:.2f}. Reproduce: `{cmd}`.", "", *rows, ""])
+    print(block)
+    if args.label and not args.no_doc:
+        write_doc(block, args.label)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
