@@ -38,6 +38,12 @@ OWNED = ("bus", "plant_emulator/node.py", "mocap_bridge/node.py", "thruster_driv
 PROCS = {"plant_emulator": "plant", "mocap_bridge": "mocap", "controller": "controller",
          "thruster_driver": "driver", "ops.recorder": "recorder"}
 TICK = os.sysconf("SC_CLK_TCK")
+SEGMENTS = (  # the lockstep chain from the recorder's receive times: (name, from, tick offset, to)
+    ("plant", "driver/command", -1, "plant/truth"),
+    ("mocap", "plant/truth", 0, "mocap/pose"),
+    ("controller", "mocap/pose", 0, "controller/desired"),
+    ("driver", "controller/desired", 0, "driver/command"),
+)
 
 
 def _cpu_ns(pid: int) -> int | None:
@@ -98,7 +104,10 @@ def round_child(duration_s: float) -> dict:
         if not run.outcome.ok:
             raise SystemExit(f"the rig run failed: {run.explain()}")
         clock = [r.log_ns for r in run.log.by_suffix["clock"]]
-        perf = {n: run.log.perf(n) for n in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")}
+        log = run.log
+        recv = {t: {m.tick: r.log_ns for m, r in zip(log.decoded(t), log.by_suffix[t], strict=True)}
+                for t in ("plant/truth", "mocap/pose", "controller/desired", "driver/command")}
+        perf = {n: log.perf(n) for n in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")}
     t0, t1 = clock[0], clock[-1]
     ticks = len(clock) - 1
     cpu = {}
@@ -108,7 +117,12 @@ def round_child(duration_s: float) -> dict:
         if len(t) > 1 and t[0] <= t0 and t[-1] >= t1:
             cpu[name] = (np.interp(t1, t, c) - np.interp(t0, t, c)) / ticks / 1e3  # us per tick
     wall = (t1 - t0) * 1e-9
+    segments = {}
+    for name, src, off, dst in SEGMENTS:
+        d = [recv[dst][k] - recv[src][k + off] for k in recv[dst] if k > 0 and k + off in recv[src]]
+        segments[name] = float(np.median(d)) / 1e3 if d else float("nan")
     return {"rtf": ticks * 0.01 / wall, "per_tick_ms": wall / ticks * 1e3, "cpu_us": cpu,
+            "segments_us": segments,
             "compute_p50_us": {n: p["compute_p50_ns"] / 1e3 for n, p in perf.items() if p}}
 
 
@@ -150,7 +164,8 @@ def summarize(rounds: list[dict]) -> dict:
             "per_tick_ms": float(np.median([r["per_tick_ms"] for r in rounds])),
             "cpu_us": {n: float(np.median([r["cpu_us"].get(n, np.nan) for r in rounds])) for n in names},
             "compute_p50_us": {n: float(np.median([r["compute_p50_us"].get(n, np.nan) for r in rounds]))
-                               for n in rounds[0]["compute_p50_us"]}}
+                               for n in rounds[0]["compute_p50_us"]},
+            "segments_us": {n: float(np.median([r["segments_us"][n] for r in rounds])) for n, *_ in SEGMENTS}}
 
 
 def write_doc(block: str, label: str) -> None:
@@ -189,26 +204,35 @@ def main(argv=None) -> int:
             for name, tree in (("before", before), ("after", after)):
                 r = run_round(tree, args.duration)
                 res[name].append(r)
-                print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps({k: round(v) for k, v in r['cpu_us'].items()})}",
-                      flush=True)
+                cpu = {k: round(v) for k, v in r["cpu_us"].items()}
+                print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps(cpu)}", flush=True)
     s = {k: summarize(v) for k, v in res.items()}
     names = [n for n in ("plant", "mocap", "controller", "driver", "recorder", "launcher")
              if n in s["before"]["cpu_us"]]
-    head = "| variant | RTF | wall per tick [ms] | " + " | ".join(f"{n} CPU" for n in names) + " | total CPU |"
+    head = ("| variant | RTF | wall per tick [ms] | " + " | ".join(f"{n} CPU" for n in names)
+            + " | total CPU |")
     rows = [head, "|---" * (len(names) + 4) + "|"]
     for v in ("before", "after"):
         c = s[v]["cpu_us"]
         rows.append(f"| {v} | {s[v]['rtf']:.2f}x | {s[v]['per_tick_ms']:.2f} | "
                     + " | ".join(f"{c[n]:.0f}" for n in names) + f" | {sum(c[n] for n in names):.0f} |")
+    rows += ["", "| variant | " + " | ".join(f"{n} segment p50 [µs]" for n, *_ in SEGMENTS) + " | "
+             + " | ".join(f"{n} on_tick p50 [µs]" for n in s["before"]["compute_p50_us"]) + " |",
+             "|---" * (1 + len(SEGMENTS) + len(s["before"]["compute_p50_us"])) + "|"]
+    for v in ("before", "after"):
+        rows.append(f"| {v} | " + " | ".join(f"{s[v]['segments_us'][n]:.0f}" for n, *_ in SEGMENTS) + " | "
+                    + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values()) + " |")
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
     cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
            f"{args.duration:g} --rounds {args.rounds}")
     block = "\n".join([
-        f"`{SCENARIO}` lockstep, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds per "
-        f"variant (median); CPU in µs per tick (/proc utime+stime over the window between the first and last "
-        f"clock tick the recorder received). Before: the owned files at `{args.base_ref}`; after: the working "
-        f"tree; all other packages identical. Load average {load:.1f} at the start (2 shared cores). "
-        f"RTF after / before: {ratio:.2f}. Reproduce: `{cmd}`.", "", *rows, ""])
+        f"`{SCENARIO}` lockstep, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
+        f"per variant (median); CPU in µs per tick (/proc utime+stime over the window between the first and "
+        f"last clock tick the recorder received); segments: the lockstep chain from the recorder's receive "
+        f"times (command k-1 -> truth k is the plant's, truth -> mocap the bridge's, mocap -> desired the "
+        f"controller's, desired -> command the driver's). Before: the owned files at `{args.base_ref}`; "
+        f"after: the working tree; all other packages identical. Load average {load:.1f} at the start "
+        f"(2 shared cores). RTF after / before: {ratio:.2f}. Reproduce: `{cmd}`.", "", *rows, ""])
     print(block)
     if args.label and not args.no_doc:
         write_doc(block, args.label)
