@@ -26,10 +26,17 @@ from controller import laws
 from controller.allocation import AllocationParams, allocate
 from controller.config import ControllerConfig
 from controller.ekf import Ekf
+from controller.hosmo import Hosmo, HosmoParams
 from controller.laws.base import params_from
 from controller.so3 import euler_zyx, quat_to_matrix
 from controller.srmtp import ReferenceRate, centre_jacobian, pitch_yaw_task, pose_task, srmtp
-from controller.surfaces import tracking_error
+from controller.surfaces import (
+    euler_from_quaternion,
+    je_inverse,
+    je_matrix,
+    quaternion_from_euler,
+    tracking_error,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +113,7 @@ class Controller:
         if config.reference == "srmtp" and getattr(params, "surface", "srmtp") != "srmtp":
             params = dataclasses.replace(params, surface="srmtp")
         self.law = laws.make(config.law, params, n=self.nv, model=(self.model, self.law_data))
+        self.law_model = self.law.model
         self.alloc = AllocationParams.from_description(
             description,
             sigma_eps=config.allocation.sigma_eps,
@@ -115,6 +123,11 @@ class Controller:
         )
         self.f_max = np.asarray(self.alloc.f_max)
         self.ekf = Ekf(config.ekf, self.nq)
+        self.hosmo = None
+        if config.observer == "hosmo":
+            L = config.hosmo.gain(config.preset_hosmo_L())
+            self.hosmo = Hosmo(HosmoParams(L=L, wrap_orientation=config.hosmo.wrap_orientation), self.nv)
+        self.position_mode = description.joint_mode == "position"
         self.rate = ReferenceRate(self.nv, config.zeta_r_dot_tau_s)
         self._lambdas = [np.asarray(g) for g in config.lambdas()]
         if config.reference == "srmtp" and config.tasks == "centre_pitch_yaw" and description.base_link != 5:
@@ -123,6 +136,10 @@ class Controller:
 
     def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
         self.ekf.reset(x0, zeta0, t)
+        if self.hosmo is not None:  # x1_hat = xi_e(x0), x2_hat = J_e zeta0 (zero by default)
+            y0 = _xi_e(np.asarray(x0, dtype=float))
+            self.hosmo.reset(y0, None if zeta0 is None else je_matrix(y0[3:6], self.nv) @ zeta0)
+            self._je_inv = je_inverse(y0[3:6], self.nv)
         if self._filter is not None:
             self._filter.reset(t)
         self.law.reset()
@@ -138,8 +155,52 @@ class Controller:
                 raise ValueError("observer 'truth' needs the plant state (offline studies only)")
             return np.asarray(truth[0], dtype=float), np.asarray(truth[1], dtype=float)
         m = meas or Measurements()
+        if self.hosmo is not None:
+            return self._hosmo_correct(m)
         self.ekf.step(dt, m.position, m.position_age_s, m.quaternion, m.q)
         return self.ekf.x, self.ekf.zeta
+
+    def _hosmo_correct(self, m: Measurements) -> tuple[np.ndarray, np.ndarray]:
+        """The HOSMO's correction (3.11) on y = xi_e of the measured pose; -> (x_hat, zeta_hat).
+
+        y = [mocap position, zyx Euler angles of the robot's orientation, joints] (2.10). A missing group
+        keeps y = x1_hat there (no correction: the observer predicts through it). The mocap position, exposed
+        `position_age_s` before the tick, is advanced by age * x2_hat (latency_compensation). Returned:
+        x_hat = [x1_hat position, quaternion of the x1_hat Euler angles, x1_hat joints] and
+        zeta_hat = J_e(eta2_hat)^-1 x2_hat (as (5.4))."""
+        obs = self.hosmo
+        y = obs.x1.copy()
+        if m.position is not None:
+            y[0:3] = m.position
+            if self.config.hosmo.latency_compensation and m.position_age_s > 0.0:
+                y[0:3] += m.position_age_s * obs.x2[0:3]
+        if m.quaternion is not None:
+            y[3:6] = euler_from_quaternion(_unit(m.quaternion, "meas.quaternion"))
+        if m.q is not None:
+            y[6:] = m.q
+        obs.correct(y)
+        x1 = obs.x1
+        self._je_inv = je_inverse(x1[3:6], self.nv)
+        x = np.concatenate([x1[0:3], quaternion_from_euler(x1[3:6]), x1[6:]])
+        return x, self._je_inv @ obs.x2
+
+    def _hosmo_predict(self, dt: float, x: np.ndarray, thrust: np.ndarray, joint_torque: np.ndarray) -> None:
+        """Integrate (3.10) over dt with the known input b = J_e M^-1 tau_applied, tau_applied = B(q) f +
+        [0; tau_q] (the generalized force the allocation delivers; position-mode joints (2016): the servo's
+        torque is not known here, so tau_q = 0 and x3_hat absorbs it)."""
+        tau = self._B @ thrust
+        M = self.law_model.mass_matrix(x)
+        if self.position_mode:  # joints held by their servo: the base responds as one rigid body
+            acc = np.zeros(self.nv)
+            acc[:6] = np.linalg.solve(M[:6, :6], tau[:6])
+        else:
+            tau[6:] += joint_torque
+            acc = np.linalg.solve(M, tau)
+        self.hosmo.predict(dt, je_matrix(self.hosmo.x1[3:6], self.nv) @ acc)
+
+    def _hosmo_terms(self, ref):
+        x1_d, x1_d_dot, x1_d_ddot = _xi_e_reference(ref, self.nq)
+        return self.hosmo.terms(x1_d, x1_d_dot, x1_d_ddot, self._je_inv)
 
     def tick(self, t: float, dt: float, meas: Measurements | None = None, truth=None) -> TickOutput:
         """One control period: estimate, reference, law, allocation. truth = (x, zeta) for observer truth."""
@@ -158,11 +219,14 @@ class Controller:
             x, zeta, ref.position, ref.quaternion, ref.q,
             getattr(ref, "velocity", None), getattr(ref, "omega", None), getattr(ref, "qdot", None),
             zeta_r=zeta_r, zeta_r_dot=zeta_r_dot,
+            hosmo=None if self.hosmo is None else self._hosmo_terms(ref),
         )  # fmt: skip
         out = self.law.update(t, dt, err)
         B = self._B
         Bq = B[6:] if self.config.allocation.compensate_coupling else None
         a = allocate(out.tau, B[:6], self.alloc, Bq)
+        if self.hosmo is not None:
+            self._hosmo_predict(dt, x, a.thrust, a.joint_torque)
         return TickOutput(
             a.thrust, a.joint_torque, out.tau, out.sigma, out.k1, out.k2, a.wrench_error,
             x, zeta, ref, task_error, time.perf_counter() - t0,
@@ -217,3 +281,25 @@ class Controller:
             pitch_yaw_task(Rf, Jf, ef[1], ef[2], L[1], level=2, name="front_pitch_yaw"),
             pitch_yaw_task(Rb, Jb, eb[1], eb[2], L[2], level=2, name="back_pitch_yaw"),
         ]
+
+
+def _unit(p, what: str) -> np.ndarray:
+    p = np.asarray(p, dtype=float)
+    n = float(np.sqrt(p @ p)) if p.shape == (4,) else 0.0
+    if not (abs(n - 1.0) < 0.1):
+        raise ValueError(f"{what}: expected a unit quaternion [x, y, z, w], got {p!r}")
+    return p / n
+
+
+def _xi_e(x: np.ndarray) -> np.ndarray:
+    """xi_e = [eta1, eta2 (zyx Euler), q] (2.10) of a configuration [eta1, p, q]."""
+    return np.concatenate([x[0:3], euler_from_quaternion(_unit(x[3:7], "x quaternion")), x[7:]])
+
+
+def _xi_e_reference(ref, nq: int):
+    """(xi_e_d, d/dt, d2/dt2) of a reference sample: references.ReferenceSample has them; a constant
+    reference (SetPoint, or any sample without them) has zero derivatives."""
+    if hasattr(ref, "xi_e"):
+        return ref.xi_e, ref.xi_e_dot, ref.xi_e_ddot
+    x1 = np.concatenate([ref.position, euler_from_quaternion(_unit(ref.quaternion, "quaternion_d")), ref.q])
+    return x1, np.zeros(6 + nq), np.zeros(6 + nq)

@@ -6,7 +6,8 @@
 Each control period k (t_k = k / control_hz): measure the plant (robot orientation and joint angles, mocap
 position, optional seeded Gaussian noise), run one controller tick, map the desired thrust through the
 driver's linear map (command = 100 f / f_max, clipped to [-100, 100], Section 2.4.2) and the joint torques
-(clipped to the limit), and step the plant by one period. The lockstep rig does the same over the bus.
+(clipped to the limit; position-mode joints, 2016: the reference angles q_d instead, as the node's
+`joint_reference`), and step the plant by one period. The lockstep rig does the same over the bus.
 
 This module is a test/study harness: it is the only controller module that imports plant_emulator, and it
 does so inside `run_offline` (the controller process itself never does; docs/ARCHITECTURE.md).
@@ -111,6 +112,7 @@ def run_offline(
     x0 = np.concatenate([s.position, s.quaternion, s.q])
     ctrl.reset(x0, None, 0.0)
 
+    position_mode = ctrl.position_mode
     K = int(round(duration * control_hz))
     rec = {k: [] for k in OfflineResult.__dataclass_fields__ if k not in ("task_error", "ekf_rejected")}
     task_errors = []
@@ -131,7 +133,8 @@ def run_offline(
         ):  # fmt: skip
             rec[name].append(np.array(val, dtype=float, copy=True))
         task_errors.append(out.task_error)
-        plant.step(cmd, out.joint_torque, dt)
+        # position-mode joints (2016) take the reference angles q_d, as the node's joint_reference
+        plant.step(cmd, np.asarray(out.reference.q, dtype=float) if position_mode else out.joint_torque, dt)
     arrays = {k: np.array(v) for k, v in rec.items()}  # k1, k2: (K, n), or (K, 0) for laws without gains
     return OfflineResult(**arrays, task_error=task_errors, ekf_rejected=dict(ctrl.ekf.rejected))
 

@@ -71,3 +71,30 @@ def test_truth_observer_subscribes_to_truth():
     sc = {**SCENARIO, "controller": {**SCENARIO["controller"], "observer": "truth"}}
     node, _ = build(sc)
     assert "plant/truth" in node.subscriptions and ("plant/truth", 0, 1) in node.gates
+
+
+def test_hosmo_observer_closes_the_loop_through_a_dropout():
+    """observer = "hosmo" end to end in the node: (3.10)-(3.11) on [mocap position, robot Euler angles,
+    joints], predicting through a 0.3 s mocap dropout; the telemetry names it and carries its estimate."""
+    sc = {**SCENARIO, "controller": {"law": "gsta_adaptive", "preset": "table_6_1", "observer": "hosmo"}}
+    node, _ = build(sc)
+    assert node.ctrl.hosmo is not None and "plant/truth" not in node.subscriptions
+    plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("ideal"))
+    q = [math.radians(55.0) if i % 2 == 0 else 0.0 for i in range(8)]
+    plant.reset(position=(0.03, 0.0, -1.0), q=q)
+    node.on_start(0)
+    perf = Perf()
+    err0 = np.linalg.norm(plant.state.position - [0, 0, -1.0])
+    verr = []
+    for tick in range(0, 400):
+        msgs = _messages(plant, tick, valid=not (200 <= tick < 230))
+        out = node.on_tick(tick, tick * 0.01, _inputs(tick, msgs, perf))
+        d, tel = out["controller/desired"], out["controller/telemetry"]
+        if tick >= 300:
+            verr.append(np.array(tel.zeta_hat[:3]) - plant.state.v)
+        plant.step(np.clip(100 * np.array(d.thrust) / 60.0, -100, 100), np.array(d.joint_torque), 0.01)
+        if tick == 229:  # end of the dropout: the prediction stayed within 5 mm of the truth
+            assert np.allclose(tel.position_hat, plant.state.position, atol=5e-3)
+    assert tel.observer == "hosmo" and len(tel.zeta_hat) == 14
+    assert np.sqrt(np.mean(np.square(verr))) < 5e-3  # base linear velocity, RMS over the last second
+    assert np.linalg.norm(plant.state.position - [0, 0, -1.0]) < 0.5 * err0

@@ -119,9 +119,18 @@ class VehicleModel:
 
         self._vehicle, self.model, self.data = vehicle, model, data
         self._zero = None
+        self._m_key: bytes | None = None
+        self._m: np.ndarray | None = None
 
     def mass_matrix(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(self._vehicle.mass_matrix(self.model, self.data, x))
+        """M(x); the last one is kept, so a law and the HOSMO's input term in the same tick share one pass
+        (the returned array is read-only)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        if key != self._m_key:
+            M = np.array(self._vehicle.mass_matrix(self.model, self.data, x), dtype=float)
+            M.flags.writeable = False
+            self._m, self._m_key = M, key
+        return self._m
 
     def bias(self, x: np.ndarray, zeta: np.ndarray) -> np.ndarray:
         return np.asarray(self._vehicle.bias(self.model, self.data, x, zeta, (0.0, 0.0, 0.0)))
