@@ -147,10 +147,36 @@ def cmd_analyze(rest: list[str]) -> int:
     return int(analysis.main(rest) or 0)
 
 
+def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
+    """(run id, resolved scenario or {}, BusConfig or None) for `run`, a run directory or a run id under
+    `runs_dir`. The launcher writes the run's bus endpoints (`bus.json`) and resolved scenario there; without
+    them the monitor joins with the environment's endpoints (AIAUV_ZENOH_CONNECT)."""
+    import json
+    from pathlib import Path
+
+    from bus.config import from_mapping
+    from bus.session import BusConfig
+    from ops.launcher import BUS_FILE
+
+    path = Path(run)
+    run_dir = path if path.is_dir() else Path(runs_dir) / run
+    run_id = run_dir.name if path.is_dir() else run
+    scenario, bus = {}, None
+    if (run_dir / "scenario.json").is_file():
+        scenario = json.loads((run_dir / "scenario.json").read_text())
+    if (run_dir / BUS_FILE).is_file():
+        bus = from_mapping(BusConfig, json.loads((run_dir / BUS_FILE).read_text()), "bus")
+    return run_id, scenario, bus
+
+
 def cmd_monitor(args: argparse.Namespace) -> int:
     from ops import monitor
 
-    monitor.attach(args.run_id, **_sink(args.rerun))
+    run_id, scenario, bus = find_live_run(args.run_id, args.runs)
+    if bus is None:
+        print(f"ops monitor: no {args.runs}/{run_id}/bus.json; joining with the environment's endpoints",
+              file=sys.stderr)
+    monitor.attach(run_id, scenario=scenario, bus_config=bus, **_sink(args.rerun))
     return 0
 
 
@@ -189,7 +215,8 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the scenarios")
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
-    m.add_argument("run_id")
+    m.add_argument("run_id", help="run id (looked up under --runs) or run directory")
+    m.add_argument("--runs", default="runs", metavar="DIR", help="where `ops run` put it (default: runs)")
     m.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd")
     rp = sub.add_parser("replay", help="send a finished MCAP log to Rerun")
     rp.add_argument("file")

@@ -343,6 +343,8 @@ class Supervisor:
                 if link is not None:
                     try:
                         link.event("disarm", "thruster_driver", out.reason)
+                        # the run is over: monitors attached from outside (`ops monitor RUN`) stop on this
+                        link.event("stop", "monitor", out.reason or "run ended")
                     except Exception:  # noqa: BLE001 - the bus may be the thing that failed
                         pass
                 if self.procs:
@@ -431,6 +433,7 @@ class BusLink:
 
 
 RIG = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+BUS_FILE = "bus.json"  # the [bus] section a process outside the launcher uses to join the live run
 MCAP_NAME = "run.mcap"
 
 
@@ -503,6 +506,7 @@ def run_scenario(
     processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
     import shutil
 
+    from bus.config import to_mapping
     from bus.session import BusConfig, env_for, launcher_configs
 
     run_id = new_run_id(scenario.name)
@@ -513,6 +517,8 @@ def run_scenario(
     base = scenario.configs.get("bus") or BusConfig()
     hub, node_cfg = launcher_configs(base=base)
     env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
+    # How an outside process (`ops monitor RUN_ID`, `python -m bus.echo`) joins this run while it is live.
+    (run_dir / BUS_FILE).write_text(json.dumps(to_mapping(node_cfg), indent=2) + "\n")
     s = scenario.scenario
     sup = Supervisor(
         plan(run_id, run_dir, resolved, rerun, rerun_target),
