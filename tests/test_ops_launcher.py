@@ -85,7 +85,8 @@ def test_clean_run_completes_and_records_everything(tmp_path):
     kinds = [
         json.loads(m.data)["kind"] for m in read_messages(run_dir / "run.mcap") if "ops/events" in m.topic
     ]
-    assert kinds[:2] == ["start", "arm"] and "disarm" in kinds
+    # arm goes out before start (the driver holds it to its tick 0); stop ends outside monitors
+    assert kinds[:2] == ["arm", "start"] and "disarm" in kinds and "stop" in kinds
     status = json.loads((run_dir / "status.json").read_text())
     assert status["ok"] and status["exit_code"] == 0
     assert (run_dir / "logs" / "controller.log").read_text().strip().endswith("controller: done")
