@@ -37,6 +37,52 @@ _DELETE = zenoh.SampleKind.DELETE
 _LOCAL = zenoh.Locality.SESSION_LOCAL
 
 
+class Waker:
+    """Interrupts a ``recv()`` blocked on a subscriber of `session`: `wake()` (any thread, or a signal handler
+    on the blocked thread) puts a session-local DELETE on the key being waited on; a watchdog thread (every
+    20 ms) does it once the wait's deadline has passed. Use: ``arm(key, deadline)``, ``sub.recv()``,
+    ``disarm()``, and treat a DELETE sample as "woken"."""
+
+    def __init__(self, session: zenoh.Session):
+        self.session = session
+        self._blocked: str | None = None
+        self._deadline = 0.0
+        self._closed = False
+        self._thread: threading.Thread | None = None
+
+    def arm(self, key: str, deadline: float) -> None:
+        """The calling thread is about to block on `key` until `deadline` (time.monotonic()); None: for ever.
+        """
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._watch, name="bus-waker", daemon=True)
+            self._thread.start()
+        self._deadline = float("inf") if deadline is None else deadline
+        self._blocked = key
+
+    def disarm(self) -> None:
+        self._blocked = None
+
+    def wake(self) -> None:
+        """Make the blocked recv return (a no-op when nothing waits)."""
+        key = self._blocked
+        if key is not None and not self._closed:
+            try:
+                self.session.delete(key, allowed_destination=_LOCAL)
+            except zenoh.ZError:  # the session is closing
+                pass
+
+    def _watch(self) -> None:
+        while not self._closed:
+            time.sleep(0.02)
+            if self._blocked is not None and time.monotonic() >= self._deadline:
+                self.wake()
+
+    def close(self) -> None:
+        self._closed = True
+        if self._thread is not None:
+            self._thread.join(0.5)
+
+
 class Inbox:
     """Subscriptions ``{suffix: key}`` of one node on `session`; ``events_key`` (optional) through a callback.
 
@@ -51,10 +97,7 @@ class Inbox:
                       for s, k in keys.items()}
         self._keys = dict(keys)
         self._items = list(self._subs.items())
-        self._blocked: str | None = None
-        self._deadline = 0.0
-        self._closed = False
-        self._watchdog: threading.Thread | None = None
+        self.waker = Waker(session)
         self._events_sub = None
         if events is not None:
             suffix, key = events
@@ -62,7 +105,7 @@ class Inbox:
 
             def on_event(sample: zenoh.Sample) -> None:
                 put((suffix, sample.payload.to_bytes(), mono()))
-                self.wake()
+                self.waker.wake()
 
             self._events_sub = session.declare_subscriber(key, on_event)
 
@@ -91,41 +134,24 @@ class Inbox:
                 return self.events.get(timeout=max(0.0, min(deadline - time.monotonic(), 0.1)))
             except queue.Empty:
                 return None
-        if self._watchdog is None:
-            self._watchdog = threading.Thread(target=self._watch, name="bus-inbox-watchdog", daemon=True)
-            self._watchdog.start()
-        self._deadline = deadline
-        self._blocked = self._keys[suffix]
+        self.waker.arm(self._keys[suffix], deadline)
         try:
             if not self.events.empty() or time.monotonic() >= deadline:
                 return None
             s = sub.recv()
         finally:
-            self._blocked = None
+            self.waker.disarm()
         if s.kind == _DELETE:
             return None
         return suffix, s.payload.to_bytes(), time.monotonic_ns()
 
     def wake(self) -> None:
-        """Make a blocked `wait` return (a local DELETE on the blocked key; a no-op when nothing waits)."""
-        key = self._blocked
-        if key is not None and not self._closed:
-            try:
-                self.session.delete(key, allowed_destination=_LOCAL)
-            except zenoh.ZError:  # the session is closing
-                pass
-
-    def _watch(self) -> None:
-        while not self._closed:
-            time.sleep(0.02)
-            if self._blocked is not None and time.monotonic() >= self._deadline:
-                self.wake()
+        """Make a blocked `wait` return (from any thread; a no-op when nothing waits)."""
+        self.waker.wake()
 
     def close(self) -> None:
-        self._closed = True
+        self.waker.close()
         for sub in self._subs.values():
             sub.undeclare()
         if self._events_sub is not None:
             self._events_sub.undeclare()
-        if self._watchdog is not None:
-            self._watchdog.join(0.5)

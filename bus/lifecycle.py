@@ -24,9 +24,11 @@ import zenoh
 
 from bus import keys
 from bus.codec import encode
+from bus.inbox import Waker
 from bus.messages import Header, OpsEvent, type_for
 from bus.session import BusConfig, open_session
 
+_DELETE = zenoh.SampleKind.DELETE
 PASSIVE_CAPACITY = 65536
 """Samples a passive subscriber holds per key expression before Zenoh applies back-pressure."""
 
@@ -128,53 +130,63 @@ class PassiveSubscriber:
     """Every sample of a run (or of `key_expr`: one key expression or several), as (key, payload bytes,
     CLOCK_MONOTONIC receive ns), never dropped.
 
-    Samples wait in Zenoh FIFO channels of `capacity` each (no Python code on Zenoh's thread; a full channel
-    blocks Zenoh's network thread, hence the publishers' blocking puts: back-pressure, never a loss; see
-    `bus.inbox`). `drain()` takes everything waiting; `get(timeout_s)` the next sample, polling
-    (zenoh-python's blocking ``recv()`` has no timeout) every `poll_s` while samples flow, backing off to
-    8 x `poll_s` while the run is idle. ``recv_ns`` is when the sample is taken off the channel (within
-    about `poll_s` of its arrival for a consumer that waits in `get`)."""
+    Samples wait in Zenoh FIFO channels of `capacity` each: no Python code runs on Zenoh's thread, and a full
+    channel blocks Zenoh's network thread, hence the publishers' blocking puts (back-pressure, never a loss;
+    see `bus.inbox`). `drain()` takes everything waiting (stamped when taken); `get(timeout_s)` the next
+    sample, blocking in Zenoh's ``recv()`` (stamped on arrival), interrupted at the timeout by a
+    `bus.inbox.Waker`; with several key expressions it polls every `poll_s` instead."""
 
     def __init__(self, session: zenoh.Session, run_id: str, key_expr: str | Iterable[str] | None = None,
-                 capacity: int = PASSIVE_CAPACITY, poll_s: float = 0.0002):
+                 capacity: int = PASSIVE_CAPACITY, poll_s: float = 0.0005):
         exprs = [key_expr or keys.run_all(run_id)] if key_expr is None or isinstance(key_expr, str) \
             else list(key_expr)
+        self._exprs = exprs
         self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(capacity)) for k in exprs]
+        self._waker = Waker(session)
         self.poll_s = float(poll_s)
 
     def _next(self):
         for sub in self._subs:
-            s = sub.try_recv()
-            if s is not None:
-                return str(s.key_expr), s.payload.to_bytes(), time.monotonic_ns()
+            while (s := sub.try_recv()) is not None:
+                if s.kind != _DELETE:
+                    return str(s.key_expr), s.payload.to_bytes(), time.monotonic_ns()
         return None
 
     def get(self, timeout_s: float | None = None):
         """The next (key, payload, recv_ns), or None after `timeout_s` with nothing (None: wait for ever)."""
         item = self._next()
-        if item is not None:
+        if item is not None or timeout_s is not None and timeout_s <= 0:
             return item
         end = None if timeout_s is None else time.monotonic() + timeout_s
-        pause = self.poll_s
-        while True:
-            now = time.monotonic()
-            if end is not None and now >= end:
-                return None
-            time.sleep(pause if end is None else min(pause, end - now))
+        if len(self._subs) == 1:
+            self._waker.arm(self._exprs[0], end)
+            try:
+                while True:
+                    s = self._subs[0].recv()
+                    if s.kind != _DELETE:
+                        return str(s.key_expr), s.payload.to_bytes(), time.monotonic_ns()
+                    if end is not None and time.monotonic() >= end:
+                        return None
+            finally:
+                self._waker.disarm()
+        while end is None or time.monotonic() < end:
+            time.sleep(self.poll_s)
             item = self._next()
             if item is not None:
                 return item
-            pause = min(pause * 2.0, 8.0 * self.poll_s)
+        return None
 
     def drain(self) -> list:
         out = []
         mono = time.monotonic_ns
         for sub in self._subs:
             while (s := sub.try_recv()) is not None:
-                out.append((str(s.key_expr), s.payload.to_bytes(), mono()))
+                if s.kind != _DELETE:
+                    out.append((str(s.key_expr), s.payload.to_bytes(), mono()))
         return out
 
     def close(self) -> None:
+        self._waker.close()
         for sub in self._subs:
             sub.undeclare()
 

@@ -74,3 +74,27 @@ def test_wait_returns_on_event_on_wake_and_at_deadline_and_wakes_stay_local():
         assert inbox.poll() == []  # and the stale wakes are not samples
         remote.undeclare()
         inbox.close()
+
+
+def test_passive_subscriber_get_blocks_until_a_sample_or_its_timeout():
+    from bus.lifecycle import PassiveSubscriber
+
+    hub, node = launcher_configs()
+    with open_session(hub) as s_hub, open_session(node) as s_node:
+        sub = PassiveSubscriber(s_hub, "pget")
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        assert sub.get(0.3) is None
+        assert 0.28 < time.monotonic() - t0 < 1.0
+        sent = {}
+
+        def put():
+            sent["ns"] = time.monotonic_ns()
+            s_node.put("aiauv/pget/clock", b"{}")
+
+        threading.Timer(0.1, put).start()
+        key, payload, recv_ns = sub.get(5.0)
+        assert (key, payload) == ("aiauv/pget/clock", b"{}")
+        assert 0 <= recv_ns - sent["ns"] < 50e6  # stamped on arrival (one hop), not at a later poll
+        assert sub.get(0.0) is None and sub.drain() == []  # the timeout's wake is not a sample
+        sub.close()
