@@ -75,7 +75,7 @@ def _children() -> dict[int, str]:
     return out
 
 
-def round_child(duration_s: float) -> dict:
+def round_child(duration_s: float, scenario: str = SCENARIO) -> dict:
     """One rig run in this process (PYTHONPATH decides which tree), with the /proc sampler."""
     sys.path.insert(0, str(ROOT / "tests"))
     from rig_helpers import launch, load
@@ -98,7 +98,7 @@ def round_child(duration_s: float) -> dict:
     th = threading.Thread(target=sample, daemon=True)
     th.start()
     with tempfile.TemporaryDirectory() as tmp:
-        run = launch(load(SCENARIO, scenario__duration_s=duration_s), Path(tmp))
+        run = launch(load(scenario, scenario__duration_s=duration_s, scenario__mode="lockstep"), Path(tmp))
         stop.set()
         th.join()
         if not run.outcome.ok:
@@ -149,9 +149,10 @@ def build_tree(dest: Path, ref_for_owned: str | None) -> None:
             subprocess.run(["tar", "-x", "-C", str(dest)], input=data, check=True)
 
 
-def run_round(tree: Path, duration_s: float) -> dict:
+def run_round(tree: Path, duration_s: float, scenario: str = SCENARIO) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s)], env=env, cwd=tree,
+    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s), "--scenario", scenario],
+                         env=env, cwd=tree,
                          capture_output=True, text=True, timeout=600)
     if out.returncode != 0:
         raise SystemExit(f"round failed in {tree}:\n{out.stderr[-3000:]}")
@@ -189,10 +190,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="rounds per variant, interleaved")
     ap.add_argument("--label", default="", help="docs sub-heading (what changed); empty: print only")
     ap.add_argument("--no-doc", action="store_true")
+    ap.add_argument("--scenario", default=SCENARIO, help="scenario (run in lockstep whatever its mode)")
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
-        print(json.dumps(round_child(args.child)), flush=True)
+        print(json.dumps(round_child(args.child, args.scenario)), flush=True)
         return 0
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_rig_cpu_") as tmp:
@@ -202,7 +204,7 @@ def main(argv=None) -> int:
         res = {"before": [], "after": []}
         for _ in range(args.rounds):
             for name, tree in (("before", before), ("after", after)):
-                r = run_round(tree, args.duration)
+                r = run_round(tree, args.duration, args.scenario)
                 res[name].append(r)
                 cpu = {k: round(v) for k, v in r["cpu_us"].items()}
                 print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps(cpu)}", flush=True)
@@ -224,15 +226,20 @@ def main(argv=None) -> int:
                     + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values()) + " |")
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
     cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
-           f"{args.duration:g} --rounds {args.rounds}")
-    block = "\n".join([
-        f"`{SCENARIO}` lockstep, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
-        f"per variant (median); CPU in µs per tick (/proc utime+stime over the window between the first and "
-        f"last clock tick the recorder received); segments: the lockstep chain from the recorder's receive "
-        f"times (command k-1 -> truth k is the plant's, truth -> mocap the bridge's, mocap -> desired the "
-        f"controller's, desired -> command the driver's). Before: the owned files at `{args.base_ref}`; "
-        f"after: the working tree; all other packages identical. Load average {load:.1f} at the start "
-        f"(2 shared cores). RTF after / before: {ratio:.2f}. Reproduce: `{cmd}`.", "", *rows, ""])
+           f"{args.duration:g} --rounds {args.rounds}"
+           + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else ""))
+    text = " ".join([
+        f"`{args.scenario}` lockstep, {args.duration:g} s of sim time per run,",
+        f"{args.rounds} interleaved rounds per variant (median);",
+        "CPU in µs per tick (/proc utime+stime over the window between the first and last clock tick",
+        "the recorder received); segments: the lockstep chain from the recorder's receive times",
+        "(command k-1 -> truth k is the plant's, truth -> mocap the bridge's,",
+        "mocap -> desired the controller's, desired -> command the driver's).",
+        f"Before: the owned files at `{args.base_ref}`; after: the working tree;",
+        "all other packages identical.",
+        f"Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
+        f"Reproduce: `{cmd}`."])
+    block = "\n".join([text, "", *rows, ""])
     print(block)
     if args.label and not args.no_doc:
         write_doc(block, args.label)

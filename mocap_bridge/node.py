@@ -6,6 +6,14 @@ duration_s, seed), ``[faults]`` and ``[bus]``.
 
 Lockstep: gates on ("plant/truth", 0) (every truth tick that falls on a frame tick); at each frame tick k it
 feeds every truth received since the last frame to the model and publishes the frame delivered at t_k.
+When truth comes every tick and the configured latency (the minimum delay: jitter only adds) is more than one
+tick period T (by at least 1 ns), it gates on ("plant/truth", -1) instead and feeds only truths up to tick
+k - 1: the frame delivered at t_k was exposed at e = t_k - latency - jitter < t_{k-1}, so truths up to k - 1
+already bracket e and truth k cannot change the frame (tick 0 still waits for truth 0: every exposure before
+t_0 holds the first truth). The bridge then computes frame k while the plant steps
+from t_{k-1} to t_k, and the mocap hop leaves the lockstep critical path; frames are bit-identical to the
+gate-0 ones (tested), so the run stays deterministic. (The 1 ns margin: an exposure exactly one period back,
+t_k - T in floating point, lands just after t_{k-1} for ~2 % of the ticks, where truth k would matter.)
 Times: sim time (stamps are k·period). Real time: the node ticks at the mocap rate on its own clock; truth
 times are their publish stamps and the frame is the one delivered now, both relative to the run's start
 instant; `sample_ns` is then CLOCK_MONOTONIC like every stamp.
@@ -46,11 +54,17 @@ class MocapNode:
     publications = {"mocap/pose": MocapPose}
 
     def __init__(self, config: MocapConfig, seed, lockstep: bool = True, truth_every: int = 1,
-                 blackouts: tuple[tuple[float, float], ...] = ()):
+                 blackouts: tuple[tuple[float, float], ...] = (), tick_hz: float | None = None):
         self.model = MocapModel(config, seed)
         self.rate_hz = config.rate_hz
         self.lockstep = lockstep
-        self.gates = [("plant/truth", 0, int(truth_every))]
+        period = 1.0 / (config.rate_hz if tick_hz is None else float(tick_hz))
+        # lag 1: frame k from truths up to k - 1 (module docstring); 0: up to k
+        self.lag = int(lockstep and int(truth_every) == 1 and config.latency_s >= period + 1e-9)
+        self.gates = [("plant/truth", -self.lag, int(truth_every))]
+        if self.lag:  # ... and tick 0 waits for truth 0 (j = 0 is the only multiple of `every` it reaches)
+            self.gates.append(("plant/truth", 0, 2**62))
+        self._pending: list = []  # truths received ahead of the lag (fed at a later tick)
         self.blackouts = tuple(blackouts)
         self.start_ns = 0
         self.published = 0
@@ -62,9 +76,18 @@ class MocapNode:
     def _seconds(self, stamp_ns: int) -> float:
         return (stamp_ns - self.start_ns) * 1e-9
 
+    def _truths(self, tick: int, inputs) -> list:
+        """The truth messages to feed at `tick`, oldest first (with lag 1, those of ticks <= tick - 1)."""
+        new = [r.msg for r in inputs.new.get("plant/truth", ())]
+        if not self.lag:
+            return new
+        last = max(tick - 1, 0)  # tick 0: truth 0 (every exposure before t_0 holds the first truth)
+        ready = [m for m in self._pending + new if m.tick <= last]
+        self._pending = [m for m in self._pending + new if m.tick > last]
+        return ready
+
     def on_tick(self, tick: int, t: float, inputs) -> dict | None:
-        for r in inputs.new.get("plant/truth", ()):
-            m = r.msg
+        for m in self._truths(tick, inputs):
             t_truth = self._seconds(m.header.stamp_ns)
             last = self.model.last_truth_t
             if last is not None and t_truth < last:
@@ -111,7 +134,7 @@ def build(scenario: dict) -> tuple[MocapNode, dict]:
     blackouts = tuple((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
                       for f in faults if f.get("kind") == "mocap_blackout")
     truth_every = max(1, round(tick_hz / truth_hz))
-    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts)
+    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz)
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
                   duration_ticks=round(duration * (tick_hz if lockstep else cfg.rate_hz)) + 1)

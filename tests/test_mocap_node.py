@@ -186,3 +186,41 @@ def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
         age = (p.header.stamp_ns - p.sample_ns) * 1e-9
         assert 0.03 - 1e-3 <= age < 0.03 + 0.03  # the latency, plus at most a truth period and scheduling
         assert p.valid and abs(p.position[0] - 0.2 * (p.sample_ns - start_ns) * 1e-9) < 1e-3
+
+
+def test_gate_on_the_previous_truth_gives_identical_frames():
+    """Latency above one tick: the bridge gates on truth k - 1 (off the lockstep critical path), holds back a
+    truth k that arrives early, and publishes the very bytes it would have with the gate on truth k."""
+    from bus.codec import encode
+    from bus.messages import Header
+    from bus.node import Inputs, Perf, Received
+    from mocap_bridge.config import MocapConfig
+    from mocap_bridge.node import MocapNode, node_seed
+
+    cfg = MocapConfig.from_mapping({**LAB, "dropout_p_enter": 0.05, "outlier_p": 0.05})
+    early = MocapNode(cfg, node_seed(3), tick_hz=100.0)
+    now = MocapNode(cfg, node_seed(3), tick_hz=100.0)
+    now.lag, now.gates = 0, [("plant/truth", 0, 1)]  # the gate-0 behaviour, same config and seed
+    assert early.gates == [("plant/truth", -1, 1), ("plant/truth", 0, 2**62)]
+    assert MocapNode(MocapConfig.from_mapping({"profile": "ideal"}), 0, tick_hz=100.0).gates == \
+        [("plant/truth", 0, 1)]  # no latency: truth k is needed for frame k
+    assert MocapNode(MocapConfig.from_mapping({**LAB, "latency_s": 0.01}), 0, tick_hz=100.0).lag == 0
+    assert MocapNode(cfg, 0, lockstep=False, tick_hz=100.0).lag == 0
+
+    def msg(k):
+        m = truth(k)
+        m.header = Header(seq=k, stamp_ns=k * PERIOD_NS, source="plant_emulator")
+        return Received(m, 0)
+
+    rng = np.random.default_rng(0)
+    out_early, out_now, fed = [], [], 0  # `fed`: truths delivered to `early` so far
+    for k in range(120):
+        new = [msg(j) for j in range(fed, k + 1 if k == 0 or rng.random() < 0.3 else k)]  # sometimes k early
+        fed += len(new)
+        r1 = early.on_tick(k, k * 0.01, Inputs({}, {"plant/truth": new}, Perf(), k))
+        r0 = now.on_tick(k, k * 0.01, Inputs({}, {"plant/truth": [msg(k)]}, Perf(), k))
+        out_early.append(encode(r1["mocap/pose"]))
+        out_now.append(encode(r0["mocap/pose"]))
+    assert out_early == out_now
+    poses = [decode(MocapPose, b) for b in out_now]
+    assert {p.reason for p in poses} >= {"", "surface", "dropout"}  # the comparison covered every branch
