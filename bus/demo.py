@@ -4,7 +4,8 @@
 
 - ``plant``: gates on ("driver/command", -1); integrates q' = joint torque (explicit Euler) plus seeded noise;
   publishes ``robot/sensors``, ``clock`` and ``plant/truth``.
-- ``mocap``: gates on ("plant/truth", 0); publishes ``mocap/pose`` (the true pose, for timing only).
+- ``mocap``: gates on ("plant/truth", 0); publishes ``mocap/pose`` (the true pose, for timing only; nothing
+  in real time until the first truth has arrived).
 - ``controller``: gates on ("robot/sensors", 0) (and ("mocap/pose", 0) with ``--with-mocap``); publishes
   ``controller/desired`` with torque -gain * q.
 - ``driver``: gates on ("controller/desired", 0); clamps to +-16 Nm; publishes ``driver/command``.
@@ -90,6 +91,8 @@ class Mocap(_Base):
         self._consume(inputs, "plant/truth")
         tr = inputs["plant/truth"]
         self.ticks_seen.append(tick)
+        if tr is None:  # real time, before the first truth: no frame yet
+            return None
         pose = MocapPose(tick=tick, frame=tick, sample_ns=tr.header.stamp_ns, valid=True,
                          position=tr.position, quaternion=tr.quaternion)
         return self._emit({"mocap/pose": pose})
