@@ -4,13 +4,14 @@ tau = [T(q) tau_thr ; tau_q] (2.2): the base wrench (first 6 entries, base body 
 the m thrusters through the thruster configuration matrix T(q) (6 x m, vehicle.thrust_matrix); the joint
 torques are passed through and limited to +-torque_limit.
 
-Method: a damped least-squares inverse of T from its SVD, with the damping switched on only for singular
-values below `sigma_eps` (the roll direction of the straight robot, whose thrusters all act through the link
-axis, has a zero singular value: that part of the request is not distributed, which is exactly what the
-thesis says the I-shape allocation should have done, Section 2.3.3). Thrust limits: thrusters whose force
-exceeds their limit are fixed at the limit and the remaining wrench is re-solved over the free thrusters
-(pseudo-inverse redistribution), at most `iterations` times, then clipped. The achieved wrench T f and the
-error requested - achieved (Figure 4.4) are returned for logging.
+Method: a damped least-squares inverse of T from its SVD (T^T (T T^T)^-1 from an eigen-decomposition of
+T T^T when no singular value is below `sigma_eps`: the same result, cheaper), with the damping switched on
+only for singular values below `sigma_eps` (the roll direction of the straight robot, whose thrusters all
+act through the link axis, has a zero singular value: that part of the request is not distributed, which
+is exactly what the thesis says the I-shape allocation should have done, Section 2.3.3). Thrust limits:
+thrusters whose force exceeds their limit are fixed at the limit and the remaining wrench is re-solved
+over the free thrusters (pseudo-inverse redistribution), at most `iterations` times, then clipped. The
+achieved wrench T f and the error requested - achieved (Figure 4.4) are returned for logging.
 
 Thruster-joint coupling: a thruster on link 3 or 7 pushes on the joints between it and the base link too:
 the generalized force of the thrusts is B(q) f (vehicle.thruster_jacobian, 14 x m), of which (2.2) keeps
@@ -24,8 +25,12 @@ joints of the Table 6.x presets away from their set-points (tests/test_controlle
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
+
+from controller.so3 import is_finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +58,8 @@ class AllocationParams:
                 f"AllocationParams.saturation must be redistribute|clip|scale, got {self.saturation!r}"
             )
         object.__setattr__(self, "f_max", tuple(float(x) for x in f))
+        f.flags.writeable = False
+        object.__setattr__(self, "_f_max", f)  # the array form, for allocate (not a field)
 
     @classmethod
     def from_description(cls, desc, **overrides) -> AllocationParams:
@@ -63,8 +70,7 @@ class AllocationParams:
         return cls(**kw)
 
 
-@dataclasses.dataclass(frozen=True)
-class Allocation:
+class Allocation(NamedTuple):
     """Result of `allocate`: everything a tick logs."""
 
     thrust: np.ndarray  # (m,) N
@@ -91,6 +97,16 @@ def _inverse_gains(s: np.ndarray, params: AllocationParams) -> np.ndarray:
     return np.where((s > params.rank_tol) & (den > 0), s / np.where(den > 0, den, 1.0), 0.0)
 
 
+def _full_rank_solve(T: np.ndarray, w: np.ndarray, params: AllocationParams) -> np.ndarray | None:
+    """T^+ w = T^T (T T^T)^-1 w when every singular value of T is >= sigma_eps (no damping: the C-shape's
+    common case), from one LAPACK eigen-decomposition of the 6x6 T T^T (~3x cheaper than the SVD here);
+    None when damping applies (the SVD path then)."""
+    ev, U, info = lapack.dsyevd(T @ T.T)  # ascending: s_i^2
+    if info != 0 or ev[0] < max(params.sigma_eps, params.rank_tol) ** 2 or ev[0] <= 0.0:
+        return None
+    return T.T @ (U @ ((U.T @ w) / ev))
+
+
 def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None):
     """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2).
 
@@ -98,7 +114,7 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
     """
     tau = np.asarray(tau, dtype=float)
     T = np.asarray(T, dtype=float)
-    f_max = np.asarray(params.f_max)
+    f_max = params._f_max
     m = f_max.size
     if T.shape != (6, m):
         raise ValueError(f"allocate: T has shape {T.shape}, expected (6, {m})")
@@ -106,13 +122,16 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
         raise ValueError(f"allocate: tau must be a vector of 6 + n-1 entries, got shape {tau.shape}")
     if not np.isfinite(tau).all():
         raise ValueError(f"allocate: tau is not finite: {tau}")
-    if not np.isfinite(T).all():
+    if not is_finite(T):
         raise ValueError("allocate: T is not finite")
     w = tau[:6]
-    U, s, Vt = np.linalg.svd(T, full_matrices=False)
-    f = Vt.T @ (_inverse_gains(s, params) * (U.T @ w))
-    fixed = np.zeros(m, dtype=bool)
-    if params.saturation == "redistribute":
+    f = _full_rank_solve(T, w, params)
+    if f is None:
+        U, s, Vt = np.linalg.svd(T, full_matrices=False)
+        f = Vt.T @ (_inverse_gains(s, params) * (U.T @ w))
+    absf = np.abs(f)
+    if params.saturation == "redistribute" and np.greater(absf, f_max * (1 + 1e-12)).any():
+        fixed = np.zeros(m, dtype=bool)
         for _ in range(params.iterations):
             over = (np.abs(f) > f_max * (1 + 1e-12)) & ~fixed
             if not over.any():
@@ -125,10 +144,10 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
             residual = w - T[:, fixed] @ f[fixed]
             f[free] = damped_inverse(T[:, free], params) @ residual
     elif params.saturation == "scale":
-        r = np.max(np.abs(f) / f_max)
+        r = np.max(absf / f_max)
         if r > 1.0:
             f = f / r
-    f = np.clip(f, -f_max, f_max)
+    f = np.minimum(np.maximum(f, -f_max), f_max)  # clip (np.clip's wrapper costs more on 12 values)
     tq_lim = params.torque_limit
     tq_des = tau[6:]
     coupling = np.zeros(tq_des.size)
@@ -138,7 +157,7 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
             raise ValueError(f"allocate: Bq has shape {Bq.shape}, expected ({tq_des.size}, {m})")
         coupling = Bq @ f
         tq_des = tq_des - coupling
-    tq = np.clip(tq_des, -tq_lim, tq_lim)
+    tq = np.minimum(np.maximum(tq_des, -tq_lim), tq_lim)
     achieved = T @ f
     return Allocation(
         thrust=f,

@@ -129,10 +129,19 @@ class Controller:
             self.hosmo = Hosmo(HosmoParams(L=L, wrap_orientation=config.hosmo.wrap_orientation), self.nv)
         self.position_mode = description.joint_mode == "position"
         self.rate = ReferenceRate(self.nv, config.zeta_r_dot_tau_s)
-        self._lambdas = [np.asarray(g) for g in config.lambdas()]
+        self._lambdas = [np.asarray(g, dtype=float) for g in config.lambdas()]
         if config.reference == "srmtp" and config.tasks == "centre_pitch_yaw" and description.base_link != 5:
             raise ValueError("controller.tasks: 'centre_pitch_yaw' (7.29) needs the centre link 5 as base")
         self._ends_d_cache: tuple[Any, Any] | None = None
+        from vehicle.kinematics import update as kin_update
+        from vehicle.model import x_to_pin
+
+        self._kin_update, self._x_to_pin = kin_update, x_to_pin
+        self._thr_w = np.ascontiguousarray(self.model.thruster_wrench[:, None, :])  # (m, 1, 6)
+        lf = self._l_front = description.links[-1].length_m / 2
+        lb = self._l_back = description.links[0].length_m / 2
+        self._S_front = np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]], dtype=float)
+        self._S_back = np.array([[0, 0, 0], [0, 0, lb], [0, -lb, 0]], dtype=float)
 
     def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
         self.ekf.reset(x0, zeta0, t)
@@ -235,29 +244,35 @@ class Controller:
     # ---------------------------------------------------------------------------------------------------
 
     def _kinematics(self, x: np.ndarray) -> None:
-        """One vehicle pass per tick: link body Jacobians J (9, 6, 14), link poses, B(q) (14 x m).
-
-        vehicle.link_jacobians fills data.p / data.R (the link poses, vehicle.kinematics.update) in the same
-        Pinocchio pass; B = sum over thrusters of J_link^T [d; s x d] is vehicle.thruster_jacobian's formula
-        evaluated on those Jacobians (tests/test_controller_offline.py checks both against vehicle)."""
+        """One vehicle pass per tick (vehicle.kinematics.update: one Pinocchio call): link poses data.p /
+        data.R, the link body Jacobians (Pinocchio's columns), and from them B(q) (14 x m) = sum over
+        thrusters of J_link^T [d; s x d] (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two
+        end links' Jacobians in the thesis's columns (tests/test_controller_offline.py checks all against
+        the vehicle functions). x is the estimator's (finite by construction; tracking_error checks it)."""
         m = self.model
-        J = vehicle.link_jacobians(m, self.data, x)
-        self._J, self._p, self._R = J, self.data.p, self.data.R
-        self._B = np.einsum("kji,kj->ik", J[m.thruster_link], m.thruster_wrench)
+        self._kin_update(m, self.data, self._x_to_pin(m, x))
+        Jp = self.data.J  # (9, 6, 14), Pinocchio column order
+        B = (self._thr_w @ Jp[m.thruster_link])[:, 0, :].T  # column k: J_{link k}^T w_k (batched matmul)
+        if m.identity_order:
+            self._B, self._J_ends = B, Jp[[0, -1]]
+        else:
+            self._B, self._J_ends = B[m.v_inv], Jp[[0, -1]][:, :, m.v_inv]
+        self._p, self._R = self.data.p, self.data.R
 
     def _end_poses(self):
         """((p_front, R_front), (p_back, R_back), J_front, J_back) from this tick's kinematics (2.13)."""
-        lf = self.description.links[-1].length_m / 2
-        lb = self.description.links[0].length_m / 2
+        lf, lb = self._l_front, self._l_back
         Rf, Rb = self._R[-1], self._R[0]
-        Jf, Jb = self._J[-1].copy(), self._J[0].copy()
-        Jf[:3] -= np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]]) @ Jf[3:]  # v' = v - S(s) w, s = [lf, 0, 0]
-        Jb[:3] -= np.array([[0, 0, 0], [0, 0, lb], [0, -lb, 0]]) @ Jb[3:]  # s = [-lb, 0, 0]
+        Jb, Jf = self._J_ends
+        Jf = Jf.copy()
+        Jb = Jb.copy()
+        Jf[:3] -= self._S_front @ Jf[3:]  # v' = v - S(s) w, s = [lf, 0, 0]
+        Jb[:3] -= self._S_back @ Jb[3:]  # s = [-lb, 0, 0]
         return (self._p[-1] + lf * Rf[:, 0], Rf), (self._p[0] - lb * Rb[:, 0], Rb), Jf, Jb
 
     def _reference_poses(self, ref):
         """Set-points of the tasks from the reference configuration x_d (cached while x_d is unchanged)."""
-        key = (tuple(ref.position), tuple(ref.quaternion), tuple(ref.q))
+        key = b"".join(np.asarray(a, dtype=float).tobytes() for a in (ref.position, ref.quaternion, ref.q))
         if self._ends_d_cache is None or self._ends_d_cache[0] != key:
             xd = np.concatenate([ref.position, ref.quaternion, ref.q])
             self._ends_d_cache = (key, vehicle.end_poses(self.model, self.law_data, xd))
@@ -269,8 +284,8 @@ class Controller:
         L = self._lambdas
         if self.config.tasks == "front_back_pose":  # (2.13)
             return [
-                pose_task(pf, Rf, Jf, pf_d, Rf_d, L[0], level=1, name="front_pose"),
-                pose_task(pb, Rb, Jb, pb_d, Rb_d, L[1], level=2, name="back_pose"),
+                pose_task(pf, Rf, Jf, pf_d, Rf_d, L[0], level=1, name="front_pose", checked=False),
+                pose_task(pb, Rb, Jb, pb_d, Rb_d, L[1], level=2, name="back_pose", checked=False),
             ]
         # (7.29): centre-link pose, then front and back pitch/yaw, both projected by N_1 only
         R = quat_to_matrix(x[3:7])

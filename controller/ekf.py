@@ -36,8 +36,9 @@ import math
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
+from scipy.linalg import lapack
 
-from controller.so3 import exp3, log3, quat_exp_step, quat_to_matrix, skew
+from controller.so3 import exp3, is_finite, quat_exp_step, quat_log_error, quat_to_matrix, skew
 
 GROUPS = ("position", "orientation", "joints")
 
@@ -141,22 +142,31 @@ class Ekf:
         """Propagate the nominal state through (2.6) with constant zeta and the covariance through F, Q."""
         if not (dt > 0 and np.isfinite(dt)):
             raise ValueError(f"Ekf.predict: dt must be finite and > 0, got {dt!r}")
-        v, w, qd = self.zeta[:3], self.zeta[3:6], self.zeta[6:]
+        z = self.zeta
+        v, w = z[:3], z[3:6]
         R = quat_to_matrix(self.quaternion)
-        R_mid = R @ exp3(0.5 * dt * w)
-        self.position = self.position + dt * (R_mid @ v)
+        E_half = exp3(0.5 * dt * w)
+        self.position = self.position + dt * (R @ (E_half @ v))  # R_mid = R Exp(dt w / 2)
         self.quaternion = quat_exp_step(self.quaternion, dt * w)
-        self.q = self.q + dt * qd
-        # error-state transition
-        F = self._eye.copy()
-        ip, ith, iq, iz = self._ip, self._ith, self._iq, self._iz
-        F[ip, ith] = -dt * (R @ skew(v))
-        F[ip, iz.start : iz.start + 3] = dt * R
-        F[ith, ith] = exp3(-dt * w)
-        F[ith, iz.start + 3 : iz.start + 6] = dt * self._eye3
-        F[iq, iz.start + 6 : iz.stop] = dt * self._eye_q
+        self.q = self.q + dt * z[6:]
+        # error-state transition: the constant blocks are set once per dt (_transition), these three per tick
+        F = self._transition(dt)
+        z0 = self._iz.start
+        F[0:3, 3:6] = -dt * (R @ skew(v))
+        F[0:3, z0 : z0 + 3] = dt * R
+        F[3:6, 3:6] = (E_half @ E_half).T  # Exp(-dt w)
         self.P = F @ self.P @ F.T + self._Q(dt, R)
         self.t += dt
+
+    def _transition(self, dt: float) -> np.ndarray:
+        """The reused F of this dt: identity, d(theta)/d(omega) = dt I, d(q)/d(qdot) = dt I (constant)."""
+        if getattr(self, "_f_dt", None) != dt:
+            F = np.eye(self.ne)
+            z0 = self._iz.start
+            F[self._ith, z0 + 3 : z0 + 6] = dt * self._eye3
+            F[self._iq, z0 + 6 : self._iz.stop] = dt * self._eye_q
+            self._F, self._f_dt = F, dt
+        return self._F
 
     def _Q(self, dt: float, R: np.ndarray) -> np.ndarray:
         """White-acceleration process noise: 2x2 blocks [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per coordinate
@@ -209,7 +219,7 @@ class Ekf:
             nrm = math.sqrt(float(pq @ pq))
             if abs(nrm - 1.0) > 0.1:
                 raise ValueError(f"Ekf.update_orientation: quaternion norm {nrm:.3f} is not ~1")
-            r = log3(quat_to_matrix(self.quaternion).T @ quat_to_matrix(pq))
+            r = quat_log_error(self.quaternion, pq)  # Log(R_hat^T R_meas)
             groups.append(("orientation", r, None, self._R_ori, self.params.gate_orientation, self._ith))
         if q is not None:
             z = _vector(q, self.nq, "Ekf.update_joints: q")
@@ -242,59 +252,65 @@ class Ekf:
                 self.P[:, idx] = 0.0
                 self.P[idx, idx] = np.eye(idx.stop - idx.start) * (1e4 * float(Rm[0, 0]))
         sizes = [len(g[1]) for g in groups]
-        key = tuple((g[0], g[2] is None) for g in groups)
-        Hs, Rs, block, starts = self._stack(key, groups, sizes)
+        key = tuple(g[0] for g in groups)
+        Hs, Rs, blockf, starts = self._stack(key, groups, sizes)
         rs = np.concatenate([g[1] for g in groups])
         PHt = self.P @ Hs.T
         S = Hs @ PHt + Rs
         # each group's own Mahalanobis distance r_g^T S_gg^-1 r_g, all groups in one block-diagonal solve
-        w = np.linalg.solve(np.where(block, S, 0.0), rs)
-        d2s = np.add.reduceat(rs * w, starts)
-        accept = np.ones(len(rs), dtype=bool)
+        w = _spd_solve(S * blockf, rs)
+        d2s = np.add.reduceat(rs * w, starts).tolist()
+        accept = None  # all rows, unless a group is rejected
         row = 0
         for (name, *_), n, d2 in zip(groups, sizes, d2s, strict=True):
-            self.last_d2[name] = float(d2)
+            self.last_d2[name] = d2
             if p.gate and d2 > self._gates[name] and self._streak[name] < p.max_rejections:
                 self.rejected[name] += 1
                 self._streak[name] += 1
                 result[name] = False
+                if accept is None:
+                    accept = np.ones(len(rs), dtype=bool)
                 accept[row : row + n] = False
             else:
                 self._streak[name] = 0
                 self.accepted[name] += 1
                 result[name] = True
             row += n
-        if accept.any():
-            if not accept.all():
+        if accept is None or accept.any():
+            if accept is not None:
                 PHt, S, rs = PHt[:, accept], S[np.ix_(accept, accept)], rs[accept]
-            K = np.linalg.solve(S, PHt.T).T  # P H^T S^-1 (S symmetric)
+            K = _spd_solve(S, PHt.T).T  # P H^T S^-1 (S symmetric)
             P = self.P - K @ PHt.T  # (I - K H) P
             self.P = 0.5 * (P + P.T)
             self._inject(K @ rs)
         return result
 
     def _stack(self, key, groups, sizes):
-        """Stacked H, R, the block-diagonal mask and group starts; cached when every H is a selection."""
+        """Stacked H, R, the block-diagonal mask (as floats) and group starts. The selection structure is
+        cached per group set; a group with its own H rows (the latency-compensated position) gets them
+        written into a copy."""
         cached = self._stacks.get(key)
-        if cached is not None:
-            return cached
-        k = sum(sizes)
-        Hs = np.zeros((k, self.ne))
-        Rs = np.zeros((k, k))
-        block = np.zeros((k, k), dtype=bool)
-        row = 0
-        for (_n, _r, H, Rm, _g, idx), n in zip(groups, sizes, strict=True):
-            if H is None:
+        if cached is None:
+            k = sum(sizes)
+            Hs = np.zeros((k, self.ne))
+            Rs = np.zeros((k, k))
+            block = np.zeros((k, k))
+            row = 0
+            for (_n, _r, _H, Rm, _g, idx), n in zip(groups, sizes, strict=True):
                 Hs[row : row + n, idx] = self._eye_k[:n, :n]
-            else:
+                Rs[row : row + n, row : row + n] = Rm
+                block[row : row + n, row : row + n] = 1.0
+                row += n
+            cached = self._stacks[key] = (Hs, Rs, block, np.cumsum([0] + sizes[:-1]))
+        if all(g[2] is None for g in groups):
+            return cached
+        Hs = cached[0].copy()
+        row = 0
+        for (_n, _r, H, *_), n in zip(groups, sizes, strict=True):
+            if H is not None:
                 Hs[row : row + n] = H
-            Rs[row : row + n, row : row + n] = Rm
-            block[row : row + n, row : row + n] = True
             row += n
-        out = (Hs, Rs, block, np.cumsum([0] + sizes[:-1]))
-        if all(sel for _name, sel in key):
-            self._stacks[key] = out
-        return out
+        return (Hs, *cached[1:])
 
     def _inject(self, dx: np.ndarray):
         self.position = self.position + dx[self._ip]
@@ -313,10 +329,19 @@ def groups_gate(p: EkfParams) -> tuple[tuple[str, float], ...]:
     return (("position", p.gate_position), ("orientation", p.gate_orientation), ("joints", p.gate_joints))
 
 
+def _spd_solve(S: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """S^-1 b for a symmetric positive definite S (LAPACK dposv: Cholesky, ~2x cheaper per call here than
+    np.linalg.solve's wrapper); falls back to a general solve if S is not numerically SPD."""
+    _, x, info = lapack.dposv(S, b)
+    if info != 0:
+        return np.linalg.solve(S, b)
+    return x
+
+
 def _vector(a, n: int, what: str) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{what} must have shape ({n},), got {a.shape}")
-    if not np.isfinite(a).all():
+    if not is_finite(a):
         raise ValueError(f"{what} is not finite: {a}")
     return a

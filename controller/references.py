@@ -341,11 +341,12 @@ class Reference:
             vel[idx] += do
             acc[idx] += ddo
         eul, deul, ddeul = pos[3:6], vel[3:6], acc[3:6]
-        E = euler_rate_inverse(eul)
+        e, de = eul.tolist(), deul.tolist()  # the SO(3) helpers run on Python floats
+        E = euler_rate_inverse(e)
         omega = E @ deul
-        omega_dot = E @ ddeul + euler_rate_inverse_dot(eul, deul) @ deul
+        omega_dot = E @ ddeul + euler_rate_inverse_dot(e, de) @ deul
         return ReferenceSample(self.t, pos[0:3], vel[0:3], acc[0:3], eul, deul, ddeul,
-                               quaternion_from_euler(eul), omega, omega_dot, pos[6:], vel[6:], acc[6:])
+                               quaternion_from_euler(e), omega, omega_dot, pos[6:], vel[6:], acc[6:])
 
 
 def sample_path(schedule: Schedule, times: np.ndarray) -> list[ReferenceSample]:

@@ -15,6 +15,8 @@ Choices (documented because the thesis leaves them open):
   J^+ = V diag(s / (s^2 + lambda^2)) U^T with lambda^2 = (1 - (s_min/eps)^2) lambda_max^2 when the smallest
   singular value s_min < eps, else 0 (the exact right pseudo-inverse J^T (J J^T)^-1 of (7.5) away from
   singularities, bounded near them).
+- Away from singularities (s_min >= max(eps, 1e-3)) the same J^+ and N are computed in closed form from an
+  eigen-decomposition of J J^T (cheaper than the SVD; `_pinv_rowspace`), near them from the SVD.
 - N = I - V_r V_r^T from the same SVD (V_r: right singular vectors with s > rank_tol): an exact orthogonal
   projector, so J N = 0 up to the dropped singular values, even where J^+ is damped.
 - Orientation task errors are rotation vectors in the task frame, Log(R^T R_d), so that with the body
@@ -29,8 +31,9 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.linalg import lapack
 
-from controller.so3 import euler_rate_matrix, euler_zyx, log3
+from controller.so3 import euler_rate_matrix, euler_zyx, is_finite, log3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,16 +74,27 @@ class Task:
         if L.shape not in ((e.shape[0],), (e.shape[0], e.shape[0])):
             raise ValueError(f"{label}: gain shape {L.shape} does not match task dimension {e.shape[0]}")
         for what, a in (("error", e), ("jacobian", J), ("gain", L)):
-            if not np.isfinite(a).all():
+            if not is_finite(a):
                 raise ValueError(f"{label}: {what} is not finite")
         object.__setattr__(self, "error", e)
         object.__setattr__(self, "jacobian", J)
         object.__setattr__(self, "gain", L)
         if self.chi_d_dot is not None:
             c = np.asarray(self.chi_d_dot, dtype=float)
-            if c.shape != e.shape or not np.isfinite(c).all():
+            if c.shape != e.shape or not is_finite(c):
                 raise ValueError(f"{label}: chi_d_dot must be finite with shape {e.shape}")
             object.__setattr__(self, "chi_d_dot", c)
+
+    @classmethod
+    def unchecked(cls, error, jacobian, gain, level=1, name="") -> Task:
+        """A Task without the checks of __post_init__, for a caller whose error (m,), jacobian (m, nv) and
+        gain (m,) are float arrays, finite and of matching shapes by construction (the controller tick:
+        the estimator's state, the vehicle's Jacobians, the configured gains)."""
+        t = object.__new__(cls)
+        for k, v in (("error", error), ("jacobian", jacobian), ("gain", gain), ("level", level),
+                     ("chi_d_dot", None), ("name", name)):  # fmt: skip
+            object.__setattr__(t, k, v)
+        return t
 
     def command(self) -> np.ndarray:
         """chi_dot_d + Lambda chi_tilde, the task-space velocity of (7.5)."""
@@ -127,20 +141,51 @@ def srmtp(tasks: Sequence[Task], params: SrmtpParams = SrmtpParams()) -> np.ndar
             raise ValueError(f"srmtp: task {t.name!r} has {t.jacobian.shape[1]} columns, expected {nv}")
     levels = sorted({t.level for t in tasks})
     zeta_r = np.zeros(nv)
-    N = None
+    project = None  # v -> N v for the tasks of the current level (None: identity)
     for k, level in enumerate(levels):
         here = [t for t in tasks if t.level == level]
         for t in here:
-            svd = np.linalg.svd(t.jacobian, full_matrices=False)
-            term = _damped_pinv_svd(svd, params) @ t.command()
-            zeta_r += term if N is None else N @ term
+            pinv, rowspace = _pinv_rowspace(t.jacobian, params)
+            term = pinv @ t.command()
+            zeta_r += term if project is None else project(term)
         if k + 1 < len(levels):
             above = [t for t in tasks if t.level <= level]
-            if len(above) == 1:  # N_1 from the SVD already made for J_1^+
-                N = _projector_svd(svd, nv, params)
+            if len(above) == 1:  # N_1 from the decomposition already made for J_1^+
+                project = _projector(rowspace)
             else:
                 N = null_projector(np.vstack([t.jacobian for t in above]), params)
+                project = N.__matmul__
     return zeta_r
+
+
+def _projector(rowspace):
+    """v -> (I - V_r V_r^T) v; rowspace is the matrix V_r V_r^T or the pair (J^+, J) with V_r V_r^T = J^+ J
+    (the closed form of `_pinv_rowspace`, applied as two matrix-vector products)."""
+    if isinstance(rowspace, tuple):
+        pinv, J = rowspace
+        return lambda v: v - pinv @ (J @ v)
+    return lambda v: v - rowspace @ v
+
+
+def _pinv_rowspace(J: np.ndarray, params: SrmtpParams):
+    """(J^+, V_r V_r^T) of damped_pinv / null_projector (N = I - V_r V_r^T); V_r V_r^T as the pair (J^+, J)
+    in the closed-form case (see _projector).
+
+    A wide J whose smallest singular value is at least max(eps, 1e-3) (no damping, full row rank: the
+    common case, e.g. the end-pose Jacobians of (2.13), which the free base keeps at full rank) takes the
+    exact closed forms J^+ = J^T (J J^T)^-1 and V_r V_r^T = J^+ J from one LAPACK eigen-decomposition of
+    the small J J^T (~4x cheaper than the SVD here); anything else takes the SVD path."""
+    m, n = J.shape
+    if m <= n:
+        A = J @ J.T
+        w, U, info = lapack.dsyevd(A)  # ascending eigenvalues s_i^2
+        if info == 0 and w[0] >= max(params.eps, 1e-3) ** 2:
+            pinv = J.T @ ((U / w) @ U.T)
+            return pinv, (pinv, J)
+    svd = np.linalg.svd(J, full_matrices=False)
+    _, s, Vt = svd
+    Vr = Vt[s > params.rank_tol]
+    return _damped_pinv_svd(svd, params), Vr.T @ Vr
 
 
 # --- task errors and Jacobians ---------------------------------------------------------------------------
@@ -152,9 +197,14 @@ def pose_error(position, rotation, position_d, rotation_d) -> np.ndarray:
     return np.concatenate([R.T @ (np.asarray(position_d) - np.asarray(position)), log3(R.T @ rotation_d)])
 
 
-def pose_task(position, rotation, jacobian, position_d, rotation_d, gain, level=1, name="pose") -> Task:
-    """Pose of a frame (centre link: J = [I6 0]; front end J_cf; back end J_cb), as in (2.13)."""
-    return Task(pose_error(position, rotation, position_d, rotation_d), jacobian, gain, level, name=name)
+def pose_task(position, rotation, jacobian, position_d, rotation_d, gain, level=1, name="pose",
+              checked: bool = True) -> Task:
+    """Pose of a frame (centre link: J = [I6 0]; front end J_cf; back end J_cb), as in (2.13).
+    checked=False builds it with Task.unchecked (see there)."""
+    err = pose_error(position, rotation, position_d, rotation_d)
+    if not checked:
+        return Task.unchecked(err, jacobian, gain, level, name)
+    return Task(err, jacobian, gain, level, name=name)
 
 
 def pitch_yaw_task(rotation, jacobian, pitch_d, yaw_d, gain, level=2, name="pitch_yaw") -> Task:

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from controller.laws.base import HosmoTerms, TrackingError, check_vector
+from controller.so3 import is_finite
 
 # ------------------------------------------------------------------------------------------- SO(3) helpers
 
@@ -51,7 +52,7 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(p: np.ndarray) -> np.ndarray:
     """R_B^I(p) of a unit quaternion [x, y, z, w] (Fossen (2.72))."""
-    x, y, z, w = p
+    x, y, z, w = p.tolist() if isinstance(p, np.ndarray) else p  # Python floats: cheaper than numpy scalars
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -136,11 +137,13 @@ def je_matrix(euler: np.ndarray, n: int = 14) -> np.ndarray:
 
 
 def quaternion_error(p: np.ndarray, p_d: np.ndarray) -> tuple[np.ndarray, float]:
-    """(eps_tilde, eta_tilde) of p_tilde = p_d^* (x) p, the orientation error of (2.8) (sign: module doc)."""
-    e, w = p[:3], p[3]
-    ed, wd = p_d[:3], p_d[3]
-    eps = wd * e - w * ed - cross3(ed, e)
-    return eps, float(w * wd + e @ ed)
+    """(eps_tilde, eta_tilde) of p_tilde = p_d^* (x) p, the orientation error of (2.8) (sign: module doc):
+    eps_tilde = eta_d eps - eta eps_d - S(eps_d) eps."""
+    x, y, z, w = p.tolist() if isinstance(p, np.ndarray) else p
+    a, b, c, wd = p_d.tolist() if isinstance(p_d, np.ndarray) else p_d
+    eps = np.array([wd * x - w * a - (b * z - c * y), wd * y - w * b - (c * x - a * z),
+                    wd * z - w * c - (a * y - b * x)])  # fmt: skip
+    return eps, w * wd + x * a + y * b + z * c
 
 
 def tracking_error(
@@ -164,7 +167,7 @@ def tracking_error(
     x = np.asarray(x, dtype=float)
     nq = x.shape[0] - 7
     n = nq + 6
-    if x.ndim != 1 or nq < 0 or not np.isfinite(x).all():
+    if x.ndim != 1 or nq < 0 or not is_finite(x):
         raise ValueError(f"x: expected a finite configuration [eta1, p, q], got shape {x.shape}")
     zeta = check_vector("zeta", zeta, n)
     p = x[3:7]
@@ -173,7 +176,7 @@ def tracking_error(
         raise ValueError(f"x: quaternion norm {norm:.6f} is not 1")
     p = p / norm
     p_d = np.asarray(quaternion_d, dtype=float)
-    if p_d.shape != (4,) or not np.isfinite(p_d).all() or abs(math.sqrt(p_d @ p_d) - 1.0) > 1e-3:
+    if p_d.shape != (4,) or not is_finite(p_d) or abs(math.sqrt(p_d @ p_d) - 1.0) > 1e-3:
         raise ValueError(f"quaternion_d: expected a unit quaternion [x, y, z, w], got {p_d!r}")
     eps, eta = quaternion_error(p, p_d)
     R = quat_to_matrix(p)
@@ -184,9 +187,9 @@ def tracking_error(
     zeta_d = np.zeros(n)
     if velocity_d is not None:
         zeta_d[0:3] = R.T @ check_vector("velocity_d", velocity_d, 3)
-    if omega_d is not None:
-        R_tilde = quat_to_matrix(quat_multiply(np.array([-p_d[0], -p_d[1], -p_d[2], p_d[3]]), p))
-        zeta_d[3:6] = R_tilde.T @ check_vector("omega_d", omega_d, 3)
+    if omega_d is not None:  # R(p_tilde)^T omega_d = R^T R_d omega_d
+        zeta_d[3:6] = R.T @ (quat_to_matrix(p_d / math.sqrt(float(p_d @ p_d))) @ check_vector("omega_d",
+                                                                                             omega_d, 3))
     if qdot_d is not None:
         zeta_d[6:] = check_vector("qdot_d", qdot_d, nq)
     return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo)

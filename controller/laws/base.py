@@ -40,6 +40,8 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from controller.so3 import is_finite
+
 NAMES = ("sta_adaptive", "gsta", "gsta_adaptive", "smc", "pid", "fl")
 SURFACES = ("quaternion", "hosmo", "virtual", "srmtp")
 _EMPTY = np.empty(0)
@@ -173,7 +175,7 @@ def check_vector(name: str, value: Any, n: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f"{name}: expected shape ({n},), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not is_finite(arr):
         raise ValueError(f"{name}: contains NaN or inf")
     return arr
 
@@ -280,10 +282,10 @@ class Law:
             sigma, zeta_r = err.xi_tilde, None
         else:
             sigma, zeta_r = self._surfaces.surface(self.surface, err, self.kp, self.kq, self.ko)
-        if sigma.shape != (n,) or not np.isfinite(sigma).all():
+        if sigma.shape != (n,) or not is_finite(sigma):
             raise ValueError(f"err: the {self.surface} surface is not finite (NaN or inf in the inputs)")
         out = self._update(dt, err, sigma, zeta_r)
-        if not np.isfinite(out.tau).all():
+        if not is_finite(out.tau):
             raise ValueError(f"{self.name}: tau is not finite (check the model and err.x)")
         return out
 

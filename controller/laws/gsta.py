@@ -30,6 +30,15 @@ def phi2(sigma: np.ndarray, beta: np.ndarray) -> np.ndarray:
     return 0.5 * s + 1.5 * beta * np.sqrt(np.abs(sigma)) * s + beta * beta * sigma
 
 
+def phis(sigma: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(phi_1, phi_2) of (4.2) together, sharing |sigma|^(1/2) sgn(sigma) (one tick's worth of ufuncs)."""
+    s = np.sign(sigma)
+    r = np.sqrt(np.abs(sigma))
+    rs = r * s
+    bs = beta * sigma
+    return rs + bs, 0.5 * s + 1.5 * beta * rs + beta * bs
+
+
 @dataclass(frozen=True)
 class GstaParams:
     """Gains of (4.1)-(4.2); each a scalar or one value per coordinate (n)."""
@@ -58,8 +67,9 @@ class Gsta(Law):
         self.z = np.zeros(self.n)
 
     def _update(self, dt, err, sigma, zeta_r) -> LawOutput:
-        u = -self.k1 * phi1(sigma, self.beta) + self.z
-        self.z -= dt * self.k2 * phi2(sigma, self.beta)
+        p1, p2 = phis(sigma, self.beta)
+        u = -self.k1 * p1 + self.z
+        self.z -= dt * self.k2 * p2
         if self.surface == "hosmo":
             tau = self.hosmo_input(err, u)
         elif self.surface == "quaternion" and self.params.input_transform:

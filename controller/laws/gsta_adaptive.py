@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.laws.base import Law, LawOutput, gain_vector
-from controller.laws.gsta import phi1, phi2
+from controller.laws.gsta import phis
 
 Gain = float | tuple[float, ...]
 
@@ -68,6 +68,7 @@ class GstaAdaptive(Law):
         self.beta = gain_vector("beta", p.beta, n)
         self.alpha_m = gain_vector("alpha_m", p.alpha_m, n, allow_zero=True)
         self.k1_0 = gain_vector("k1_0", p.k1_0, n, allow_zero=True)
+        self._k2_0 = self.lam + 4.0 * self.eps**2  # the constant part of (6.51b)
         super().__init__(params, n, model)
 
     def _reset(self) -> None:
@@ -75,10 +76,11 @@ class GstaAdaptive(Law):
         self.z = np.zeros(self.n)
 
     def _update(self, dt, err, sigma, zeta_r) -> LawOutput:
-        k2 = 2.0 * self.eps * self.k1 + self.lam + 4.0 * self.eps**2
-        u = -self.k1 * phi1(sigma, self.beta) + self.z
+        k2 = 2.0 * self.eps * self.k1 + self._k2_0
+        p1, p2 = phis(sigma, self.beta)
+        u = -self.k1 * p1 + self.z
         k1 = self.k1.copy()
-        self.z -= dt * k2 * phi2(sigma, self.beta)
+        self.z -= dt * k2 * p2
         self.k1 += dt * self.rate * (np.abs(sigma) > self.alpha_m)
         if self.surface == "hosmo":
             tau = self.hosmo_input(err, u)
