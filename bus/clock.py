@@ -7,11 +7,12 @@ inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.
   has arrived; every other node's tick k happens when its gating inputs for k have arrived. The clock itself
   never waits (the runner waits on the gates); stamps are sim time ``k * period_ns``, so a run is a function
   of its inputs and seed only.
-- `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns`` on CLOCK_MONOTONIC (shared by all processes
-  of one Linux machine; the start event carries the common ``start_ns``). It sleeps until the deadline, then
-  spins for the last `spin_s`. When a tick's work overruns, the ticks whose deadlines have passed are skipped
-  and counted, never queued: the latest due tick runs at once (late), so there is no catch-up burst and no
-  drift.
+- `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns + offset_ns`` on CLOCK_MONOTONIC (shared by
+  all processes of one Linux machine; the start event carries the common ``start_ns``; ``offset_ns`` is the
+  node's phase within the period, so that the nodes of a chain wake one after the other instead of at once).
+  It sleeps until the deadline, then spins for the last `spin_s`. When a tick's work overruns, the ticks
+  whose deadlines have passed are skipped and counted, never queued: the latest due tick runs at once (late),
+  so there is no catch-up burst and no drift.
 """
 
 from __future__ import annotations
@@ -90,15 +91,19 @@ class LockstepClock(Clock):
 
 
 class RealTimeClock(Clock):
-    """Absolute deadlines on CLOCK_MONOTONIC: tick k is due at start_ns + k * period_ns."""
+    """Absolute deadlines on CLOCK_MONOTONIC: tick k is due at start_ns + k * period_ns + offset_ns."""
 
     lockstep = False
 
     def __init__(self, period_s: float, spin_s: float = 0.0002, poll_s: float = 0.05,
-                 monotonic_ns=time.monotonic_ns, sleep=time.sleep):
+                 monotonic_ns=time.monotonic_ns, sleep=time.sleep, offset_s: float = 0.0):
         super().__init__(period_s)
         if not math.isfinite(spin_s) or spin_s < 0:
             raise ValueError(f"clock spin_s must be >= 0, got {spin_s!r}")
+        if not isinstance(offset_s, int | float) or not math.isfinite(offset_s) \
+                or not 0 <= offset_s * 1e9 < self.period_ns:
+            raise ValueError(f"clock offset_s must be in [0, period {self.period_s:g} s), got {offset_s!r}")
+        self.offset_ns = round(offset_s * 1e9)
         self.spin_ns = round(spin_s * 1e9)
         self.poll_ns = max(round(poll_s * 1e9), 1)
         self._mono = monotonic_ns
@@ -112,12 +117,12 @@ class RealTimeClock(Clock):
         self.lateness_ns = []
 
     def deadline_ns(self, tick: int) -> int:
-        return self.start_ns + tick * self.period_ns
+        return self.start_ns + tick * self.period_ns + self.offset_ns
 
     def next(self, stop=None) -> int | None:
         now = self._mono()
         k = self.tick + 1
-        due = (now - self.start_ns) // self.period_ns  # latest tick whose deadline has passed
+        due = (now - self.start_ns - self.offset_ns) // self.period_ns  # latest tick already due
         if due > k:
             self.skipped += due - k
             k = due

@@ -150,7 +150,11 @@ class Runner:
                     raise ValueError(f"node {self.name}: rate_hz {rate} must divide the tick rate {tick_hz}")
                 clock = LockstepClock(1.0 / tick_hz, every=round(every))
             else:
-                clock = RealTimeClock(1.0 / rate)
+                phase = float(self.bus.phase_s.get(self.name, 0.0))
+                if not 0.0 <= phase < 1.0 / rate:
+                    raise ValueError(f"node {self.name}: bus.phase_s.{self.name} = {phase:g} s must be in "
+                                     f"[0, its period {1.0 / rate:g} s)")
+                clock = RealTimeClock(1.0 / rate, offset_s=phase)
         self.clock, self.lockstep = clock, clock.lockstep
         self.budget_ns = round(1e9 / rate)
         self.perf = Perf()

@@ -28,6 +28,10 @@ from bus.config import ConfigError, field, from_mapping
 ENV_LISTEN = "AIAUV_ZENOH_LISTEN"
 ENV_CONNECT = "AIAUV_ZENOH_CONNECT"
 _PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws")
+PHASE_S = {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.002, "thruster_driver": 0.004}
+"""Default real-time phases of the rig's nodes (docs/bus.md "Real time"): the plant steps and publishes at the
+start of the period, the bridge follows, the controller has the period's sensors, the driver the period's
+desired command, and the plant's next step the period's command: sensing -> actuation in one period."""
 
 
 def _check_endpoint(endpoint: str, key: str) -> str:
@@ -53,6 +57,10 @@ class BusConfig:
     gossip: bool = field(True, doc="gossip scouting: peers learn each other through the first connection")
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
+    phase_s: dict[str, float] = field(
+        dict(PHASE_S), min=0.0,
+        doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "
+            "other nodes 0")
 
     def __post_init__(self):
         for name in ("listen", "connect"):
@@ -63,8 +71,12 @@ class BusConfig:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, prefix: str = "bus") -> BusConfig:
-        """The ``[bus]`` section (None or {} gives the defaults); ConfigError naming ``bus.<key>``."""
-        return from_mapping(cls, data or {}, prefix)
+        """The ``[bus]`` section (None or {} gives the defaults); ConfigError naming ``bus.<key>``. A
+        ``phase_s`` table is merged over the default phases (name only the nodes you move)."""
+        data = dict(data or {})
+        if isinstance(data.get("phase_s"), Mapping):
+            data["phase_s"] = {**PHASE_S, **data["phase_s"]}
+        return from_mapping(cls, data, prefix)
 
     from_dict = from_mapping
 

@@ -76,3 +76,26 @@ def test_stop_interrupts_the_wait():
     t0 = time.monotonic()
     assert c.next(stop=lambda: time.monotonic() - t0 > 0.1) is None
     assert time.monotonic() - t0 < 0.5
+
+
+def test_phase_offset_shifts_every_deadline_within_the_period():
+    period_ns, offset_ns = 10_000_000, 3_000_000
+    c = RealTimeClock(period_ns * 1e-9, offset_s=offset_ns * 1e-9)
+    start = time.monotonic_ns() + 5_000_000
+    c.begin(start)
+    fired = [(c.next(), time.monotonic_ns()) for _ in range(30)]
+    ticks = np.array([k for k, _ in fired])
+    late = np.array([t for _, t in fired]) - (start + ticks * period_ns + offset_ns)
+    assert ticks.tolist() == list(range(30)) and late.min() >= 0  # never before start + k T + offset
+    assert np.median(late) < 1e6 and c.deadline_ns(7) == start + 7 * period_ns + offset_ns
+    # overrun: the skipped-tick count is against the shifted deadlines too
+    time.sleep(0.035)
+    k = c.next()
+    due = (time.monotonic_ns() - start - offset_ns) // period_ns
+    assert k in (due - 1, due) and c.skipped >= 2
+
+
+@pytest.mark.parametrize("bad", [-0.001, 0.01, 0.02, float("nan")])
+def test_offset_outside_the_period_is_refused(bad):
+    with pytest.raises(ValueError, match="offset_s"):
+        RealTimeClock(0.01, offset_s=bad)

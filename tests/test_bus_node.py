@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from bus.codec import decode
@@ -234,3 +235,48 @@ def test_lockstep_sub_rate_node_and_tick_stamped_events_are_held_to_their_tick()
     assert half.seen[8][3] == pytest.approx(0.08)
     with pytest.raises(ValueError, match="divide"):
         Runner(half, "rates", "lockstep", tick_hz=75, bus=node)
+
+
+class SameTick:
+    """Real time: the tick of the latest clock message at each of this node's ticks."""
+
+    name = "controller"
+    rate_hz = 100.0
+    subscriptions = {"clock": ClockTick}
+    publications = {}
+    gates = []
+
+    def __init__(self):
+        self.lag = []
+
+    def on_tick(self, tick, t, inputs):
+        c = inputs["clock"]
+        if c is not None and tick >= 10:
+            self.lag.append(tick - c.tick)
+        return {}
+
+
+def test_real_time_phases_let_the_next_node_see_this_period():
+    """plant_emulator at phase 0 and controller at +2 ms (the default phases): the controller's tick k sees
+    the plant's message of tick k; with both at phase 0 it mostly sees tick k - 1 (a whole period old)."""
+    import dataclasses
+
+    hub, node = launcher_configs()
+    fractions = {}
+    for label, phase in (("phased", None), ("same", {"plant_emulator": 0.0, "controller": 0.0})):
+        cfg = node if phase is None else dataclasses.replace(node, phase_s=phase)
+        run_id = f"phase_{label}"
+        with Control(run_id, hub) as ctl:
+            plant, ctrl = Ticker(), SameTick()
+            plant.name = "plant_emulator"
+            runners = [Runner(plant, run_id, "realtime", bus=cfg, duration_ticks=80),
+                       Runner(ctrl, run_id, "realtime", bus=cfg, duration_ticks=80)]
+            threads = [threading.Thread(target=r.run) for r in runners]
+            for th in threads:
+                th.start()
+            ctl.wait_for(["plant_emulator", "controller"], 10)
+            ctl.start(["plant_emulator", "controller"], delay_s=0.1)
+            for th in threads:
+                th.join(10)
+        fractions[label] = np.mean(np.array(ctrl.lag) == 0)
+    assert fractions["phased"] >= 0.7 and fractions["phased"] > fractions["same"] + 0.3, fractions

@@ -45,12 +45,24 @@ def test_scenario_then_environment_override():
         ({"mode": "router"}, "bus.mode"),
         ({"lockstep_timeout_s": -1.0}, "bus.lockstep_timeout_s"),
         ({"multicast_scouting": "no"}, "bus.multicast_scouting"),
+        ({"phase_s": {"controller": -0.001}}, "bus.phase_s.controller"),
+        ({"phase_s": {"controller": float("nan")}}, "bus.phase_s.controller"),
+        ({"phase_s": 0.002}, "bus.phase_s"),
     ],
 )
 def test_bad_sections_name_the_key(section, key):
     with pytest.raises(ConfigError) as exc:
         BusConfig.from_mapping(section)
     assert exc.value.key == key
+
+
+def test_phases_default_along_the_chain_and_merge_with_the_scenario():
+    assert BusConfig().phase_s == {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.002,
+                                   "thruster_driver": 0.004}
+    cfg = BusConfig.from_mapping({"phase_s": {"controller": 0.003, "monitor": 0.005}})
+    assert cfg.phase_s == {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.003,
+                           "thruster_driver": 0.004, "monitor": 0.005}
+    assert BusConfig.from_mapping(json.loads(json.dumps(__import__("dataclasses").asdict(cfg)))) == cfg
 
 
 def test_bad_environment_names_the_variable():
