@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import queue
 import signal
 import sys
@@ -67,6 +68,7 @@ class Perf:
     ticks_skipped: int = 0
     malformed: int = 0
     stale: int = 0
+    realtime_priority: int = 0  # SCHED_FIFO priority in effect (real time), 0: ordinary scheduling
     last_compute_ns: int = 0
     compute_ns: array = field(default_factory=lambda: array("q"))
 
@@ -75,7 +77,7 @@ class Perf:
         return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
                 "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
                 "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
-                "malformed": self.malformed, "stale": self.stale}
+                "malformed": self.malformed, "stale": self.stale, "realtime_priority": self.realtime_priority}
 
 
 class Inputs:
@@ -349,6 +351,19 @@ class Runner:
             self._tick(k)
             self.perf.ticks_skipped = self.clock.skipped
 
+    def _realtime_scheduling(self) -> str:
+        """Real time: SCHED_FIFO at ``bus.realtime_priority`` for this process, before the session exists, so
+        that Zenoh's threads inherit it. Returns a note when it could not be applied (else "")."""
+        prio = int(self.bus.realtime_priority)
+        if prio <= 0:
+            return ""
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except (AttributeError, OSError) as exc:  # not Linux, or no CAP_SYS_NICE / RLIMIT_RTPRIO
+            return f"real-time scheduling not applied (SCHED_FIFO {prio}): {exc}; ordinary scheduling"
+        self.perf.realtime_priority = prio
+        return ""
+
     def run(self) -> int:
         """Open, wait for start, loop until a stop condition, close. Returns the process exit code."""
         handlers = {}
@@ -360,8 +375,11 @@ class Runner:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         code = EXIT_OK
+        sched_note = "" if self.lockstep else self._realtime_scheduling()
         try:
             self.open()
+            if sched_note:
+                self.event("info", sched_note)
             if self.wait_start:
                 try:
                     self._wait_start()

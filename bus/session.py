@@ -57,6 +57,9 @@ class BusConfig:
     gossip: bool = field(True, doc="gossip scouting: peers learn each other through the first connection")
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
+    realtime_priority: int = field(
+        10, min=0, max=99,
+        doc="real time: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
     phase_s: dict[str, float] = field(
         dict(PHASE_S), min=0.0,
         doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "

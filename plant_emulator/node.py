@@ -166,7 +166,7 @@ class PlantNode:
                 self.commands_used.append(cmd.tick)
         self.last_tick = tick
         sim_ns = round(tick * self.period_s * 1e9)
-        # Put order = dict order: plant/truth first (the mocap bridge, next on the lockstep chain, gates on
+        # Put order = dict order. Lockstep: plant/truth first (the mocap bridge, next on the chain, gates on
         # it), then robot/sensors (the controller's other gate), then clock (nobody on the chain waits on it).
         out: dict = {}
         s = self.plant.state
@@ -189,6 +189,8 @@ class PlantNode:
             out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
                                                 q=q.tolist())
         out["clock"] = ClockTick(tick=tick, sim_ns=sim_ns)
+        if not self.lockstep and "robot/sensors" in out:  # real time: the bridge works on delayed truth, the
+            out = {"robot/sensors": out.pop("robot/sensors"), **out}  # controller (+2 ms) on these sensors
         return out
 
 
