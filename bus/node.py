@@ -22,6 +22,7 @@ tick, so what on_tick sees depends only on the tick-stamped messages (a run is d
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -380,6 +381,11 @@ class Runner:
             self.open()
             if sched_note:
                 self.event("info", sched_note)
+            # Everything alive now (modules, the model, the node) lives for the whole run: freeze it out of
+            # the cyclic GC, whose full collections otherwise scan it (~15-20 ms in a node process, a stall
+            # of one or two ticks every so often); only what the loop allocates is still collected.
+            gc.collect()
+            gc.freeze()
             if self.wait_start:
                 try:
                     self._wait_start()
