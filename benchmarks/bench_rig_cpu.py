@@ -8,7 +8,7 @@ Two source trees are built from ``HEAD`` (``git archive``): "before" with the fi
 `--base-ref`, "after" with them taken from the working tree; everything else (controller, ops, vehicle) is the
 same in both. Rounds alternate before/after; each round runs ``ops.launcher.run_scenario`` of
 ``inspection_2020`` (lockstep) in a child process whose PYTHONPATH is that tree (the node processes inherit
-it), while a sampler thread reads /proc utime+stime of the launcher and of each child process every 0.1 s.
+it), while a sampler thread reads /proc utime+stime of the launcher and of each child process every 10 ms.
 The real-time factor is sim time over the wall time between the recorder's receipt of the first and the last
 clock tick (as benchmarks/bench_lockstep.py); CPU per tick is each process's CPU over the same window
 (interpolated) divided by the ticks in it; "launcher" is the `ops run` process itself (its passive
@@ -85,15 +85,18 @@ def round_child(duration_s: float, scenario: str = SCENARIO) -> dict:
 
     def sample():
         pids: dict[int, str] = {}
+        last_scan = 0.0
         while not stop.is_set():
-            pids.update(_children())
+            if len(pids) < len(PROCS) and time.monotonic() - last_scan > 0.2:  # /proc scan: until all found
+                pids.update(_children())
+                last_scan = time.monotonic()
             now = time.monotonic_ns()
             series["launcher"].append((now, _cpu_ns(os.getpid())))
             for pid, name in pids.items():
                 c = _cpu_ns(pid)
                 if c is not None:
                     series.setdefault(name, []).append((now, c))
-            time.sleep(0.1)
+            time.sleep(0.01)  # a node may exit within tens of ms of its last tick
 
     th = threading.Thread(target=sample, daemon=True)
     th.start()

@@ -44,10 +44,19 @@ def _publisher(session: zenoh.Session, key_expr: str) -> zenoh.Publisher:
 
 
 class Outlet:
-    """Publishes messages of one source on a run: fills the header, checks the type, encodes, puts."""
+    """Publishes messages of one source on a run: fills the header, checks the type, encodes, puts.
 
-    def __init__(self, session: zenoh.Session, run_id: str, source: str, suffixes: Iterable[str] = ()):
+    `check`: "always" validates every message against its schema before it is sent (`bus.codec.encode`
+    with ``check=True``: a bug is reported at the publisher); "first" validates the first message of each
+    topic and then only refuses non-finite numbers (the lockstep runner's choice: every subscriber's decoder
+    validates anyway, and ≈ 5 µs per message stay off the critical path)."""
+
+    def __init__(self, session: zenoh.Session, run_id: str, source: str, suffixes: Iterable[str] = (),
+                 check: str = "always"):
+        if check not in ("always", "first"):
+            raise ValueError(f"Outlet check must be 'always' or 'first', got {check!r}")
         self.session, self.run_id, self.source = session, keys.check_run_id(run_id), source
+        self.check_all = check == "always"
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._types: dict[str, type] = {}
         self.seq: dict[str, int] = {}
@@ -73,7 +82,7 @@ class Outlet:
                              f"got {type(msg).__name__}")
         seq = self.seq[suffix]
         msg.header = Header(seq=seq, stamp_ns=int(stamp_ns), source=self.source)
-        data = encode(msg)
+        data = encode(msg, check=self.check_all or seq == 0)
         self._pubs[suffix].put(data)
         self.seq[suffix] = seq + 1
         return data

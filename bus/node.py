@@ -142,6 +142,7 @@ class Runner:
                     raise ValueError(f"node {self.name}: {what} {suffix!r} must carry "
                                      f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}")
         self.gates = [self._gate(g) for g in getattr(node, "gates", ())]
+        self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, "ops/events")}  # for DecodeErrors
         rate = float(node.rate_hz)
         if not math.isfinite(rate) or rate <= 0:
             raise ValueError(f"node {self.name}: rate_hz must be positive, got {node.rate_hz!r}")
@@ -187,7 +188,8 @@ class Runner:
         self.session = open_session(self.bus)
         data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != "ops/events"}
         self.inbox = Inbox(self.session, data, ("ops/events", keys.key(self.run_id, "ops/events")))
-        self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"])
+        self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"],
+                             check="first" if self.lockstep else "always")
         self.liveliness = Liveliness(self.session, self.run_id)
         self.token = self.session.liveliness().declare_token(keys.alive_key(self.run_id, self.name))
 
@@ -213,7 +215,7 @@ class Runner:
         suffix, payload, recv_ns = item
         tp = OpsEvent if suffix == "ops/events" else self.subs[suffix]
         try:
-            msg = decode(tp, payload, keys.key(self.run_id, suffix))
+            msg = decode(tp, payload, self._topic[suffix])
         except DecodeError as exc:
             self.perf.malformed += 1
             if suffix not in self.reported:

@@ -85,3 +85,35 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
         assert len(start) == 1 and start[0].nodes == ["controller", "driver", "plant"]
         assert start[0].start_ns == start_ns and start[0].header.source == "ops"
         assert sorted(e.node for e in evs if e.kind == "info") == ["controller", "driver", "plant"]
+
+
+def test_outlet_check_first_validates_the_first_message_and_always_refuses_nan():
+    from bus.codec import DecodeError, EncodeError
+
+    hub, node = launcher_configs()
+    with open_session(hub) as s_hub, open_session(node) as s_node:
+        sub = PassiveSubscriber(s_hub, "chk")
+        time.sleep(0.2)
+        out = Outlet(s_node, "chk", "plant", ["robot/sensors"], check="first")
+        bad = RobotSensors(tick=0, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.1] * 7)  # 7 joints, not 8
+        with pytest.raises(EncodeError, match=r"\$\.q"):
+            out.publish("robot/sensors", bad, 0)  # the first message of the topic is validated ...
+        good = RobotSensors(tick=0, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.1] * 8)
+        out.publish("robot/sensors", good, 0)
+        out.publish("robot/sensors", bad, 1)  # ... the later ones only by their receivers' decoders
+        with pytest.raises(EncodeError, match="non-finite"):
+            out.publish("robot/sensors", RobotSensors(tick=2, sample_ns=0, quaternion=[0, 0, 0, float("nan")],
+                                                      q=[0.1] * 8), 2)
+        got = []
+        end = time.monotonic() + 2
+        while len(got) < 2 and time.monotonic() < end:
+            item = sub.get(0.1)
+            if item is not None:
+                got.append(item[1])
+        assert decode(RobotSensors, got[0]).header.seq == 0
+        with pytest.raises(DecodeError, match=r"\$\.q"):
+            decode(RobotSensors, got[1], "robot/sensors")
+        with pytest.raises(ValueError, match="check"):
+            Outlet(s_node, "chk", "plant", check="never")
+        out.close()
+        sub.close()
