@@ -18,6 +18,7 @@ inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.
 from __future__ import annotations
 
 import math
+import os
 import time
 from abc import ABC, abstractmethod
 
@@ -145,3 +146,17 @@ class RealTimeClock(Clock):
 
     def now_ns(self) -> int:
         return self._mono()
+
+
+def realtime_scheduling(priority: int) -> tuple[int, str]:
+    """Switch the calling thread (and the threads it creates from now on) to SCHED_FIFO at `priority`
+    (0: leave the ordinary scheduler). Returns (priority in effect, "" or a note why it was not applied:
+    not Linux, or no CAP_SYS_NICE / RLIMIT_RTPRIO)."""
+    priority = int(priority)
+    if priority <= 0:
+        return 0, ""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        return 0, f"real-time scheduling not applied (SCHED_FIFO {priority}): {exc}; ordinary scheduling"
+    return priority, ""

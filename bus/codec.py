@@ -147,6 +147,19 @@ def decode(tp: type[T], payload: bytes | bytearray | memoryview, topic: str = ""
     return msg
 
 
+class _TickOnly(msgspec.Struct):
+    tick: int
+
+
+def peek_tick(payload: bytes) -> int | None:
+    """The `tick` of a payload that failed to decode, if that much of it is readable (else None)."""
+    try:
+        tick = msgspec.json.decode(payload, type=_TickOnly).tick
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+    return tick if tick >= 0 else None
+
+
 def to_builtins(msg: msgspec.Struct) -> dict:
     """A plain dict of `msg` (for printing, analysis, tests)."""
     return msgspec.to_builtins(msg, enc_hook=_enc_hook)

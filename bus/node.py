@@ -25,7 +25,6 @@ from __future__ import annotations
 import gc
 import json
 import math
-import os
 import queue
 import signal
 import sys
@@ -34,12 +33,11 @@ import time
 from array import array
 from dataclasses import dataclass, field
 
-import msgspec
 import numpy as np
 
 from bus import keys
-from bus.clock import Clock, LockstepClock, RealTimeClock
-from bus.codec import DecodeError, decode
+from bus.clock import Clock, LockstepClock, RealTimeClock, realtime_scheduling
+from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
@@ -105,19 +103,6 @@ class Inputs:
 
 class Stall(RuntimeError):
     pass
-
-
-class _TickOnly(msgspec.Struct):
-    tick: int
-
-
-def _peek_tick(payload: bytes) -> int | None:
-    """The `tick` of a payload that failed to decode, if that much of it is readable."""
-    try:
-        tick = msgspec.json.decode(payload, type=_TickOnly).tick
-    except (msgspec.DecodeError, msgspec.ValidationError):
-        return None
-    return tick if tick >= 0 else None
 
 
 class Runner:
@@ -222,7 +207,7 @@ class Runner:
                 self.reported.add(suffix)
                 self.event("info", f"malformed input on {exc.topic}: {exc.reason}"
                                     + (f" at {exc.field}" if exc.field else ""))
-            tick = _peek_tick(payload)
+            tick = peek_tick(payload)
             if tick is not None and suffix in self.subs:
                 # The publisher did its tick; its message is unusable. Count the gate as met so lockstep goes
                 # on (the node keeps its last good input and its own watchdog/staleness logic decides).
@@ -354,31 +339,21 @@ class Runner:
             self._tick(k)
             self.perf.ticks_skipped = self.clock.skipped
 
-    def _realtime_scheduling(self) -> str:
-        """Real time: SCHED_FIFO at ``bus.realtime_priority`` for this process, before the session exists, so
-        that Zenoh's threads inherit it. Returns a note when it could not be applied (else "")."""
-        prio = int(self.bus.realtime_priority)
-        if prio <= 0:
-            return ""
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-        except (AttributeError, OSError) as exc:  # not Linux, or no CAP_SYS_NICE / RLIMIT_RTPRIO
-            return f"real-time scheduling not applied (SCHED_FIFO {prio}): {exc}; ordinary scheduling"
-        self.perf.realtime_priority = prio
-        return ""
-
     def run(self) -> int:
         """Open, wait for start, loop until a stop condition, close. Returns the process exit code."""
         handlers = {}
         if threading.current_thread() is threading.main_thread():
             def on_signal(signum, frame):
                 self.stop_requested, self.stop_reason = True, signal.Signals(signum).name
-                if self.session is not None:
-                    self.inbox.wake()  # a lockstep wait blocked in Zenoh's recv returns
+                inbox = getattr(self, "inbox", None)
+                if inbox is not None:
+                    inbox.wake()  # a lockstep wait blocked in Zenoh's recv returns
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         code = EXIT_OK
-        sched_note = "" if self.lockstep else self._realtime_scheduling()
+        sched_note = ""
+        if not self.lockstep:  # before the session exists, so that Zenoh's threads inherit the policy
+            self.perf.realtime_priority, sched_note = realtime_scheduling(self.bus.realtime_priority)
         try:
             self.open()
             if sched_note:

@@ -99,3 +99,27 @@ def test_phase_offset_shifts_every_deadline_within_the_period():
 def test_offset_outside_the_period_is_refused(bad):
     with pytest.raises(ValueError, match="offset_s"):
         RealTimeClock(0.01, offset_s=bad)
+
+
+def test_realtime_scheduling_applies_fifo_where_permitted():
+    import os
+    import threading
+
+    from bus.clock import realtime_scheduling
+
+    assert realtime_scheduling(0) == (0, "")
+    out = {}
+
+    def worker():  # a thread of its own: the policy is per thread, and this one ends with the test
+        out["result"] = realtime_scheduling(7)
+        out["policy"] = os.sched_getscheduler(0)
+        out["priority"] = os.sched_getparam(0).sched_priority
+
+    th = threading.Thread(target=worker)
+    th.start()
+    th.join()
+    if os.geteuid() == 0:
+        assert out["result"] == (7, "") and out["policy"] == os.SCHED_FIFO and out["priority"] == 7
+    else:
+        assert out["result"][0] == 0 and "not applied" in out["result"][1]
+        assert out["policy"] == os.SCHED_OTHER
