@@ -10,9 +10,9 @@ HOSMO gain L also gets a `_hosmo` variant (surface (3.15)/(4.35), observer "hosm
 Vectors are written as in the thesis: v(a, b) = [a e_6, b e_8] (6 base + 8 joint values).
 
 What the thesis does not print, and what we chose (docs/controllers.md): alpha_m for Tables 3.1/3.2 (0.005,
-from Section 3.3.2); the initial adaptive gains (0, except Tables 6.1/6.2); K_p, K_q of (6.43) (0.5, the
-same 0.5 1/s rate the orientation block sgn(eta_tilde) I3 gives on eps_tilde ~ angle/2; 5 for Tables
-6.1/6.2, see there).
+from Section 3.3.2); the initial adaptive gains (0, except Tables 6.1/6.2: [20, 20, 20, 10, 20, 20, 3 e8],
+see there); K_p, K_q of (6.43) (0.5, the same 0.5 1/s rate the orientation block sgn(eta_tilde) I3 gives
+on eps_tilde ~ angle/2; 5 for Tables 6.1/6.2, see there).
 """
 
 from __future__ import annotations
@@ -135,20 +135,29 @@ _add(Preset("section_6_2_2_gsta", "gsta", GstaParams(k1=5.0, k2=0.02, beta=80.0,
             notes="the constant-gain GSTA compared with the adaptive GSTA"))
 
 _INSP = ("6.3", "eelume_2020", "inspection", "simulation and experiment")
-# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md): the adaptation stops once
-# |sigma| <= alpha_m = 0.05, i.e. at a position error of alpha_m / K_p on (6.43), so K_p = K_q = K_o = 5
-# (1 cm, ~1 deg); the starting gains are Table 6.3's k1 (the thesis: "a starting point for the adaptive
-# gains", Section 6.3.2). Measured offline (2020, ideal, C-shape, 10 cm / 5 deg offset): < 0.3 cm and
-# < 0.6 deg after 30 s; with K = 0.5 and zero starting gains the error was still 10-14 cm after 30 s.
+# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md):
+# - K_p = K_q = K_o = 5 in (6.43): the adaptation stops once |sigma| <= alpha_m = 0.05, i.e. at a position
+#   error alpha_m / K_p (1 cm) and an attitude error ~2 alpha_m / K_o (~1.1 deg);
+# - the starting gains k1(0) = alpha(0) = [20 (x, y, z), 10 (roll), 20 (pitch, yaw), 3 (joints)]: large
+#   enough that the base errors stay inside that dead band from the start (the adaptation only adds where it
+#   must), small enough not to chatter. The centre link's roll (the C-shape's twist: small inertia, no
+#   added mass) and the joints are the fast modes: roll >= 15 or joints >= 5 (GSTA), and the monotone
+#   (6.51)/(3.28) gains grow without end on the inspection case's moving head (measured: joints 5 ->
+#   roll gain 10 -> 49 in 120 s, thrust at the 60 N limit). Measured offline, 2020, ideal, EKF, the
+#   inspection_2020_short settings: RMSE 0.1 cm / 0.2 deg over its 20 s, < 0.2 cm / < 0.7 deg from 30 s
+#   to 120 s, no gain moved; the previous choice [2 e6, e8] (Table 6.3's k1) gave 1.6 cm / 1.0 deg RMSE
+#   and 0.8 cm / 1.3 deg after 30 s. The thesis does not print its own starting gains.
 _ADAPT6 = {"surface_kp": 5.0, "surface_kq": 5.0, "surface_ko": 5.0}
-_NOTE6 = "K_p, K_q, K_o and the starting gains are our reconstruction (see the comment above)"
+_START6 = (20.0, 20.0, 20.0, 10.0, 20.0, 20.0) + (3.0,) * 8
+_NOTE6 = ("K_p, K_q, K_o and the starting gains [20, 20, 20, 10, 20, 20, 3 e8] are our reconstruction "
+          "(controller/presets.py comment, docs/controllers.md)")
 _add(Preset("table_6_1", "gsta_adaptive",
             GstaAdaptiveParams(eps=1e-5, lam=0.1, gamma1=1.0, omega1=v(1.0, 0.01), beta=v(5.0, 1.0),
-                               alpha_m=0.05, surface="virtual", k1_0=v(2.0, 1.0), **_ADAPT6),
+                               alpha_m=0.05, surface="virtual", k1_0=_START6, **_ADAPT6),
             "Table 6.1", *_INSP, notes=_NOTE6))
 _add(Preset("table_6_2", "sta_adaptive",
             StaParams(eps=1e-5, lam=0.1, gamma1=1.0, omega1=v(1.0, 0.01), alpha_m=0.05, surface="virtual",
-                      alpha0=v(2.0, 1.0), **_ADAPT6),
+                      alpha0=_START6, **_ADAPT6),
             "Table 6.2", *_INSP, notes=_NOTE6))
 _add(Preset("table_6_3", "gsta",
             GstaParams(k1=v(2.0, 1.0), k2=v(0.004, 0.002), beta=v(80.0, 15.0), surface="virtual"),

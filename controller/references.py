@@ -305,6 +305,8 @@ class Reference:
         self.t = float(t0)
         self.state = np.zeros((self.schedule.n, 3))
         self.state[:, 0] = self.schedule.setpoint(self.t)
+        self._seg_end = -math.inf  # the current set-point segment [.., _seg_end) and its value (cached)
+        self._seg_r = None
 
     def _step(self, h: float, r: np.ndarray) -> None:
         key = round(h, 12)
@@ -314,7 +316,7 @@ class Reference:
                 self._cache.clear()
             mats = self._cache[key] = filter_matrices(self.schedule.omega, self.schedule.damping, h)
         phi, gamma = mats
-        self.state = np.einsum("nij,nj->ni", phi, self.state) + gamma * r[:, None]
+        self.state = (phi @ self.state[:, :, None])[:, :, 0] + gamma * r[:, None]
 
     def update(self, t: float) -> ReferenceSample:
         """Advance to time t >= the current time and return the reference sample there."""
@@ -323,8 +325,10 @@ class Reference:
             raise ValueError(f"t: must be finite and not before the filter time {self.t}, got {t}")
         sch = self.schedule
         while t - self.t > 1e-12:
-            end = min(t, sch.next_change(self.t))
-            self._step(end - self.t, sch.setpoint(self.t))
+            if self.t >= self._seg_end:  # entered a new set-point segment
+                self._seg_end, self._seg_r = sch.next_change(self.t), sch.setpoint(self.t)
+            end = min(t, self._seg_end)
+            self._step(end - self.t, self._seg_r)
             self.t = end
         self.t = max(self.t, t)
         return self.sample()

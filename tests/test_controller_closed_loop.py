@@ -2,11 +2,13 @@
 inspection case with its thesis preset (Tables 6.1-6.4), holding the C-shape at a set-point for 60 s from a
 10 cm / 5 deg offset, with the EKF as the velocity estimator (the 2020 rig's).
 
-What the thesis does not print and these tests choose (docs: controller/offline.py, controller/ekf.py):
-- the starting point of the adaptive gains (k1(0), alpha(0)): [10 e6, 5 e8]. With the presets' 0 the gains
-  barely move: (3.28)/(6.51) freeze adaptation while |sigma| <= alpha_m = 0.05, and with K_p = 0.5 in (6.43)
-  that is any position error below ~10 cm at rest, so the offset is never corrected within a minute;
-- the EKF noise levels of noise-free sensors (the ideal profile): 0.5 mm, 0.2 mrad.
+What the thesis does not print and these tests take from our reconstruction (controller/presets.py,
+docs/controllers.md): the starting point of the adaptive gains, k1(0) = alpha(0) = [20, 20, 20, 10, 20, 20,
+3 e8] in the Table 6.1/6.2 presets (with the earlier [2 e6, e8], (6.51) freezes adaptation while
+|sigma| <= alpha_m = 0.05, and the offset was corrected only slowly); the EKF noise levels of noise-free
+sensors (the ideal profile): 0.5 mm, 0.2 mrad.
+The default rig scenario (ops/scenarios/inspection_2020_short.toml: Table 6.1, EKF, set-point change and
+the circle of joints 7-8) is run offline with its own settings past 30 s.
 """
 
 import math
@@ -24,10 +26,9 @@ from plant_emulator import PlantConfig
 C_SHAPE = shape_joints("c_shape", 8, math.radians(55.0))  # the 2020 inspection case's C-shape (Section 2.4.3)
 POS_D = np.array([0.0, 0.0, -1.0])
 IDEAL_EKF = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
-START = [10.0] * 6 + [5.0] * 8
 CASES = {
-    "gsta_adaptive": ("table_6_1", {"k1_0": START}),
-    "sta_adaptive": ("table_6_2", {"alpha0": START}),
+    "gsta_adaptive": ("table_6_1", {}),  # the presets' own starting gains
+    "sta_adaptive": ("table_6_2", {}),
     "gsta": ("table_6_3", {}),
     "pid": ("table_6_4", {}),
 }
@@ -84,3 +85,27 @@ def test_without_coupling_compensation_the_joints_are_pushed_off():
     r = _run("pid", "table_6_4", {}, duration=20.0, q=q45, allocation={"compensate_coupling": False})
     assert np.degrees(np.abs(r.joint_error()[r.t >= 8.0])).max() > 10.0
     assert AllocationConfig().compensate_coupling  # the default
+
+
+def test_default_scenario_tracks_within_a_centimetre_and_a_degree():
+    """ops/scenarios/inspection_2020_short.toml offline (run_offline, its plant/EKF/reference settings),
+    extended to 45 s: from 30 s on < 1 cm and < 1 deg while joints 7-8 circle (measured: 0.2 cm, 0.6 deg);
+    over the scenario's own 20 s RMSE < 0.5 cm / 0.5 deg (measured 0.1 cm, 0.2 deg; the rig measured
+    1.4 cm RMSE, 4.5 cm max with zero starting gains). The adaptation does not run away on the moving head:
+    the gains grow by < 5 % over the last 15 s."""
+    import tomllib
+    from pathlib import Path
+
+    sc = tomllib.loads((Path(__file__).resolve().parents[1] / "ops/scenarios/inspection_2020_short.toml")
+                       .read_text())  # fmt: skip
+    assert sc["controller"]["preset"] == "table_6_1" and sc["controller"]["observer"] == "ekf"
+    cfg = ControllerConfig.from_mapping(sc["controller"])
+    r = run_offline(vehicle.by_name(sc["vehicle"]["model"], sc["vehicle"]["base_link"]),
+                    PlantConfig.profile(sc["plant"]["profile"]), cfg, Schedule.from_mapping(sc["reference"]),
+                    45.0, control_hz=sc["rates"]["controller_hz"], seed=sc["scenario"]["seed"])  # fmt: skip
+    pe, oe = r.position_error(), r.orientation_error_deg()
+    own, late = r.t < sc["scenario"]["duration_s"], r.t >= 30.0
+    assert pe[late].max() < 0.01 and oe[late].max() < 1.0
+    assert np.sqrt(np.mean(pe[own] ** 2)) < 0.005 and np.sqrt(np.mean(oe[own] ** 2)) < 0.5
+    assert np.abs(r.thrust).max() < 60.0
+    assert np.allclose(r.k1[-1], r.k1[r.t.searchsorted(30.0)], rtol=0.05, atol=0)
