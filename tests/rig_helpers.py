@@ -14,7 +14,6 @@ real MCAP files.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -27,7 +26,6 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
-import pytest
 
 from bus.messages import TOPICS
 from ops import launcher
@@ -48,8 +46,6 @@ WALL_CLOCK_FIELDS = {"controller/telemetry": ("compute_ns", "deadline_misses")}
 """Fields measured on the wall clock even in lockstep (a tick's compute time and what it is compared with):
 the only bytes two lockstep runs with one seed may differ in (ops/events carry the runners' perf counters)."""
 
-RIG_READY = all(importlib.util.find_spec(f"{p}.__main__") is not None for p in RIG)
-needs_rig = pytest.mark.skipif(not RIG_READY, reason="the four process packages are not all runnable yet")
 
 
 def load(name: str, **overrides) -> scenarios.Scenario:

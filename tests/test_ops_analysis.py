@@ -217,15 +217,6 @@ def test_srmtp_task_errors_are_reported_per_task(tmp_path):
     assert tasks[1]["orientation"]["max"] == pytest.approx(2 * D_PSI, rel=1e-9)
 
 
-def _rig_ready() -> bool:
-    import importlib.util
-
-    return all(importlib.util.find_spec(m) is not None for m in
-               ("plant_emulator.plant", "controller.node", "mocap_bridge.node", "thruster_driver.node"))
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(not _rig_ready(), reason="the rig's processes are not all written yet")
 def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_reproduces(tmp_path):
     import os
     import subprocess

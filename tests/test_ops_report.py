@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import re
-from pathlib import Path
 
 import pytest
 from test_ops_analysis import _by_hand, write_run
@@ -14,7 +13,6 @@ from ops import analysis as an
 from ops import report as rp
 from ops import thesis_tables as tt
 
-THESIS = Path("/work/shared/seed/000_84c7fa1e0f07e657.txt")
 NUM = re.compile(r"^-?\d+\.\d+$")
 
 
@@ -37,11 +35,10 @@ def _thesis_rows(text: str, number: str) -> dict[tuple[str, str], list[float]]:
     return rows
 
 
-@pytest.mark.skipif(not THESIS.exists(), reason="the thesis text is not on this machine")
 @pytest.mark.parametrize("number", list(tt.TABLES))
-def test_transcription_matches_the_thesis_text(number):
+def test_transcription_matches_the_thesis_text(number, thesis):
     table = tt.TABLES[number]
-    rows = _thesis_rows(THESIS.read_text(), number)
+    rows = _thesis_rows(thesis.read_text(), number)
     assert {a for a, _ in rows} == set(table.algorithms)
     for (alg, group), nums in rows.items():
         if table.kind == "tracking":

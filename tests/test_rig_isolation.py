@@ -8,11 +8,11 @@ from __future__ import annotations
 import threading
 
 import pytest
-from rig_helpers import PER_TICK, expected_count, launch, load, needs_rig
+from rig_helpers import PER_TICK, expected_count, launch, load
 
 from bus.messages import TOPICS
 
-pytestmark = [pytest.mark.slow, needs_rig]
+pytestmark = pytest.mark.slow
 
 DURATION_S = 2.0
 

@@ -23,7 +23,6 @@ from rig_helpers import (
     expected_count,
     launch,
     load,
-    needs_rig,
     quaternion_angle_deg,
     tracking_errors,
 )
@@ -32,7 +31,7 @@ import vehicle
 from bus.messages import TOPICS
 from mocap_bridge.config import MocapConfig
 
-pytestmark = [pytest.mark.slow, needs_rig]
+pytestmark = pytest.mark.slow
 
 DURATION_S = 30.0
 START_GAINS = [10.0] * 6 + [5.0] * 8  # tests/test_controller_closed_loop.py START (k1(0) of (6.7)-(6.9))

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rig_helpers import PER_TICK, RATE_OF, launch, load, needs_rig
+from rig_helpers import PER_TICK, RATE_OF, launch, load
 
-pytestmark = [pytest.mark.slow, needs_rig]
+pytestmark = pytest.mark.slow
 
 DURATION_S = 10.0
 RATE_TOLERANCE = 0.02

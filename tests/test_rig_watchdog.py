@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import pytest
-from rig_helpers import ManualRig, load, needs_rig
+from rig_helpers import ManualRig, load
 
-pytestmark = [pytest.mark.slow, needs_rig]
+pytestmark = pytest.mark.slow
 
 WATCHDOG_S = 0.05
 DURATION_S = 4.0
