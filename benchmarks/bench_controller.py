@@ -1,42 +1,62 @@
-"""Controller compute per tick: adaptive GSTA + EKF + SRMTP + allocation, 2020 robot (the bar: p99 <= 1 ms).
+"""Controller compute per tick: adaptive GSTA + EKF + SRMTP + allocation, 2020 robot (bar: wall p99 <= 1 ms).
 
 The controller (controller.core.Controller, the code the node runs) closes the loop around the plant
 (plant_emulator.Plant, ideal profile, its default integrator) for --ticks ticks at 100 Hz; each tick's
-controller compute and plant step are timed separately, so the plant's step time is the baseline measured in
-the same run. Also measured: the EKF alone (controller.ekf.Ekf.step, three measurement groups) beside
-filterpy's ExtendedKalmanFilter doing one predict + update on the same 28-state model (see controller/ekf.py
-for why the update is written out). Figures go to docs/benchmarks.md under "## Controller tick".
+controller compute and plant step are timed separately (wall: perf_counter_ns, CPU: thread_time_ns), so the
+plant's step time is the baseline measured in the same run. The process is pinned to one core (--cpu).
 
-Reproduce: /work/venv/bin/python benchmarks/bench_controller.py            (--ticks 10000 by default)
+--before REV also measures the controller as it was at git revision REV (its tree, plant included, unpacked
+to a temporary directory by `git archive`), in the same run: the ticks are split into rounds that alternate
+between the two trees (child processes, one tree each), so both see the same machine load.
+
+Also measured: the EKF alone (controller.ekf.Ekf.step, three measurement groups) beside filterpy's
+ExtendedKalmanFilter doing one predict + update on the same 28-state model (see controller/ekf.py for why
+the update is written out). Figures go to docs/benchmarks.md under "## Controller tick".
+
+Reproduce: /work/venv/bin/python benchmarks/bench_controller.py --before 174f4d1     (--ticks 10000, --cpu 1)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# a child process measures the tree given by --root (this script's own tree by default)
+_root = Path(sys.argv[sys.argv.index("--root") + 1]) if "--root" in sys.argv else ROOT
+sys.path.insert(0, str(_root))
 
-import vehicle  # noqa: E402
-from controller.config import ControllerConfig  # noqa: E402
-from controller.core import Controller, Measurements  # noqa: E402
-from controller.ekf import Ekf  # noqa: E402
-from controller.offline import thrust_to_command  # noqa: E402
-from controller.references import Schedule, shape_joints  # noqa: E402
-from plant_emulator import Plant, PlantConfig  # noqa: E402
+import numpy as np  # noqa: E402
 
 HEADING = "## Controller tick"
-CMD = "/work/venv/bin/python benchmarks/bench_controller.py"
+CMD = "/work/venv/bin/python benchmarks/bench_controller.py --before 174f4d1"
+EKF_IDEAL = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
+CASES = [
+    ("adaptive GSTA (Table 7.2) + EKF + SRMTP (2.13) + allocation",
+     {"law": "gsta_adaptive", "preset": "table_7_2", "reference": "srmtp", "ekf": EKF_IDEAL}),
+    ("adaptive GSTA (Table 6.1) + EKF + allocation, surface (6.43)",
+     {"law": "gsta_adaptive", "preset": "table_6_1", "gains": {"k1_0": [10.0] * 6 + [5.0] * 8},
+      "ekf": EKF_IDEAL}),
+]  # fmt: skip
 
 
-def loop(config: ControllerConfig, ticks: int):
+def loop(config_map: dict, ticks: int):
+    """(controller wall, plant wall, controller CPU, plant CPU) per tick [us], first 200 ticks dropped."""
+    import vehicle
+    from controller.allocation import thrust_to_command
+    from controller.config import ControllerConfig
+    from controller.core import Controller, Measurements
+    from controller.references import Schedule, shape_joints
+    from plant_emulator import Plant, PlantConfig
+
+    config = ControllerConfig.from_mapping(config_map)
     q = shape_joints("c_shape", 8, math.radians(55.0))
     sched = Schedule.constant([0.05, 0.0, -0.98], np.radians([0.0, 0.0, 3.0]), q)
     desc = vehicle.eelume_2020()
@@ -46,9 +66,10 @@ def loop(config: ControllerConfig, ticks: int):
     s = plant.state
     ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]))
     dt = 0.01
-    t_ctrl, t_plant, c_ctrl, c_plant = (np.empty(ticks) for _ in range(4))
+    n = ticks + 200
+    t_ctrl, t_plant, c_ctrl, c_plant = (np.empty(n) for _ in range(4))
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
-    for k in range(ticks):
+    for k in range(n):
         s = plant.state
         meas = Measurements(s.quaternion, s.q, s.position)
         t0, c0 = wall(), cpu()
@@ -58,12 +79,14 @@ def loop(config: ControllerConfig, ticks: int):
         t2, c2 = wall(), cpu()
         t_ctrl[k], t_plant[k], c_ctrl[k], c_plant[k] = t1 - t0, t2 - t1, c1 - c0, c2 - c1
     w = slice(200, None)  # drop warm-up
-    return t_ctrl[w] / 1e3, t_plant[w] / 1e3, c_ctrl[w] / 1e3, c_plant[w] / 1e3
+    return [(a[w] / 1e3).tolist() for a in (t_ctrl, t_plant, c_ctrl, c_plant)]
 
 
 def ekf_compare(n: int):
     """Our Ekf.step vs filterpy's ExtendedKalmanFilter (same F, Q, H, R; 28 states, 14 measurements)."""
     from filterpy.kalman import ExtendedKalmanFilter
+
+    from controller.ekf import Ekf
 
     rng = np.random.default_rng(0)
     ekf = Ekf()
@@ -109,48 +132,77 @@ def write_section(text: str, path: Path) -> None:
     path.write_text(new.rstrip("\n") + "\n")
 
 
+def child(root: Path, case: int, ticks: int, cpu: int) -> list:
+    """One round of one case in a fresh process on tree `root` (so two trees never share an import)."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(case), "--root", str(root),
+           "--ticks", str(ticks), "--cpu", str(cpu)]  # fmt: skip
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=str(root)).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=10000)
+    ap.add_argument("--rounds", type=int, default=4, help="alternating rounds per case (ticks split among)")
+    ap.add_argument("--cpu", type=int, default=1, help="the core to pin to (-1: no pinning)")
+    ap.add_argument("--before", metavar="REV", help="also measure the controller at git revision REV")
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--root", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    ekf_ideal = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
-    cases = [
-        ("adaptive GSTA (Table 7.2) + EKF + SRMTP (2.13) + allocation", {"law": "gsta_adaptive",
-         "preset": "table_7_2", "reference": "srmtp", "ekf": ekf_ideal}),
-        ("adaptive GSTA (Table 6.1) + EKF + allocation, surface (6.43)", {"law": "gsta_adaptive",
-         "preset": "table_6_1", "gains": {"k1_0": [10.0] * 6 + [5.0] * 8}, "ekf": ekf_ideal}),
-    ]  # fmt: skip
-    rows = []
-    for name, cfg in cases:
-        tc, tp, cc, cp = loop(ControllerConfig.from_mapping(cfg), args.ticks)
-        rows.append((name, pct(tc), pct(tp), pct(cc), pct(cp)))
-        print(f"{name}: controller wall p50 {pct(tc)[0]:.0f} us p99 {pct(tc)[1]:.0f} us, "
-              f"cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; "
-              f"plant wall p50 {pct(tp)[0]:.0f} p99 {pct(tp)[1]:.0f} us")
+    if args.cpu >= 0:
+        os.sched_setaffinity(0, {args.cpu})
+    if args.child is not None:
+        print(json.dumps(loop(CASES[args.child][1], args.ticks)))
+        return 0
+    trees = [("after", ROOT)]
+    tmp = None
+    if args.before:
+        tmp = tempfile.TemporaryDirectory(prefix="bench_controller_")
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.before], check=True,
+                                 capture_output=True).stdout  # fmt: skip
+        subprocess.run(["tar", "-x", "-C", tmp.name], input=archive, check=True)
+        trees.insert(0, (f"before ({args.before})", Path(tmp.name)))
+    per_round = max(1, args.ticks // args.rounds)
+    results = {}  # (tree label, case) -> 4 lists
+    for ci in range(len(CASES)):
+        for _ in range(args.rounds):
+            for label, root in trees:
+                r = child(root, ci, per_round, args.cpu)
+                acc = results.setdefault((label, ci), [[], [], [], []])
+                for a, b in zip(acc, r, strict=True):
+                    a.extend(b)
     ours, theirs = ekf_compare(5000)
+    load = os.getloadavg()[0]
+    rows = []
+    for ci, (name, _cfg) in enumerate(CASES):
+        for label, _root in trees:
+            tc, tp, cc, cp = (np.array(a) for a in results[(label, ci)])
+            rows.append((f"{name}, {label}", pct(tc), pct(tp), pct(cc), pct(cp)))
+            print(f"{name} [{label}]: controller wall p50 {pct(tc)[0]:.0f} p99 {pct(tc)[1]:.0f} us, "
+                  f"cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; plant wall p50 {pct(tp)[0]:.0f} "
+                  f"p99 {pct(tp)[1]:.0f} us")  # fmt: skip
     print(f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
           f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}")
-    load = os.getloadavg()[0]
+    pin = f"pinned to CPU {args.cpu}" if args.cpu >= 0 else "not pinned"
     lines = [
         HEADING, "",
-        f"Per tick, {args.ticks} ticks at 100 Hz (first 200 dropped), the controller "
-        "(`controller.core.Controller`, what the node runs) closing the loop around the plant (2020 robot, "
-        "ideal profile, C-shape at 55 deg moving to a 5 cm / 3 deg set-point). Baseline: the plant's own "
-        "step (10 ms of simulated time) timed "
-        "in the same run. 2 cores shared with the rest of the team's work (1-min load average at the end: "
-        f"{load:.1f}): wall time includes being descheduled by other processes, the thread's CPU time "
-        "(`time.thread_time_ns`) does not; the 1 ms bar is for the compute, i.e. CPU-time p99. "
-        f"Reproduce: `{CMD}`.", "",
-        "| tick | wall p50 [µs] | wall p99 [µs] | CPU p50 [µs] | CPU p99 [µs] | CPU p50 / plant | "
-        "CPU p99 / plant | CPU p99 <= 1 ms |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Per tick, {per_round * args.rounds} ticks at 100 Hz per row ({args.rounds} rounds of {per_round}, "
+        "first 200 of each dropped), the controller (`controller.core.Controller`, what the node runs) "
+        "closing the loop around the plant (2020 robot, ideal profile, C-shape at 55 deg moving to a "
+        "5 cm / 3 deg set-point). Baseline: the plant's own step (10 ms of simulated time) timed in the same "
+        f"process. One core ({pin}) of the 2 shared with the rest of the team's work (1-min load average "
+        f"at the end: {load:.1f}). The bar is wall-clock p99 <= 1 ms; wall time includes being "
+        "descheduled, the thread's CPU time (`time.thread_time_ns`) does not. \"before\" is the controller "
+        f"at {args.before or '-'} (its whole tree), measured in the same run in rounds alternating with "
+        f"\"after\" (this tree). Reproduce: `{CMD}`.", "",
+        "| tick | wall p50 [µs] | wall p99 [µs] | CPU p50 [µs] | CPU p99 [µs] | plant wall p50 [µs] | "
+        "wall p50 / plant | wall p99 / plant | wall p99 <= 1 ms |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
-    for name, (w50, w99), (pw50, pw99), (c50, c99), (pc50, pc99) in rows:
-        lines.append(f"| plant step, baseline of the row below | {pw50:.0f} | {pw99:.0f} | {pc50:.0f} | "
-                     f"{pc99:.0f} | 1.00 | 1.00 | |")
-        lines.append(f"| {name} | {w50:.0f} | {w99:.0f} | {c50:.0f} | {c99:.0f} | {c50 / pc50:.2f} | "
-                     f"{c99 / pc99:.2f} | {'yes' if c99 <= 1000 else 'no'} |")  # fmt: skip
+    for name, (w50, w99), (pw50, pw99), (c50, c99), _ in rows:
+        lines.append(f"| {name} | {w50:.0f} | {w99:.0f} | {c50:.0f} | {c99:.0f} | {pw50:.0f} | "
+                     f"{w50 / pw50:.2f} | {w99 / pw99:.2f} | {'yes' if w99 <= 1000 else 'no'} |")  # fmt: skip
     lines += [
         "",
         "EKF alone (`Ekf.step`: predict + gated orientation, joints and position update), 5000 steps, "
@@ -168,6 +220,8 @@ def main(argv=None) -> int:
     print("reproduce:", CMD)
     if not args.no_write:
         write_section(text, ROOT / "docs" / "benchmarks.md")
+    if tmp is not None:
+        tmp.cleanup()
     return 0
 
 

@@ -143,12 +143,13 @@ _INSP = ("6.3", "eelume_2020", "inspection", "simulation and experiment")
 #   must), small enough not to chatter. The centre link's roll (the C-shape's twist: small inertia, no
 #   added mass) and the joints are the fast modes: roll >= 15 or joints >= 5 (GSTA), and the monotone
 #   (6.51)/(3.28) gains grow without end on the inspection case's moving head (measured: joints 5 ->
-#   roll gain 10 -> 49 in 120 s, thrust at the 60 N limit). Measured offline, 2020, ideal, EKF, the
-#   inspection_2020_short settings: RMSE 0.1 cm / 0.2 deg over its 20 s, < 0.2 cm / < 0.7 deg from 30 s
-#   to 120 s, no gain moved; the previous choice [2 e6, e8] (Table 6.3's k1) gave 1.6 cm / 1.0 deg RMSE
-#   and 0.8 cm / 1.3 deg after 30 s. The thesis does not print its own starting gains.
+#   roll gain 10 -> 44 in 120 s, thrust at the 60 N limit). Measured offline, 2020, ideal, EKF, the
+#   inspection_2020_short settings: RMSE 0.14 cm / 0.14 deg over its 20 s (the previous start [2 e6, e8],
+#   Table 6.3's k1: 2.4 cm / 1.4 deg), < 0.22 cm / 0.7 deg from 30 s to 120 s, no gain moved. Not solved by
+#   any start: the lab profile (thruster lag), where the roll gain keeps growing (docs/controllers.md).
+#   The thesis does not print its own starting gains.
 _ADAPT6 = {"surface_kp": 5.0, "surface_kq": 5.0, "surface_ko": 5.0}
-_START6 = (20.0, 20.0, 20.0, 10.0, 20.0, 20.0) + (3.0,) * 8
+_START6 = (20.0, 20.0, 20.0, 10.0, 20.0, 20.0) + (3.0,) * 8  # x, y, z, roll, pitch, yaw, q1..q8
 _NOTE6 = ("K_p, K_q, K_o and the starting gains [20, 20, 20, 10, 20, 20, 3 e8] are our reconstruction "
           "(controller/presets.py comment, docs/controllers.md)")
 _add(Preset("table_6_1", "gsta_adaptive",

@@ -89,10 +89,10 @@ def test_without_coupling_compensation_the_joints_are_pushed_off():
 
 def test_default_scenario_tracks_within_a_centimetre_and_a_degree():
     """ops/scenarios/inspection_2020_short.toml offline (run_offline, its plant/EKF/reference settings),
-    extended to 45 s: from 30 s on < 1 cm and < 1 deg while joints 7-8 circle (measured: 0.2 cm, 0.6 deg);
-    over the scenario's own 20 s RMSE < 0.5 cm / 0.5 deg (measured 0.1 cm, 0.2 deg; the rig measured
-    1.4 cm RMSE, 4.5 cm max with zero starting gains). The adaptation does not run away on the moving head:
-    the gains grow by < 5 % over the last 15 s."""
+    extended to 45 s: from 30 s on < 1 cm and < 1 deg while joints 7-8 circle (measured: 0.19 cm, 0.64 deg);
+    over the scenario's own 20 s RMSE < 0.5 cm / 0.5 deg (measured 0.14 cm, 0.14 deg; the rig measured
+    1.4 cm RMSE, 4.5 cm max with the earlier starting gains). The adaptation does not run away on the
+    moving head: the gains grow by < 5 % over the last 15 s."""
     import tomllib
     from pathlib import Path
 
