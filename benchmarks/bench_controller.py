@@ -47,8 +47,17 @@ CASES = [
 ]  # fmt: skip
 
 
-def loop(config_map: dict, ticks: int):
-    """(controller wall, plant wall, controller CPU, plant CPU) per tick [us], first 200 ticks dropped."""
+MODES = {  # name: (sleep before each tick [us], SCHED_FIFO priority, description)
+    "busy": (0.0, 0, "ticks back to back, ordinary scheduling (descheduled whenever another process runs)"),
+    "paced": (1000.0, 10, "a 1 ms wait before each tick and SCHED_FIFO 10, as the node runs in real time "
+              "(it sleeps until its inputs arrive; bus.realtime_priority = 10)"),
+}
+
+
+def loop(config_map: dict, ticks: int, sleep_s: float = 0.0):
+    """(controller wall, plant wall, controller CPU, plant CPU) per tick [us], first 200 ticks dropped.
+    sleep_s > 0: sleep that long before each tick, as the node does waiting for its inputs (the tick then
+    starts on a wake-up, which is how the scheduler sees the rig's controller; 0: a busy loop)."""
     import vehicle
     from controller.allocation import thrust_to_command
     from controller.config import ControllerConfig
@@ -72,6 +81,8 @@ def loop(config_map: dict, ticks: int):
     for k in range(n):
         s = plant.state
         meas = Measurements(s.quaternion, s.q, s.position)
+        if sleep_s > 0.0:
+            time.sleep(sleep_s)
         t0, c0 = wall(), cpu()
         out = ctrl.tick(k * dt, dt, meas)
         t1, c1 = wall(), cpu()
@@ -132,10 +143,11 @@ def write_section(text: str, path: Path) -> None:
     path.write_text(new.rstrip("\n") + "\n")
 
 
-def child(root: Path, case: int, ticks: int, cpu: int) -> list:
+def child(root: Path, case: int, ticks: int, cpu: int, sleep_us: float, fifo: int) -> list:
     """One round of one case in a fresh process on tree `root` (so two trees never share an import)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(case), "--root", str(root),
-           "--ticks", str(ticks), "--cpu", str(cpu)]  # fmt: skip
+           "--ticks", str(ticks), "--cpu", str(cpu), "--sleep-us", str(sleep_us),
+           "--fifo", str(fifo)]  # fmt: skip
     out = subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=str(root)).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -146,6 +158,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=4, help="alternating rounds per case (ticks split among)")
     ap.add_argument("--cpu", type=int, default=1, help="the core to pin to (-1: no pinning)")
     ap.add_argument("--before", metavar="REV", help="also measure the controller at git revision REV")
+    ap.add_argument("--modes", default="busy,paced", help="comma list of " + ", ".join(MODES))
+    ap.add_argument("--sleep-us", type=float, default=0.0, help=argparse.SUPPRESS)
+    ap.add_argument("--fifo", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument("--child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--root", help=argparse.SUPPRESS)
@@ -153,7 +168,9 @@ def main(argv=None) -> int:
     if args.cpu >= 0:
         os.sched_setaffinity(0, {args.cpu})
     if args.child is not None:
-        print(json.dumps(loop(CASES[args.child][1], args.ticks)))
+        if args.fifo > 0:  # as the node runs in real time (bus.clock.realtime_scheduling)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
+        print(json.dumps(loop(CASES[args.child][1], args.ticks, args.sleep_us * 1e-6)))
         return 0
     trees = [("after", ROOT)]
     tmp = None
@@ -164,24 +181,31 @@ def main(argv=None) -> int:
         subprocess.run(["tar", "-x", "-C", tmp.name], input=archive, check=True)
         trees.insert(0, (f"before ({args.before})", Path(tmp.name)))
     per_round = max(1, args.ticks // args.rounds)
-    results = {}  # (tree label, case) -> 4 lists
-    for ci in range(len(CASES)):
-        for _ in range(args.rounds):
-            for label, root in trees:
-                r = child(root, ci, per_round, args.cpu)
-                acc = results.setdefault((label, ci), [[], [], [], []])
-                for a, b in zip(acc, r, strict=True):
-                    a.extend(b)
+    modes = [m for m in args.modes.split(",") if m]
+    for m in modes:
+        if m not in MODES:
+            raise SystemExit(f"--modes: unknown {m!r} (valid: {', '.join(MODES)})")
+    results = {}  # (mode, case, tree label) -> 4 lists
+    for mode in modes:
+        sleep_us, fifo, _ = MODES[mode]
+        for ci in range(len(CASES)):
+            for _ in range(args.rounds):
+                for label, root in trees:
+                    r = child(root, ci, per_round, args.cpu, sleep_us, fifo)
+                    acc = results.setdefault((mode, ci, label), [[], [], [], []])
+                    for a, b in zip(acc, r, strict=True):
+                        a.extend(b)
     ours, theirs = ekf_compare(5000)
     load = os.getloadavg()[0]
     rows = []
-    for ci, (name, _cfg) in enumerate(CASES):
-        for label, _root in trees:
-            tc, tp, cc, cp = (np.array(a) for a in results[(label, ci)])
-            rows.append((f"{name}, {label}", pct(tc), pct(tp), pct(cc), pct(cp)))
-            print(f"{name} [{label}]: controller wall p50 {pct(tc)[0]:.0f} p99 {pct(tc)[1]:.0f} us, "
-                  f"cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; plant wall p50 {pct(tp)[0]:.0f} "
-                  f"p99 {pct(tp)[1]:.0f} us")  # fmt: skip
+    for mode in modes:
+        for ci, (name, _cfg) in enumerate(CASES):
+            for label, _root in trees:
+                tc, tp, cc, cp = (np.array(a) for a in results[(mode, ci, label)])
+                rows.append((f"{name}, {label}, {mode}", pct(tc), pct(tp), pct(cc), pct(cp)))
+                print(f"{name} [{label}, {mode}]: controller wall p50 {pct(tc)[0]:.0f} p99 {pct(tc)[1]:.0f} "
+                      f"us, cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; plant wall p50 "
+                      f"{pct(tp)[0]:.0f} p99 {pct(tp)[1]:.0f} us")  # fmt: skip
     print(f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
           f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}")
     pin = f"pinned to CPU {args.cpu}" if args.cpu >= 0 else "not pinned"
@@ -195,7 +219,8 @@ def main(argv=None) -> int:
         f"at the end: {load:.1f}). The bar is wall-clock p99 <= 1 ms; wall time includes being "
         "descheduled, the thread's CPU time (`time.thread_time_ns`) does not. \"before\" is the controller "
         f"at {args.before or '-'} (its whole tree), measured in the same run in rounds alternating with "
-        f"\"after\" (this tree). Reproduce: `{CMD}`.", "",
+        f"\"after\" (this tree). Modes: " + "; ".join(f"{m}: {MODES[m][2]}" for m in modes)
+        + f". Reproduce: `{CMD}`.", "",
         "| tick | wall p50 [µs] | wall p99 [µs] | CPU p50 [µs] | CPU p99 [µs] | plant wall p50 [µs] | "
         "wall p50 / plant | wall p99 / plant | wall p99 <= 1 ms |",
         "|---|---|---|---|---|---|---|---|---|",
