@@ -107,23 +107,18 @@ def _full_rank_solve(T: np.ndarray, w: np.ndarray, params: AllocationParams) -> 
     return T.T @ (U @ ((U.T @ w) / ev))
 
 
-def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None):
+def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None,
+             checked: bool = True):
     """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2).
 
     Bq: the joint rows of B(q) (n-1 x m); when given, the thrusts' joint coupling is compensated (module doc).
+    checked=False skips the input checks (the controller tick: tau checked finite by the law, T and Bq from
+    the vehicle's kinematics).
     """
-    tau = np.asarray(tau, dtype=float)
-    T = np.asarray(T, dtype=float)
     f_max = params._f_max
     m = f_max.size
-    if T.shape != (6, m):
-        raise ValueError(f"allocate: T has shape {T.shape}, expected (6, {m})")
-    if tau.ndim != 1 or tau.size < 6:
-        raise ValueError(f"allocate: tau must be a vector of 6 + n-1 entries, got shape {tau.shape}")
-    if not np.isfinite(tau).all():
-        raise ValueError(f"allocate: tau is not finite: {tau}")
-    if not is_finite(T):
-        raise ValueError("allocate: T is not finite")
+    if checked:
+        tau, T, Bq = _checked_inputs(tau, T, Bq, m)
     w = tau[:6]
     f = _full_rank_solve(T, w, params)
     if f is None:
@@ -152,9 +147,6 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
     tq_des = tau[6:]
     coupling = np.zeros(tq_des.size)
     if Bq is not None:
-        Bq = np.asarray(Bq, dtype=float)
-        if Bq.shape != (tq_des.size, m):
-            raise ValueError(f"allocate: Bq has shape {Bq.shape}, expected ({tq_des.size}, {m})")
         coupling = Bq @ f
         tq_des = tq_des - coupling
     tq = np.minimum(np.maximum(tq_des, -tq_lim), tq_lim)
@@ -168,6 +160,24 @@ def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.nd
         torque_limited=np.abs(tq_des) > tq_lim,
         coupling=coupling,
     )
+
+
+def _checked_inputs(tau, T, Bq, m: int):
+    tau = np.asarray(tau, dtype=float)
+    T = np.asarray(T, dtype=float)
+    if T.shape != (6, m):
+        raise ValueError(f"allocate: T has shape {T.shape}, expected (6, {m})")
+    if tau.ndim != 1 or tau.size < 6:
+        raise ValueError(f"allocate: tau must be a vector of 6 + n-1 entries, got shape {tau.shape}")
+    if not np.isfinite(tau).all():
+        raise ValueError(f"allocate: tau is not finite: {tau}")
+    if not is_finite(T):
+        raise ValueError("allocate: T is not finite")
+    if Bq is not None:
+        Bq = np.asarray(Bq, dtype=float)
+        if Bq.shape != (tau.size - 6, m):
+            raise ValueError(f"allocate: Bq has shape {Bq.shape}, expected ({tau.size - 6}, {m})")
+    return tau, T, Bq
 
 
 def thrust_to_command(thrust: np.ndarray, f_max: np.ndarray) -> np.ndarray:

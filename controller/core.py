@@ -128,6 +128,7 @@ class Controller:
             L = config.hosmo.gain(config.preset_hosmo_L())
             self.hosmo = Hosmo(HosmoParams(L=L, wrap_orientation=config.hosmo.wrap_orientation), self.nv)
         self.position_mode = description.joint_mode == "position"
+        self._checked = self._filter is None or config.observer not in ("ekf", "hosmo")
         self.rate = ReferenceRate(self.nv, config.zeta_r_dot_tau_s)
         self._lambdas = [np.asarray(g, dtype=float) for g in config.lambdas()]
         if config.reference == "srmtp" and config.tasks == "centre_pitch_yaw" and description.base_link != 5:
@@ -229,11 +230,12 @@ class Controller:
             getattr(ref, "velocity", None), getattr(ref, "omega", None), getattr(ref, "qdot", None),
             zeta_r=zeta_r, zeta_r_dot=zeta_r_dot,
             hosmo=None if self.hosmo is None else self._hosmo_terms(ref),
+            checked=self._checked,  # unchecked: the filter's samples and the estimators' states (clean)
         )  # fmt: skip
         out = self.law.update(t, dt, err)
         B = self._B
         Bq = B[6:] if self.config.allocation.compensate_coupling else None
-        a = allocate(out.tau, B[:6], self.alloc, Bq)
+        a = allocate(out.tau, B[:6], self.alloc, Bq, checked=False)
         if self.hosmo is not None:
             self._hosmo_predict(dt, x, a.thrust, a.joint_torque)
         return TickOutput(

@@ -158,12 +158,19 @@ def tracking_error(
     zeta_r: np.ndarray | None = None,
     zeta_r_dot: np.ndarray | None = None,
     hosmo: HosmoTerms | None = None,
+    checked: bool = True,
 ) -> TrackingError:
     """TrackingError (2.9) from the configuration x = [eta1, p, q], zeta and a reference sample.
 
     velocity_d: desired inertial velocity eta1_d_dot; omega_d: desired angular velocity in the desired body
     frame; qdot_d: desired joint rates (any None -> zeros). They are expressed in the actual base frame here.
+    checked=False skips the input checks, for a caller whose inputs are float arrays of the right shapes,
+    finite, with unit quaternions by construction (the controller tick: the estimator's state and the
+    reference filter's sample; the law still checks that sigma and tau are finite).
     """
+    if not checked:
+        return _tracking_error(x, zeta, position_d, quaternion_d, q_d, velocity_d, omega_d, qdot_d, zeta_r,
+                               zeta_r_dot, hosmo)  # fmt: skip
     x = np.asarray(x, dtype=float)
     nq = x.shape[0] - 7
     n = nq + 6
@@ -192,6 +199,26 @@ def tracking_error(
                                                                                              omega_d, 3))
     if qdot_d is not None:
         zeta_d[6:] = check_vector("qdot_d", qdot_d, nq)
+    return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo)
+
+
+def _tracking_error(x, zeta, p1_d, p_d, q_d, v_d, w_d, qd_d, zeta_r, zeta_r_dot, hosmo) -> TrackingError:
+    """tracking_error without the checks (same arithmetic)."""
+    n = zeta.shape[0]
+    p = x[3:7]
+    eps, eta = quaternion_error(p, p_d)
+    R = quat_to_matrix(p)
+    xi = np.empty(n)
+    xi[0:3] = x[0:3] - p1_d
+    xi[3:6] = eps
+    xi[6:] = x[7:] - q_d
+    zeta_d = np.zeros(n)
+    if v_d is not None:
+        zeta_d[0:3] = R.T @ v_d
+    if w_d is not None:
+        zeta_d[3:6] = R.T @ (quat_to_matrix(p_d) @ w_d)
+    if qd_d is not None:
+        zeta_d[6:] = qd_d
     return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo)
 
 
