@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -33,6 +32,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+from docsection import write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -123,17 +123,6 @@ def rig(duration_s: float, out_dir: Path):
             "total_wall": total_wall, "ticks": len(ticks)}
 
 
-def write_doc(section: str) -> None:
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    doc.write_text(text.rstrip("\n") + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="sim time of the rig run [s]")
@@ -190,7 +179,7 @@ def main(argv=None) -> int:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_doc(section)
+        write_section(HEADING, section)
     return 0
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from docsection import write_section  # noqa: E402
 
 import vehicle
 from plant_emulator import Plant, PlantConfig
@@ -113,18 +114,6 @@ def report(r: dict, where: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_section(text: str, path: Path) -> None:
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    if HEADING in old:
-        head, rest = old.split(HEADING, 1)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1 :] if nxt >= 0 else ""
-        new = head + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new.rstrip("\n") + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300, help="plant steps per round")
@@ -138,7 +127,7 @@ def main(argv=None) -> int:
     print(text)
     print(f"reproduce: {COMMAND}")
     if not args.no_write:
-        write_section(text, ROOT / "docs" / "benchmarks.md")
+        write_section(HEADING, text)
     return 0
 
 

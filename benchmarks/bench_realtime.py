@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+from docsection import write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -120,17 +120,6 @@ def rig(duration_s: float, out_dir: Path) -> dict:
     return f
 
 
-def write_doc(section: str) -> None:
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    doc.write_text(text.rstrip("\n") + "\n")
-
-
 def row(name: str, f: dict, base: dict | None) -> str:
     ratio = f"{f['jitter_p99'] / base['jitter_p99']:.2f}" if base else "1.00"
     return (f"| {name} | {f['n']} | {f['jitter_p50']:.3f} | {f['jitter_p99']:.3f} | {f['jitter_max']:.1f} | "
@@ -173,7 +162,7 @@ def main(argv=None) -> int:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_doc(section)
+        write_section(HEADING, section)
     return 0
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -26,6 +25,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from docsection import write_section  # noqa: E402
 
 from bus import keys  # noqa: E402
 from bus.codec import decode  # noqa: E402
@@ -107,17 +108,6 @@ def run_chain(ticks: int, tmp: Path) -> tuple[float, dict]:
     return wall, perf
 
 
-def write_doc(section: str) -> None:
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", re.S)
-    if pattern.search(text):
-        text = pattern.sub(section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    doc.write_text(text.rstrip("\n") + "\n")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=500)
@@ -143,7 +133,7 @@ def main() -> None:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_doc(section)
+        write_section(HEADING, section)
 
 
 if __name__ == "__main__":

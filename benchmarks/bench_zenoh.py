@@ -34,6 +34,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from docsection import write_section  # noqa: E402
+
 from bus.codec import encode  # noqa: E402
 from bus.messages import Truth  # noqa: E402
 from bus.session import BusConfig, env_for, free_port, launcher_configs, open_session  # noqa: E402
@@ -154,18 +156,6 @@ def _stats(lat_ns: np.ndarray, warmup: int) -> dict:
             "max_us": float(x.max()), "n": int(x.size)}
 
 
-def write_section(text: str, path: Path) -> None:
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    if HEADING in old:
-        head, rest = old.split(HEADING, 1)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1:] if nxt >= 0 else ""
-        new = head + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new.rstrip("\n") + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000)
@@ -210,7 +200,7 @@ def main(argv=None) -> int:
     print(json.dumps({"tcp": tcp, "zenoh": zen, "zenoh_queue": zq, "chain_ms_per_tick": per_tick * 1e3,
                       "chain4_ms_per_tick": per_tick4 * 1e3}))
     if not args.no_write:
-        write_section(text, ROOT / "docs" / "benchmarks.md")
+        write_section(HEADING, text)
     return 0
 
 
