@@ -67,7 +67,7 @@ class Perf:
     ticks_skipped: int = 0
     malformed: int = 0
     stale: int = 0
-    realtime_priority: int = 0  # SCHED_FIFO priority in effect (real time), 0: ordinary scheduling
+    sched_priority: int = 0  # SCHED_FIFO priority in effect, 0: ordinary scheduling
     last_compute_ns: int = 0
     compute_ns: array = field(default_factory=lambda: array("q"))
 
@@ -76,7 +76,7 @@ class Perf:
         return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
                 "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
                 "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
-                "malformed": self.malformed, "stale": self.stale, "realtime_priority": self.realtime_priority}
+                "malformed": self.malformed, "stale": self.stale, "sched_priority": self.sched_priority}
 
 
 class Inputs:
@@ -351,9 +351,9 @@ class Runner:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         code = EXIT_OK
-        sched_note = ""
-        if not self.lockstep:  # before the session exists, so that Zenoh's threads inherit the policy
-            self.perf.realtime_priority, sched_note = realtime_scheduling(self.bus.realtime_priority)
+        # before the session exists, so that Zenoh's threads inherit the policy
+        prio = self.bus.lockstep_priority if self.lockstep else self.bus.realtime_priority
+        self.perf.sched_priority, sched_note = realtime_scheduling(prio)
         try:
             self.open()
             if sched_note:

@@ -60,6 +60,9 @@ class BusConfig:
     realtime_priority: int = field(
         10, min=0, max=99,
         doc="real time: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
+    lockstep_priority: int = field(
+        10, min=0, max=99,
+        doc="lockstep: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
     phase_s: dict[str, float] = field(
         dict(PHASE_S), min=0.0,
         doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "

@@ -125,7 +125,7 @@ def test_start_barrier_stop_event_and_sigterm():
             assert code == 0 and report["stop_reason"] == "SIGTERM" and time.monotonic() - t0 < 2.0
             assert 30 <= report["ticks"] <= 70 and report["perf"]["ticks_skipped"] <= 2
             # real time runs SCHED_FIFO (bus.realtime_priority, default 10) where the process may
-            assert report["perf"]["realtime_priority"] == (10 if os.geteuid() == 0 else 0)
+            assert report["perf"]["sched_priority"] == (10 if os.geteuid() == 0 else 0)
             assert ctl_rt.wait_gone(["plant"], 5) and ctl_rt.alive() == set()
 
 
