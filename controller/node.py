@@ -12,9 +12,11 @@ node ticks on its own clock with the latest inputs (zero-order hold); inputs old
 frame (``valid=false``) is not used: the EKF predicts through it. The mocap exposure age (tick time minus
 ``sample_ns``) goes to the EKF's latency compensation.
 
-Start-up: until the first robot/sensors message and valid mocap frame the EKF has no state, and the node
-publishes zero thrust and zero joint torque. Observer "truth" (the thesis's simulations with true velocities)
-subscribes to ``plant/truth``: a simulation-only mode that the lab rig cannot have (DESIGN §1).
+Observer: ``controller.observer`` = "ekf" (the 2020 rig's) or "hosmo" ((3.10)-(3.11) on the measured pose,
+docs/controllers.md "The HOSMO as the controller's observer"); both take the same inputs.
+Start-up: until the first robot/sensors message and valid mocap frame the estimator has no state, and the
+node publishes zero thrust and zero joint torque. Observer "truth" (the thesis's simulations with true
+velocities) subscribes to ``plant/truth``: a simulation-only mode that the lab rig cannot have (DESIGN §1).
 Position-mode joints (2016): ``joint_reference`` carries the reference joint angles q_d (Section 2.3.1).
 """
 
