@@ -8,8 +8,8 @@ lab profile: two runs with one seed record the same bytes, another seed gives ot
 
 The reference: the C-shape at (0, 0, -1 m), then a 0.2 m surge and a 5 deg yaw set-point change at 5 s
 through the third-order filter (ops/scenarios/inspection_2020_short.toml without its joint circle). The
-controller is tuned as tests/test_controller_closed_loop.py tunes it (its adaptive gains' starting point and
-the EKF noise levels of noise-free sensors), and that test's bounds are the ones asserted here.
+controller is the scenario's own (preset Table 6.1 with its documented starting gains, the scenario's EKF
+settings); the bounds asserted are tests/test_controller_closed_loop.py's.
 """
 
 from __future__ import annotations
@@ -34,8 +34,6 @@ from mocap_bridge.config import MocapConfig
 pytestmark = pytest.mark.slow
 
 DURATION_S = 30.0
-START_GAINS = [10.0] * 6 + [5.0] * 8  # tests/test_controller_closed_loop.py START (k1(0) of (6.7)-(6.9))
-IDEAL_EKF = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}  # same file
 TRANSIENT_S = 15.0  # the set-point change at 5 s has settled (the filter at 0.8 rad/s: ~10 s)
 BOUND_POSITION_M, BOUND_ORIENTATION_DEG, BOUND_JOINT_DEG = 0.01, 1.0, 1.0  # the closed-loop test's bounds
 PUBLISHER = {"clock": "plant_emulator", "plant/truth": "plant_emulator", "robot/sensors": "plant_emulator",
@@ -45,8 +43,8 @@ PUBLISHER = {"clock": "plant_emulator", "plant/truth": "plant_emulator", "robot/
 
 
 def scenario():
-    return load("inspection_2020_short", scenario__duration_s=DURATION_S, reference__pattern="none",
-                controller__gains={"k1_0": START_GAINS}, controller__ekf=IDEAL_EKF)
+    # the scenario's own preset (Table 6.1 with its documented starting gains) and its own EKF settings
+    return load("inspection_2020_short", scenario__duration_s=DURATION_S, reference__pattern="none")
 
 
 @pytest.fixture(scope="module")
