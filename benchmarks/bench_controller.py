@@ -34,6 +34,7 @@ _root = Path(sys.argv[sys.argv.index("--root") + 1]) if "--root" in sys.argv els
 sys.path.insert(0, str(_root))
 
 import numpy as np  # noqa: E402
+from docsection import write_section  # noqa: E402
 
 HEADING = "## Controller tick"
 CMD = "/work/venv/bin/python benchmarks/bench_controller.py --before 174f4d1"
@@ -129,18 +130,6 @@ def ekf_compare(n: int):
 
 def pct(a):
     return float(np.percentile(a, 50)), float(np.percentile(a, 99))
-
-
-def write_section(text: str, path: Path) -> None:
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    if HEADING in old:
-        head, rest = old.split(HEADING, 1)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1 :] if nxt >= 0 else ""
-        new = head + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new.rstrip("\n") + "\n")
 
 
 def child(root: Path, case: int, ticks: int, cpu: int, sleep_us: float, fifo: int) -> list:
@@ -244,7 +233,7 @@ def main(argv=None) -> int:
     print(text)
     print("reproduce:", CMD)
     if not args.no_write:
-        write_section(text, ROOT / "docs" / "benchmarks.md")
+        write_section(HEADING, text)
     if tmp is not None:
         tmp.cleanup()
     return 0

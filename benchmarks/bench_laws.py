@@ -22,6 +22,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from docsection import write_section  # noqa: E402
+
 from controller import laws, surfaces  # noqa: E402
 from controller.hosmo import Hosmo, HosmoParams  # noqa: E402
 from controller.references import Reference, Schedule  # noqa: E402
@@ -38,18 +40,6 @@ def timed(fn, n: int) -> np.ndarray:
         fn()
         out[i] = time.perf_counter_ns() - t0
     return out / 1e3
-
-
-def write_section(text: str, path: Path) -> None:
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    if HEADING in old:
-        head, rest = old.split(HEADING, 1)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1:] if nxt >= 0 else ""
-        new = head + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new.rstrip("\n") + "\n")
 
 
 def main(argv=None) -> int:
@@ -107,7 +97,7 @@ def main(argv=None) -> int:
     print(text)
     print(f"reproduce: /work/venv/bin/python benchmarks/bench_laws.py --n {args.n}")
     if not args.no_write:
-        write_section(text, ROOT / "docs" / "benchmarks.md")
+        write_section(HEADING, text)
     return 0
 
 
