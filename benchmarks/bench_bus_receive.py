@@ -171,9 +171,9 @@ def main(argv=None) -> int:
         for m in MODES:
             med = {k: float(np.median([r[k] for r in results[m]])) for k in results[m][0] if k != "mode"}
             base = base or med
+            cpu, ratio = med["cpu_per_msg_us"], med["cpu_per_msg_us"] / base["cpu_per_msg_us"]
             rows.append(f"| {m} | {work:g} | {med['hop_p50_us']:.0f} | {med['hop_p99_us']:.0f} | "
-                        f"{med['cpu_per_msg_us']:.0f} | {med['cpu_per_msg_us'] / base['cpu_per_msg_us']:.2f} | "
-                        f"{med['put_p50_us']:.0f} | {med['put_p99_us']:.0f} |")
+                        f"{cpu:.0f} | {ratio:.2f} | {med['put_p50_us']:.0f} | {med['put_p99_us']:.0f} |")
     cmd = "/work/venv/bin/python benchmarks/bench_bus_receive.py"
     section = "\n".join([
         HEADING, "",
@@ -183,8 +183,8 @@ def main(argv=None) -> int:
         f"work) / 2; CPU = the child's user+system time per message minus the work. 2 cores shared with the "
         f"rest of the team's work (load average {load:.1f} at the start). Baseline: `callback` (the runner's "
         f"receive path before). Reproduce: `{cmd}`.", "",
-        "| child receives by | work [µs] | hop p50 [µs] | hop p99 [µs] | CPU per message [µs] | CPU / callback | "
-        "put p50 [µs] | put p99 [µs] |", "|---|---|---|---|---|---|---|---|", *rows, ""])
+        "| child receives by | work [µs] | hop p50 [µs] | hop p99 [µs] | CPU per message [µs] | "
+        "CPU / callback | put p50 [µs] | put p99 [µs] |", "|---|---|---|---|---|---|---|---|", *rows, ""])
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:

@@ -6,13 +6,13 @@ real-time factor, wall time per tick and CPU per tick of every process.
 Two source trees are built from ``HEAD`` (``git archive``): "before" with the files of this work
 (``bus/``, ``plant_emulator/node.py``, ``mocap_bridge/node.py``, ``thruster_driver/node.py``) taken from
 `--base-ref`, "after" with them taken from the working tree; everything else (controller, ops, vehicle) is the
-same in both. Rounds alternate before/after; each round runs ``ops.launcher.run_scenario`` of
-``inspection_2020`` (lockstep) in a child process whose PYTHONPATH is that tree (the node processes inherit
-it), while a sampler thread reads /proc utime+stime of the launcher and of each child process every 10 ms.
-The real-time factor is sim time over the wall time between the recorder's receipt of the first and the last
-clock tick (as benchmarks/bench_lockstep.py); CPU per tick is each process's CPU over the same window
-(interpolated) divided by the ticks in it; "launcher" is the `ops run` process itself (its passive
-subscription to the run and its supervision). Medians over the rounds.
+same in both. Rounds alternate before/after; each round, in a child process whose PYTHONPATH is that tree
+(the node processes inherit it), runs ``ops.launcher.run_scenario`` of ``inspection_2020`` (lockstep) twice,
+`--short` and `--duration` s of sim time, while a sampler thread reads /proc utime+stime of each child
+process every 10 ms. The differences of the two runs cancel start-up and shutdown: the real-time factor is
+the extra sim time over the extra wall time, CPU per tick each process's extra CPU over the extra ticks;
+"launcher" is the `ops run` process itself (its passive subscription and its supervision). Medians over the
+rounds; the recorder-stamped RTF (as benchmarks/bench_lockstep.py measures it) is reported beside.
 """
 
 from __future__ import annotations
@@ -38,12 +38,6 @@ OWNED = ("bus", "plant_emulator/node.py", "mocap_bridge/node.py", "thruster_driv
 PROCS = {"plant_emulator": "plant", "mocap_bridge": "mocap", "controller": "controller",
          "thruster_driver": "driver", "ops.recorder": "recorder"}
 TICK = os.sysconf("SC_CLK_TCK")
-SEGMENTS = (  # the lockstep chain from the recorder's receive times: (name, from, tick offset, to)
-    ("plant", "driver/command", -1, "plant/truth"),
-    ("mocap", "plant/truth", 0, "mocap/pose"),
-    ("controller", "mocap/pose", 0, "controller/desired"),
-    ("driver", "controller/desired", 0, "driver/command"),
-)
 
 
 def _cpu_ns(pid: int) -> int | None:
@@ -75,12 +69,13 @@ def _children() -> dict[int, str]:
     return out
 
 
-def round_child(duration_s: float, scenario: str = SCENARIO) -> dict:
-    """One rig run in this process (PYTHONPATH decides which tree), with the /proc sampler."""
+def run_once(duration_s: float, scenario: str) -> dict:
+    """One rig run (``ops run`` as the tests launch it) with the /proc sampler: its wall time, each process's
+    total CPU at its end, the recorder-based RTF and the nodes' perf counters."""
     sys.path.insert(0, str(ROOT / "tests"))
     from rig_helpers import launch, load
 
-    series: dict[str, list[tuple[int, int]]] = {"launcher": []}
+    last: dict[str, int] = {}
     stop = threading.Event()
 
     def sample():
@@ -90,43 +85,46 @@ def round_child(duration_s: float, scenario: str = SCENARIO) -> dict:
             if len(pids) < len(PROCS) and time.monotonic() - last_scan > 0.2:  # /proc scan: until all found
                 pids.update(_children())
                 last_scan = time.monotonic()
-            now = time.monotonic_ns()
-            series["launcher"].append((now, _cpu_ns(os.getpid())))
             for pid, name in pids.items():
                 c = _cpu_ns(pid)
                 if c is not None:
-                    series.setdefault(name, []).append((now, c))
+                    last[name] = c
             time.sleep(0.01)  # a node may exit within tens of ms of its last tick
 
     th = threading.Thread(target=sample, daemon=True)
     th.start()
+    cpu0 = _cpu_ns(os.getpid())
+    t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         run = launch(load(scenario, scenario__duration_s=duration_s, scenario__mode="lockstep"), Path(tmp))
+        wall = time.monotonic() - t0
         stop.set()
         th.join()
+        last["launcher"] = _cpu_ns(os.getpid()) - cpu0
         if not run.outcome.ok:
             raise SystemExit(f"the rig run failed: {run.explain()}")
         clock = [r.log_ns for r in run.log.by_suffix["clock"]]
-        log = run.log
-        recv = {t: {m.tick: r.log_ns for m, r in zip(log.decoded(t), log.by_suffix[t], strict=True)}
-                for t in ("plant/truth", "mocap/pose", "controller/desired", "driver/command")}
-        perf = {n: log.perf(n) for n in ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")}
-    t0, t1 = clock[0], clock[-1]
-    ticks = len(clock) - 1
-    cpu = {}
-    for name, s in series.items():
-        t = np.array([a for a, _ in s], dtype=float)
-        c = np.array([b for _, b in s], dtype=float)
-        if len(t) > 1 and t[0] <= t0 and t[-1] >= t1:
-            cpu[name] = (np.interp(t1, t, c) - np.interp(t0, t, c)) / ticks / 1e3  # us per tick
-    wall = (t1 - t0) * 1e-9
-    segments = {}
-    for name, src, off, dst in SEGMENTS:
-        d = [recv[dst][k] - recv[src][k + off] for k in recv[dst] if k > 0 and k + off in recv[src]]
-        segments[name] = float(np.median(d)) / 1e3 if d else float("nan")
-    return {"rtf": ticks * 0.01 / wall, "per_tick_ms": wall / ticks * 1e3, "cpu_us": cpu,
-            "segments_us": segments,
+        nodes = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+        perf = {n: run.log.perf(n) for n in nodes}
+    return {"wall": wall, "cpu": dict(last), "ticks": len(clock) - 1,
+            "rtf_recorder": (len(clock) - 1) * 0.01 / ((clock[-1] - clock[0]) * 1e-9),
             "compute_p50_us": {n: p["compute_p50_ns"] / 1e3 for n, p in perf.items() if p}}
+
+
+def round_child(duration_s: float, scenario: str = SCENARIO, short_s: float = 5.0) -> dict:
+    """A short and a long run; their differences remove start-up and shutdown exactly: RTF = extra sim time
+    over extra wall time, CPU per tick = each process's extra CPU over the extra ticks."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from rig_helpers import load
+
+    import ops.launcher  # noqa: F401  (the launcher's imports: not in the launcher's per-run CPU)
+    load(scenario)  # the scenario's validation imports every package's config (pinocchio, scipy)
+    a, b = run_once(short_s, scenario), run_once(duration_s, scenario)
+    ticks = b["ticks"] - a["ticks"]
+    cpu = {n: (b["cpu"][n] - a["cpu"][n]) / ticks / 1e3 for n in b["cpu"] if n in a["cpu"]}
+    wall = b["wall"] - a["wall"]
+    return {"rtf": ticks * 0.01 / wall, "per_tick_ms": wall / ticks * 1e3, "cpu_us": cpu,
+            "rtf_recorder": b["rtf_recorder"], "compute_p50_us": b["compute_p50_us"]}
 
 
 def build_tree(dest: Path, ref_for_owned: str | None) -> None:
@@ -152,9 +150,10 @@ def build_tree(dest: Path, ref_for_owned: str | None) -> None:
             subprocess.run(["tar", "-x", "-C", str(dest)], input=data, check=True)
 
 
-def run_round(tree: Path, duration_s: float, scenario: str = SCENARIO) -> dict:
+def run_round(tree: Path, duration_s: float, scenario: str = SCENARIO, short_s: float = 5.0) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s), "--scenario", scenario],
+    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s), "--scenario", scenario,
+                          "--short", str(short_s)],
                          env=env, cwd=tree,
                          capture_output=True, text=True, timeout=600)
     if out.returncode != 0:
@@ -167,9 +166,9 @@ def summarize(rounds: list[dict]) -> dict:
     return {"rtf": float(np.median([r["rtf"] for r in rounds])),
             "per_tick_ms": float(np.median([r["per_tick_ms"] for r in rounds])),
             "cpu_us": {n: float(np.median([r["cpu_us"].get(n, np.nan) for r in rounds])) for n in names},
+            "rtf_recorder": float(np.median([r["rtf_recorder"] for r in rounds])),
             "compute_p50_us": {n: float(np.median([r["compute_p50_us"].get(n, np.nan) for r in rounds]))
-                               for n in rounds[0]["compute_p50_us"]},
-            "segments_us": {n: float(np.median([r["segments_us"][n] for r in rounds])) for n, *_ in SEGMENTS}}
+                               for n in rounds[0]["compute_p50_us"]}}
 
 
 def write_doc(block: str, label: str) -> None:
@@ -194,10 +193,11 @@ def main(argv=None) -> int:
     ap.add_argument("--label", default="", help="docs sub-heading (what changed); empty: print only")
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--scenario", default=SCENARIO, help="scenario (run in lockstep whatever its mode)")
+    ap.add_argument("--short", type=float, default=5.0, help="sim time of the short run of each round [s]")
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
-        print(json.dumps(round_child(args.child, args.scenario)), flush=True)
+        print(json.dumps(round_child(args.child, args.scenario, args.short)), flush=True)
         return 0
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_rig_cpu_") as tmp:
@@ -207,7 +207,7 @@ def main(argv=None) -> int:
         res = {"before": [], "after": []}
         for _ in range(args.rounds):
             for name, tree in (("before", before), ("after", after)):
-                r = run_round(tree, args.duration, args.scenario)
+                r = run_round(tree, args.duration, args.scenario, args.short)
                 res[name].append(r)
                 cpu = {k: round(v) for k, v in r["cpu_us"].items()}
                 print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps(cpu)}", flush=True)
@@ -221,26 +221,27 @@ def main(argv=None) -> int:
         c = s[v]["cpu_us"]
         rows.append(f"| {v} | {s[v]['rtf']:.2f}x | {s[v]['per_tick_ms']:.2f} | "
                     + " | ".join(f"{c[n]:.0f}" for n in names) + f" | {sum(c[n] for n in names):.0f} |")
-    rows += ["", "| variant | " + " | ".join(f"{n} segment p50 [µs]" for n, *_ in SEGMENTS) + " | "
+    rows += ["", "| variant | RTF from the recorder's clock stamps | "
              + " | ".join(f"{n} on_tick p50 [µs]" for n in s["before"]["compute_p50_us"]) + " |",
-             "|---" * (1 + len(SEGMENTS) + len(s["before"]["compute_p50_us"])) + "|"]
+             "|---" * (2 + len(s["before"]["compute_p50_us"])) + "|"]
     for v in ("before", "after"):
-        rows.append(f"| {v} | " + " | ".join(f"{s[v]['segments_us'][n]:.0f}" for n, *_ in SEGMENTS) + " | "
+        rows.append(f"| {v} | {s[v]['rtf_recorder']:.2f}x | "
                     + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values()) + " |")
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
     cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
            f"{args.duration:g} --rounds {args.rounds}"
            + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else ""))
     text = " ".join([
-        f"`{args.scenario}` lockstep, {args.duration:g} s of sim time per run,",
-        f"{args.rounds} interleaved rounds per variant (median);",
-        "CPU in µs per tick (/proc utime+stime over the window between the first and last clock tick",
-        "the recorder received); segments: the lockstep chain from the recorder's receive times",
-        "(command k-1 -> truth k is the plant's, truth -> mocap the bridge's,",
-        "mocap -> desired the controller's, desired -> command the driver's).",
-        f"Before: the owned files at `{args.base_ref}`; after: the working tree;",
-        "all other packages identical.",
-        f"Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
+        f"`{args.scenario}` lockstep, {args.rounds} interleaved rounds per variant (median);",
+        f"each round is an `ops run` of {args.short:g} s and one of {args.duration:g} s of sim time, and the",
+        "figures are their differences (start-up and shutdown cancel): RTF = extra sim time / extra wall",
+        "time of the whole run, CPU per tick = each process's extra CPU (/proc utime+stime at its end) /",
+        "extra ticks, in µs; \"launcher\" is the `ops run` process (its passive subscription to the run and",
+        "its supervision). The RTF from the recorder's first and last clock stamps (the measure of",
+        "benchmarks/bench_lockstep.py) is beside it: with the nodes on SCHED_FIFO the recorder (ordinary",
+        "scheduling) can fall behind and stamp some ticks late, so that figure can be off either way.",
+        f"Before: the owned files at `{args.base_ref}`; after: the working tree; all other packages",
+        f"identical. Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
         f"Reproduce: `{cmd}`."])
     block = "\n".join([text, "", *rows, ""])
     print(block)
