@@ -262,7 +262,9 @@ class Runner:
 
     def _wait_gates(self, k: int) -> None:
         """Block until every gate of tick k is met: on the channel of the first missing gate (the node
-        thread sleeps in Zenoh's recv), draining everything else after each sample."""
+        thread sleeps in Zenoh's recv), draining everything else after each sample. Messages held back for
+        this tick are released first, so that every topic's `new` list keeps the arrival order."""
+        self._release(k)
         self._drain()
         self._release(k)
         missing = self._missing(k)
@@ -334,8 +336,8 @@ class Runner:
                 if self.stop_requested:
                     break
             else:
+                self._release(k)  # held before the start: older than anything drained now
                 self._drain()
-                self._release(k)
             self._tick(k)
             self.perf.ticks_skipped = self.clock.skipped
 
