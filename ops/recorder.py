@@ -325,6 +325,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+QUIET_S, DRAIN_MAX_S = 0.1, 1.0
+"""After SIGTERM the recorder keeps recording until nothing has arrived for QUIET_S (DRAIN_MAX_S at most)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     """The recorder process (see module docstring). Exit 0 after a clean finish."""
     args = _parse(argv)
@@ -361,8 +365,11 @@ def main(argv: list[str] | None = None) -> int:
                 for key, payload, recv_ns in sub.drain():
                     log.write(key, payload, recv_ns)
             log.maybe_flush()
-        for key, payload, recv_ns in sub.drain():
-            log.write(key, payload, recv_ns)
+        # Stopped: keep what is still in flight (the launcher's last events go out just before it stops
+        # us) until the run has been quiet for QUIET_S (DRAIN_MAX_S at most: inside the launcher's grace).
+        end = time.monotonic() + DRAIN_MAX_S
+        while time.monotonic() < end and (item := sub.get(timeout_s=QUIET_S)) is not None:
+            log.write(item[0], item[1], item[2])
     finally:
         summary = log.finish()  # the file is complete before any Zenoh teardown
         print(format_summary(summary), flush=True)
