@@ -22,14 +22,12 @@ Position-mode joints (2016): ``joint_reference`` carries the reference joint ang
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
+from bus import process
 from bus.messages import ControllerTelemetry, Desired, MocapPose, RobotSensors, Truth
 from controller.config import ControllerConfig
 from controller.core import Controller, Measurements
@@ -153,13 +151,6 @@ class ControllerNode:
         return {"controller/desired": desired, "controller/telemetry": telemetry}
 
 
-def load_scenario(path: str | Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
-
-
 def _every(tick_hz: float, rate_hz: float, key: str) -> int:
     every = tick_hz / rate_hz
     if rate_hz > tick_hz or abs(every - round(every)) > 1e-9:
@@ -193,21 +184,14 @@ def build(scenario: dict) -> tuple[ControllerNode, dict]:
     return node, kwargs
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
-    ap.add_argument("--run-id", required=True)
-    args = ap.parse_args(argv)
-    from bus.node import Runner
+def report(node, runner) -> dict:
+    return {"controlled": node.ticks, "mocap_invalid": node.mocap_invalid,
+            "ekf_rejected": node.ctrl.ekf.rejected, **runner.perf.summary()}
 
-    node, kwargs = build(load_scenario(args.scenario))
-    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
-    code = runner.run()
-    ekf = node.ctrl.ekf
-    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "controlled": node.ticks,
-                      "mocap_invalid": node.mocap_invalid, "ekf_rejected": ekf.rejected,
-                      **runner.perf.summary()}), flush=True)
-    return code
+
+def main(argv=None) -> int:
+    """`python -m ...` (bus.process.main)."""
+    return process.main(NAME, __doc__.splitlines()[0], build, report, argv)
 
 
 if __name__ == "__main__":

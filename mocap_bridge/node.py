@@ -26,15 +26,13 @@ The model's seed is derived from ``scenario.seed`` and this node's name.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 import zlib
-from pathlib import Path
 
 import numpy as np
 
+from bus import process
 from bus.messages import MocapPose, Truth
 
 from .config import MocapConfig
@@ -110,13 +108,6 @@ class MocapNode:
                                         position=position, quaternion=quaternion, reason=reason)}
 
 
-def load_scenario(path: str | Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
-
-
 def build(scenario: dict) -> tuple[MocapNode, dict]:
     """The node and the Runner keyword arguments for a resolved scenario."""
     from bus.session import BusConfig
@@ -141,19 +132,13 @@ def build(scenario: dict) -> tuple[MocapNode, dict]:
     return node, kwargs
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
-    ap.add_argument("--run-id", required=True)
-    args = ap.parse_args(argv)
-    from bus.node import Runner
+def report(node, runner) -> dict:
+    return {"frames": node.published, "invalid": node.invalid}
 
-    node, kwargs = build(load_scenario(args.scenario))
-    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
-    code = runner.run()
-    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "frames": node.published,
-                      "invalid": node.invalid}), flush=True)
-    return code
+
+def main(argv=None) -> int:
+    """`python -m ...` (bus.process.main)."""
+    return process.main(NAME, __doc__.splitlines()[0], build, report, argv)
 
 
 __all__ = ["MocapNode", "build", "main", "node_seed"]

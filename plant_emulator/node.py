@@ -22,17 +22,15 @@ end).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from bus import process
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
 
 NAME = "plant_emulator"
@@ -194,13 +192,6 @@ class PlantNode:
         return out
 
 
-def load_scenario(path: str | Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
-
-
 def _every(tick_hz: float, rate_hz: float, key: str) -> int:
     every = tick_hz / rate_hz
     if rate_hz > tick_hz or abs(every - round(every)) > 1e-9:
@@ -239,20 +230,14 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
     return node, kwargs
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
-    ap.add_argument("--run-id", required=True)
-    args = ap.parse_args(argv)
-    from bus.node import Runner
-
-    node, kwargs = build(load_scenario(args.scenario))
-    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
-    code = runner.run()
+def report(node, runner) -> dict:
     s = node.plant.state
-    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "steps": node.steps,
-                      "t": float(s.t), "position": list(map(float, s.position))}), flush=True)
-    return code
+    return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position))}
+
+
+def main(argv=None) -> int:
+    """`python -m ...` (bus.process.main)."""
+    return process.main(NAME, __doc__.splitlines()[0], build, report, argv)
 
 
 if __name__ == "__main__":

@@ -14,14 +14,12 @@ kind "info" (kind "error" would end the run).
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
+from bus import process
 from bus.messages import Desired, DriverCommand, OpsEvent
 
 from .config import DriverConfig
@@ -84,13 +82,6 @@ class DriverNode:
         return result
 
 
-def load_scenario(path: str | Path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"{NAME}: cannot read the resolved scenario {path}: {exc}") from exc
-
-
 def duration_ticks(scenario: dict, tick_hz: float, rate_hz: float, lockstep: bool) -> int:
     """Ticks 0..N with t_N = duration (lockstep counts the run's ticks, real time the node's own)."""
     duration = float(scenario.get("scenario", {}).get("duration_s", 60.0))
@@ -118,20 +109,14 @@ def build(scenario: dict) -> tuple[DriverNode, dict]:
     return node, kwargs
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog=f"python -m {NAME}", description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
-    ap.add_argument("--run-id", required=True)
-    args = ap.parse_args(argv)
-    from bus.node import Runner
-
-    node, kwargs = build(load_scenario(args.scenario))
-    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
-    code = runner.run()
+def report(node, runner) -> dict:
     d = node.driver
-    print(json.dumps({"node": NAME, "code": code, "ticks": runner.perf.ticks, "accepted": d.accepted,
-                      "rejected": d.rejected, "watchdog_trips": d.watchdog.trips}), flush=True)
-    return code
+    return {"accepted": d.accepted, "rejected": d.rejected, "watchdog_trips": d.watchdog.trips}
+
+
+def main(argv=None) -> int:
+    """`python -m ...` (bus.process.main)."""
+    return process.main(NAME, __doc__.splitlines()[0], build, report, argv)
 
 
 if __name__ == "__main__":

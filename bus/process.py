@@ -1,0 +1,38 @@
+"""The `python -m <package>` entry point shared by the rig's processes.
+
+Each process package has a `build(scenario) -> (node, runner kwargs)` (the kwargs include ``mode``) and a
+`report(node, runner) -> dict` of its own counters; `main` does the rest: ``--scenario RESOLVED.json --run-id
+ID`` on the command line, read the resolved scenario (a clear exit naming the file when it is unreadable), run
+the node on a `bus.node.Runner`, print one JSON line (node, exit code, ticks, the report) and return the
+runner's exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+
+def load_scenario(path: str | Path, name: str) -> dict:
+    """The resolved scenario (JSON) that `ops run` wrote; SystemExit naming the file if it is unreadable."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"{name}: cannot read the resolved scenario {path}: {exc}") from exc
+
+
+def main(name: str, description: str, build: Callable, report: Callable, argv=None) -> int:
+    ap = argparse.ArgumentParser(prog=f"python -m {name}", description=description)
+    ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")
+    ap.add_argument("--run-id", required=True)
+    args = ap.parse_args(argv)
+    from bus.node import Runner
+
+    node, kwargs = build(load_scenario(args.scenario, name))
+    runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
+    code = runner.run()
+    print(json.dumps({"node": name, "code": code, "ticks": runner.perf.ticks, **report(node, runner)}),
+          flush=True)
+    return code
