@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 from docsection import write_section  # noqa: E402
 
 HEADING = "## Controller tick"
-CMD = "/work/venv/bin/python benchmarks/bench_controller.py --before 174f4d1"
+CMD_BASE = "/work/venv/bin/python benchmarks/bench_controller.py"
 EKF_IDEAL = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
 CASES = [
     ("adaptive GSTA (Table 7.2) + EKF + SRMTP (2.13) + allocation",
@@ -206,10 +206,11 @@ def main(argv=None) -> int:
         "5 cm / 3 deg set-point). Baseline: the plant's own step (10 ms of simulated time) timed in the same "
         f"process. One core ({pin}) of the 2 shared with the rest of the team's work (1-min load average "
         f"at the end: {load:.1f}). The bar is wall-clock p99 <= 1 ms; wall time includes being "
-        "descheduled, the thread's CPU time (`time.thread_time_ns`) does not. \"before\" is the controller "
-        f"at {args.before or '-'} (its whole tree), measured in the same run in rounds alternating with "
-        f"\"after\" (this tree). Modes: " + "; ".join(f"{m}: {MODES[m][2]}" for m in modes)
-        + f". Reproduce: `{CMD}`.", "",
+        "descheduled, the thread's CPU time (`time.thread_time_ns`) does not. "
+        + (f"\"before\" is the controller at {args.before} (its whole tree), measured in the same run in "
+           "rounds alternating with \"after\" (this tree). " if args.before else "")
+        + "Modes: " + "; ".join(f"{m}: {MODES[m][2]}" for m in modes)
+        + f". Reproduce: `{CMD_BASE}{' --before ' + args.before if args.before else ''}`.", "",
         "| tick | wall p50 [µs] | wall p99 [µs] | CPU p50 [µs] | CPU p99 [µs] | plant wall p50 [µs] | "
         "wall p50 / plant | wall p99 / plant | wall p99 <= 1 ms |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -231,7 +232,7 @@ def main(argv=None) -> int:
     ]  # fmt: skip
     text = "\n".join(lines) + "\n"
     print(text)
-    print("reproduce:", CMD)
+    print("reproduce:", CMD_BASE + (f" --before {args.before}" if args.before else ""))
     if not args.no_write:
         write_section(HEADING, text)
     if tmp is not None:
