@@ -310,6 +310,15 @@ class Law:
             raise ValueError(f"err.x: {self.name} needs the configuration for its model terms")
         return err.x
 
+    def sliding_input(self, err: TrackingError, u: np.ndarray) -> np.ndarray:
+        """tau from the sliding-mode input u of the STA/GSTA family: (3.17)/(4.37) on the HOSMO surface,
+        tau = T^-1 u (4.11) on the quaternion surface when `input_transform` is set, u itself otherwise."""
+        if self.surface == "hosmo":
+            return self.hosmo_input(err, u)
+        if self.surface == "quaternion" and self.params.input_transform:
+            return self._surfaces.t_inverse_apply(err, u)
+        return u
+
     def hosmo_input(self, err: TrackingError, u: np.ndarray) -> np.ndarray:
         """(3.17)/(4.37): tau = M J_e^-1 (-x2_hat - z1 + x1_d_dot - x3_hat - z2 + x1_d_ddot + u).
 

@@ -70,10 +70,5 @@ class Gsta(Law):
         p1, p2 = phis(sigma, self.beta)
         u = -self.k1 * p1 + self.z
         self.z -= dt * self.k2 * p2
-        if self.surface == "hosmo":
-            tau = self.hosmo_input(err, u)
-        elif self.surface == "quaternion" and self.params.input_transform:
-            tau = self._surfaces.t_inverse_apply(err, u)
-        else:
-            tau = u
+        tau = self.sliding_input(err, u)
         return LawOutput(tau, sigma)

@@ -82,10 +82,5 @@ class GstaAdaptive(Law):
         k1 = self.k1.copy()
         self.z -= dt * k2 * p2
         self.k1 += dt * self.rate * (np.abs(sigma) > self.alpha_m)
-        if self.surface == "hosmo":
-            tau = self.hosmo_input(err, u)
-        elif self.surface == "quaternion" and self.params.input_transform:
-            tau = self._surfaces.t_inverse_apply(err, u)
-        else:
-            tau = u
+        tau = self.sliding_input(err, u)
         return LawOutput(tau, sigma, k1, k2)

@@ -61,10 +61,5 @@ class StaAdaptive(Law):
         k1, k2 = self.alpha.copy(), beta
         self.v -= dt * beta * s
         self.alpha += dt * self.rate * (np.abs(sigma) > self.alpha_m)
-        if self.surface == "hosmo":
-            tau = self.hosmo_input(err, u)
-        elif self.surface == "quaternion" and self.params.input_transform:
-            tau = self._surfaces.t_inverse_apply(err, u)
-        else:
-            tau = u
+        tau = self.sliding_input(err, u)
         return LawOutput(tau, sigma, k1, k2)
