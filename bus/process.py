@@ -23,6 +23,15 @@ def load_scenario(path: str | Path, name: str) -> dict:
         raise SystemExit(f"{name}: cannot read the resolved scenario {path}: {exc}") from exc
 
 
+def every(tick_hz: float, rate_hz: float, key: str) -> int:
+    """Ticks between two samples of an input at `rate_hz` on a `tick_hz` lockstep tick; ValueError naming
+    ``rates.<key>`` unless the rate divides the tick rate."""
+    n = tick_hz / rate_hz
+    if rate_hz > tick_hz or abs(n - round(n)) > 1e-9:
+        raise ValueError(f"rates.{key}: {rate_hz:g} Hz must divide the tick rate {tick_hz:g} Hz")
+    return round(n)
+
+
 def main(name: str, description: str, build: Callable, report: Callable, argv=None) -> int:
     ap = argparse.ArgumentParser(prog=f"python -m {name}", description=description)
     ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")

@@ -151,13 +151,6 @@ class ControllerNode:
         return {"controller/desired": desired, "controller/telemetry": telemetry}
 
 
-def _every(tick_hz: float, rate_hz: float, key: str) -> int:
-    every = tick_hz / rate_hz
-    if rate_hz > tick_hz or abs(every - round(every)) > 1e-9:
-        raise ValueError(f"rates.{key}: {rate_hz:g} Hz must divide the tick rate {tick_hz:g} Hz")
-    return round(every)
-
-
 def build(scenario: dict) -> tuple[ControllerNode, dict]:
     """The node and the Runner keyword arguments for a resolved scenario."""
     import vehicle
@@ -174,9 +167,9 @@ def build(scenario: dict) -> tuple[ControllerNode, dict]:
     lockstep = mode == "lockstep"
     node = ControllerNode(
         desc, cfg, schedule, tick_hz, lockstep=lockstep,
-        sensors_every=_every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
-        mocap_every=_every(tick_hz, float(rates.get("mocap_hz", tick_hz)), "mocap_hz"),
-        truth_every=_every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
+        sensors_every=process.every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
+        mocap_every=process.every(tick_hz, float(rates.get("mocap_hz", tick_hz)), "mocap_hz"),
+        truth_every=process.every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
     )  # fmt: skip
     duration = float(scenario.get("scenario", {}).get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),

@@ -192,13 +192,6 @@ class PlantNode:
         return out
 
 
-def _every(tick_hz: float, rate_hz: float, key: str) -> int:
-    every = tick_hz / rate_hz
-    if rate_hz > tick_hz or abs(every - round(every)) > 1e-9:
-        raise ValueError(f"rates.{key}: {rate_hz:g} Hz must divide the tick rate {tick_hz:g} Hz")
-    return round(every)
-
-
 def build(scenario: dict) -> tuple[PlantNode, dict]:
     """The node (with its Plant reset to the initial state) and the Runner keyword arguments."""
     import vehicle
@@ -218,8 +211,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
     lockstep = mode == "lockstep"
     node = PlantNode(
         plant, tick_hz, position_mode=desc.joint_mode == "position", lockstep=lockstep,
-        sensors_every=_every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
-        truth_every=_every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
+        sensors_every=process.every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
+        truth_every=process.every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
         seed=node_seed(sc.get("seed", 0)),
         noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
         noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
