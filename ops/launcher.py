@@ -398,8 +398,8 @@ class BusLink:
 
         self.run_id = run_id
         self.control = Control(run_id, config)
-        self.subs = [PassiveSubscriber(self.control.session, run_id, keys.key(run_id, suffix))
-                     for suffix in self.WATCHED]
+        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED]
+        self.sub = PassiveSubscriber(self.control.session, run_id, watched)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
 
@@ -421,13 +421,11 @@ class BusLink:
 
     def drain(self) -> list[tuple[str, bytes]]:
         n = len(self._prefix)
-        samples = sorted((s for sub in self.subs for s in sub.drain()), key=lambda s: s[2])  # arrival order
-        return [(key[n:], payload) for key, payload, _ in samples if key.startswith(self._prefix)]
+        return [(key[n:], payload) for key, payload, _ in self.sub.drain() if key.startswith(self._prefix)]
 
     def close(self) -> None:
         try:
-            for sub in self.subs:
-                sub.close()
+            self.sub.close()
         finally:
             self.control.close()
 
