@@ -39,6 +39,8 @@ from ops import analysis as an
 from ops.monitor_scene import Geometry, blueprint, geometry_from_scenario, link_capsules, thruster_arrows
 
 APP_ID = "aiauv_rig"
+NODE = "monitor"
+"""The live monitor's liveliness token is ``aiauv/<run>/alive/monitor`` (`bus.keys.alive_key`)."""
 
 
 class _Stamp(msgspec.Struct):
@@ -361,7 +363,9 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
            stop: threading.Event | None = None, bus_config=None, rrd_default: str | Path | None = None,
            **monitor_kw) -> Stats:
     """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
-    `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues."""
+    `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues. The token
+    ``alive/monitor`` is declared once subscribed (so a start barrier that waits for it guarantees the monitor
+    misses nothing, as for the recorder: DESIGN §8) and undeclared when it stops listening."""
     from bus import keys
     from bus.lifecycle import PassiveSubscriber
     from bus.session import open_session, resolve
@@ -379,6 +383,7 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     config = bus_config or resolve(scenario.get("bus"))
     with open_session(config) as session:
         sub = PassiveSubscriber(session, run_id)
+        token = session.liveliness().declare_token(keys.alive_key(run_id, NODE))
         try:
             while not stop.is_set() and not mon.stopped and (end is None or time.monotonic() < end):
                 first = sub.get(0.05)
@@ -387,6 +392,7 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
                 batch = [first, *sub.drain()]
                 mon.handle_batch([(k[len(prefix):], p) for k, p, _ in batch if k.startswith(prefix)])
         finally:
+            token.undeclare()
             sub.close()
     close_recording(rec)
     return mon.stats

@@ -2,7 +2,8 @@
 
 The gain tables are parsed from the thesis file (tab-separated rows, values like `$[5e_6 \\quad e_8]^T$`,
 `$1 \\cdot 10^{-5} e_{14}^T$`, `0.0006`); the parser refuses anything it does not understand, so a changed
-text fails loudly rather than passing silently.
+text fails loudly rather than passing silently. The thesis text comes from the `thesis` fixture
+(tests/conftest.py); the tests that do not read it run everywhere.
 """
 
 import math
@@ -16,17 +17,14 @@ from controller import laws, presets
 from controller.laws import TrackingError
 from controller.laws.base import gain_vector
 
-THESIS = Path("/work/shared/seed/000_84c7fa1e0f07e657.txt")
 SYMBOLS = {"ε": "eps", "λ": "lam", "γ_1": "gamma1", "ω_1": "omega1", "β": "beta", "α_m": "alpha_m",
            "k_1": "k1", "k_2": "k2", "k_p": "kp", "k_d": "kd", "k_i": "ki", "L": "L"}
 TERM = re.compile(r"(\d+(?:\.\d+)?)?\s*(?:\\cdot\s*10\^\{(-?\d+)\})?\s*e_\{?(\d+)\}?")
 SCALAR = re.compile(r"^(\d+(?:\.\d+)?)(?:\s*\\cdot\s*10\^\{(-?\d+)\})?$")
 
-pytestmark = pytest.mark.skipif(not THESIS.exists(), reason="thesis text not present")
 
-
-def table_rows(number: str) -> list[list[str]]:
-    lines = THESIS.read_text(encoding="utf-8").splitlines()
+def table_rows(thesis: Path, number: str) -> list[list[str]]:
+    lines = thesis.read_text(encoding="utf-8").splitlines()
     start = next(i for i, ln in enumerate(lines) if re.match(rf"^\s*Table {re.escape(number)}:", ln))
     rows, i = [], start + 1
     while not lines[i].strip():
@@ -72,8 +70,8 @@ SINGLE = ["6.1", "6.2", "6.3", "6.4", "7.2", "7.3", "7.4", "7.5", "7.8", "7.9", 
 
 
 @pytest.mark.parametrize("number", SINGLE)
-def test_single_column_tables_match_the_thesis(number):
-    rows = table_rows(number)
+def test_single_column_tables_match_the_thesis(number, thesis):
+    rows = table_rows(thesis, number)
     assert rows[0][0].strip() == "Gain"
     p = presets.get("table_" + number.replace(".", "_"))
     assert p.table == f"Table {number}"
@@ -98,8 +96,8 @@ MULTI = {
 
 
 @pytest.mark.parametrize("number", list(MULTI))
-def test_multi_column_tables_match_the_thesis(number):
-    rows = table_rows(number)
+def test_multi_column_tables_match_the_thesis(number, thesis):
+    rows = table_rows(thesis, number)
     cases = MULTI[number]
     body = [r for r in rows if r[0].strip() in SYMBOLS]
     assert len(body) >= 4
@@ -118,8 +116,8 @@ def test_multi_column_tables_match_the_thesis(number):
                                            err_msg=f"{number} {case} {name}")
 
 
-def test_section_gains_match_the_thesis_text():
-    text = THESIS.read_text(encoding="utf-8")
+def test_section_gains_match_the_thesis_text(thesis):
+    text = thesis.read_text(encoding="utf-8")
     assert r"$\varepsilon_1 = [0.0001e_{14}]^T$, $\lambda_1 = [0.1e_6 \quad 5e_8]^T$" in text
     p = presets.get("section_3_3_2").params
     assert (p.eps, p.omega1, p.alpha_m) == (1e-4, 8.0, 0.005) and p.lam == presets.v(0.1, 5.0)

@@ -16,7 +16,7 @@ import pytest
 import rerun as rr
 from test_ops_analysis import N, write_run
 
-from bus import codec, keys
+from bus import codec
 from bus import messages as bm
 from ops import monitor as mon
 
@@ -111,8 +111,45 @@ def test_sinks_are_parsed_and_headless_defaults_to_save(monkeypatch, tmp_path):
     assert mon.default_sink(tmp_path / "x.rrd") == ("save", str(tmp_path / "x.rrd"))
 
 
+def test_live_monitor_token_is_declared_once_subscribed_and_gone_on_close(tmp_path):
+    """In-process `attach` on real Zenoh (loopback): ``alive/monitor`` appears after the subscription (a clock
+    and a stop event published the moment the token is seen both arrive: the monitor stops by itself) and is
+    gone when `attach` returns."""
+    import threading
+
+    from bus.lifecycle import Liveliness, Outlet
+    from bus.session import launcher_configs, open_session
+
+    run_id = "monalive"
+    hub, node = launcher_configs()
+    stop, result = threading.Event(), {}
+    with open_session(hub) as session:
+        alive = Liveliness(session, run_id)
+        out = Outlet(session, run_id, "plant")
+        time.sleep(0.2)
+        assert mon.NODE not in alive.alive()
+        th = threading.Thread(target=lambda: result.update(stats=mon.attach(
+            run_id, f"save {tmp_path / 'a.rrd'}", stop=stop, duration_s=30, bus_config=node)))
+        th.start()
+        try:
+            assert alive.wait(lambda a: a == {mon.NODE}, 20)
+            out.publish("clock", bm.ClockTick(tick=0, sim_ns=0), 5_000_000_000)
+            out.publish("ops/events", bm.OpsEvent(kind="stop", text="end"), 5_010_000_000)
+            th.join(20)
+            ended_by_its_stop_event = not th.is_alive()
+        finally:
+            stop.set()
+            th.join(20)
+        assert ended_by_its_stop_event
+        stats = result["stats"]
+        assert (stats.received, stats.early, stats.by_topic) == (2, 0, {"ops/events": 1})
+        assert alive.wait(lambda a: mon.NODE not in a, 5)
+        out.close()
+        alive.close()
+
+
 def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
-    from bus.lifecycle import Outlet
+    from bus.lifecycle import Liveliness, Outlet
     from bus.session import env_for, launcher_configs, open_session
 
     run_id = "montest"
@@ -121,17 +158,15 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
     scenario.write_text(json.dumps({"vehicle": {"model": "eelume_2020", "base_link": 5}}))
     rrd = tmp_path / "live.rrd"
     with open_session(hub) as session:
+        alive = Liveliness(session, run_id)
         proc = subprocess.Popen([sys.executable, "-m", "ops.monitor", "--run-id", run_id, "--scenario",
                                  str(scenario), "--rerun", "save", str(rrd)],
                                 env={**os.environ, **env_for(node)}, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         try:
-            probe = session.declare_publisher(keys.key(run_id, "clock"))
             end = time.monotonic() + 30
-            while not probe.matching_status.matching:  # the monitor's subscription has arrived
+            while not alive.wait(lambda a: mon.NODE in a, 0.1):  # what the launcher's barrier would wait for
                 assert proc.poll() is None and time.monotonic() < end, proc.communicate()
-                time.sleep(0.05)
-            probe.undeclare()
             src = tmp_path / "src.mcap"
             write_run(src, run_id=run_id, n=100)
             from ops import analysis as an
@@ -148,6 +183,8 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
         finally:
             if proc.poll() is None:
                 proc.kill()
+        assert alive.wait(lambda a: mon.NODE not in a, 5)
+        alive.close()
     assert proc.returncode == 0, stderr
     assert "0 malformed" in stdout
     rows = rrd_rows(rrd)
