@@ -9,6 +9,10 @@ x(t) = x₀ ⊕ θ(t), whose derivative is θ̇ = dexp⁻¹(θ, ξ) ≈ ξ + ½[
 SE(3) body twist ξ (joints are Euclidean: θ̇ = q̇). Summing the stages' body velocities without that
 correction (the naive scheme) drops to second order: momentum drifted 1.1e-6 in 5 s at 1 ms, scaling as h²;
 with it the error falls as h⁴ (tests/test_plant_integrator.py).
+
+Every scheme takes `a0`, the acceleration at the start (t, x, v) when the caller already has it: the plant
+evaluates its first stage itself (partly ahead of the command, `Plant.prepare`) and passes it in; with
+a0=None the scheme calls acc(t, x, v). Either way the step is the same arithmetic on the same numbers.
 """
 
 from __future__ import annotations
@@ -45,9 +49,9 @@ def dexpinv_free_flyer(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return out
 
 
-def rk4(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+def rk4(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float, a0=None):
     """One RKMK4 step of (x⁻¹ẋ = v on the group, v̇ = acc) (module docstring): returns (x', v')."""
-    a1 = acc(t, x, v)
+    a1 = acc(t, x, v) if a0 is None else a0
     v2 = v + 0.5 * h * a1
     th2 = 0.5 * h * v
     a2 = acc(t + 0.5 * h, integrate(x, th2), v2)
@@ -64,17 +68,17 @@ def rk4(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, 
     return x_new, v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
 
 
-def rk2(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+def rk2(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float, a0=None):
     """Heun's second-order step: returns (x', v')."""
-    a1 = acc(t, x, v)
+    a1 = acc(t, x, v) if a0 is None else a0
     v2 = v + h * a1
     a2 = acc(t + h, integrate(x, h * v), v2)
     return integrate(x, 0.5 * h * (v + v2)), v + 0.5 * h * (a1 + a2)
 
 
-def euler(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float):
+def euler(acc: Acc, integrate: Integrate, t: float, x: np.ndarray, v: np.ndarray, h: float, a0=None):
     """Semi-implicit (symplectic) Euler: v' = v + h acc(x, v), x' = x ⊕ h v'. First order; for comparison."""
-    v_new = v + h * acc(t, x, v)
+    v_new = v + h * (acc(t, x, v) if a0 is None else a0)
     return integrate(x, h * v_new), v_new
 
 

@@ -3,7 +3,8 @@
     plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("lab"))
     plant.reset(position=(0, 0, -1), q=c_shape)
     plant.step(thruster_commands, joint_inputs, dt=0.01)
-    plant.state, plant.link_states()
+    plant.state, plant.link_poses()     # or link_states() for velocities too
+    plant.prepare()                      # optional, before the next command is known (lockstep after_tick)
 
 A step holds the commands over dt (zero-order hold, like the lockstep rig), cuts dt into integrator steps of
 at most `config.step_s`, and per integrator step advances the actuators first and then the body with
@@ -11,19 +12,31 @@ at most `config.step_s`, and per integrator step advances the actuators first an
 meeting the actuator's own start and end values), the 2020 joints apply the (limited, delayed) torque
 held over the step, and the 2016 joints' P controller is evaluated inside the right-hand side.
 The state is kept in Pinocchio's order; `state` and `link_states()` convert to the thesis's order.
+
+The first right-hand-side evaluation of a step is split (the thrust enters h linearly, (2.1)-(2.2)): the
+command-free part at the current (x, v), i.e. M(q) (Cholesky-factored), the bias h₀ = C ζ + D ζ + g without
+thrust and B(q) (14 × m), and the command's part, v̇ = M⁻¹(τ_q + B f − h₀). `prepare()` evaluates the first
+part ahead (the rig calls it while the rest of the tick's chain runs); `step` always takes the same path,
+using the prepared terms when they were computed at the current state (a reset, a new current or any step
+discards them) and computing them itself otherwise, so a run with prepare() is bit-identical to one without
+(tests/test_plant_prepare.py). The 2016 servo torque depends on the reference (the command) and stays in
+the second part; only the first integrator substep of a step can use the prepared terms.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 import vehicle
 from vehicle.dynamics import solve_spd, terms_pin
 from vehicle.kinematics import link_velocities_world, update
+from vehicle.model import NV
 
 from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque
 from .config import PlantConfig
@@ -64,6 +77,17 @@ class LinkStates:
     omega: np.ndarray
 
 
+class _Prepared(NamedTuple):
+    """The command-free part of a first stage, and the state (the very arrays) it was computed at."""
+
+    xp: np.ndarray
+    vp: np.ndarray
+    current: np.ndarray | None
+    chol: np.ndarray  # upper Cholesky factor of M (LAPACK dpotrf)
+    h0: np.ndarray  # bias without thrust (Pinocchio order)
+    B: np.ndarray  # (14, m) generalized force per newton of each thruster (Pinocchio order)
+
+
 def _input(name: str, value, n: int) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != (n,):
@@ -96,6 +120,19 @@ class Plant:
         self._current = np.array(config.current_m_s, dtype=float) if any(config.current_m_s) else None
         self._jperm = self.model.v_perm[6:] - 6  # joint (thesis index) for each Pinocchio joint dof
         self._integrate = lambda x, dx: pin.integrate(self.model.pin, x, dx)
+        # B(q) = Σ J_linkᵀ wrench: (14, 54) stacked body Jacobians times this (54, m) map (link, wrench row)
+        tmap = self.model.thruster_select[:, None, :] * self.model.thruster_wrench.T[None, :, :]
+        self._thrust_map = tmap.reshape(-1, self.m)
+        self._thrust_map.setflags(write=False)
+        # a private copy of the Pinocchio model with one frame at each link centre, for link_poses()
+        self._pose_model = pin.Model(self.model.pin)
+        centre = [pin.SE3(np.eye(3), np.array([off, 0.0, 0.0])) for off in self.model.centre_offset]
+        self._pose_frames = tuple(
+            self._pose_model.addFrame(pin.Frame(f"link{i + 1}_centre", j, c, pin.FrameType.OP_FRAME))
+            for i, (j, c) in enumerate(zip(self.model.joint_list, centre, strict=True))
+        )
+        self._pose_data = self._pose_model.createData()
+        self._prepared: _Prepared | None = None
         self.saturation_count = 0
         self.reset()
 
@@ -114,11 +151,13 @@ class Plant:
         self._tau_pin = np.zeros(vehicle.NV)  # joint torques held over the step (Pinocchio order)
         self._q_ref_pin = self._xp[7:].copy()  # 2016: hold the initial shape until told otherwise
         self.saturation_count = 0
+        self._prepared = None
 
     def set_current(self, current_m_s) -> None:
         """Change the water current (inertial frame, m/s), e.g. from a schedule."""
         c = _input("current_m_s", current_m_s, 3)
         self._current = c if np.any(c) else None
+        self._prepared = None
 
     @property
     def state(self) -> PlantState:
@@ -144,12 +183,48 @@ class Plant:
         v, w = link_velocities_world(self.model, self.data)
         return LinkStates(self.data.p.copy(), self.data.R.copy(), v, w)
 
+    def link_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (9, 3) of the 9 link centres and their orientations (9, 4) [x, y, z, w], w >= 0
+        (link → world), link 1 first: what link_states() gives, without the Jacobians and velocities. One
+        forward kinematics pass on the private pose model, each centre frame read as position + quaternion
+        (pin.SE3ToXYZQUAT: Eigen's matrix → quaternion, Shepperd's branch choice)."""
+        pm, pd = self._pose_model, self._pose_data
+        pin.forwardKinematics(pm, pd, self._xp)
+        pq = np.array([pin.SE3ToXYZQUAT(pin.updateFramePlacement(pm, pd, f)) for f in self._pose_frames])
+        quat = pq[:, 3:]
+        np.negative(quat, out=quat, where=quat[:, 3:] < 0.0)
+        return pq[:, :3], quat
+
     def kinetic_energy(self) -> float:
         """½ζᵀM(q)ζ with this plant's own M (rigid plus, when on, added mass) [J]."""
         M, _ = terms_pin(self.model, self.data, self._xp, self._vp)
         return 0.5 * float(self._vp @ M @ self._vp)
 
     # ------------------------------------------------------------------------------------------- step
+    def prepare(self) -> None:
+        """Evaluate now what the next step's first right-hand-side evaluation needs that no command changes:
+        M (factored), h₀ and B at the current state (module docstring). Optional, and without effect on the
+        results: a step after prepare() is bit-identical to one without; the terms are dropped at any state
+        change (reset, set_current, step)."""
+        self._prepared = _Prepared(self._xp, self._vp, self._current, *self._command_free_terms())
+
+    def _command_free_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(chol(M), h₀, B) at the current state, Pinocchio order: M ζ̇ + h₀ = τ + B f."""
+        M, h0 = terms_pin(self.model, self.data, self._xp, self._vp, self._current)
+        B = self.data.J.reshape(-1, NV).T @ self._thrust_map
+        chol, info = dpotrf(M)
+        if info != 0:
+            raise ValueError(f"mass matrix: not positive definite (LAPACK info {info})")
+        return chol, h0, B
+
+    def _start_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The prepared terms if they were computed at the current state (the same arrays), else new ones;
+        either way they are used once."""
+        p, self._prepared = self._prepared, None
+        if p is not None and p.xp is self._xp and p.vp is self._vp and p.current is self._current:
+            return p.chol, p.h0, p.B
+        return self._command_free_terms()
+
     def step(self, thruster_commands, joint_inputs, dt: float) -> None:
         """Advance by dt [s] with thruster commands (m,) in [−100, 100] (out-of-range values are clipped and
         counted in `saturation_count`) and joint inputs (8,): torques [Nm] for torque joints (2020), angle
@@ -201,5 +276,12 @@ class Plant:
                 tau_pin[6:] = joint_servo_torque(q_ref, xp[7:], vp[6:], servo)
             return solve_spd(M, tau_pin - hb)
 
-        self._xp, self._vp = self._step(acc, self._integrate, t0, self._xp, self._vp, h)
+        # first stage: the command-free terms (prepared, or now), then only the command's part
+        chol, h0, B = self._start_terms()
+        if position_joints:
+            tau_pin[6:] = joint_servo_torque(q_ref, self._xp[7:], self._vp[6:], servo)
+        a0, info = dpotrs(chol, tau_pin + B @ thrust_at(0.0) - h0)
+        if info != 0:
+            raise ValueError(f"first stage: LAPACK dpotrs failed (info {info})")
+        self._xp, self._vp = self._step(acc, self._integrate, t0, self._xp, self._vp, h, a0=a0)
         self.t = t0 + h

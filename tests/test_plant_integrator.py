@@ -96,3 +96,23 @@ def test_substeps():
     assert substeps(0.01, 0.01) == (1, 0.01)
     assert substeps(0.01, 0.004) == (3, pytest.approx(0.01 / 3))
     assert substeps(0.05, 0.001)[0] == 50
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+def test_a_given_start_acceleration_is_the_same_step(name):
+    """Passing a0 = acc(t, x, v) gives exactly the step that evaluates it itself, and acc is then called
+    one time fewer (the plant's prepared first stage relies on both)."""
+    calls = []
+
+    def acc(t, x, v):
+        calls.append(t)
+        return -x - 0.3 * v * np.abs(v)
+
+    rng = np.random.default_rng(3)
+    x, v = rng.normal(size=14), rng.normal(size=14)
+    step = INTEGRATORS[name]
+    x1, v1 = step(acc, lambda x, dx: x + dx, 0.5, x, v, 0.01)
+    n_own = len(calls)
+    x2, v2 = step(acc, lambda x, dx: x + dx, 0.5, x, v, 0.01, a0=acc(0.5, x, v))
+    assert np.array_equal(x1, x2) and np.array_equal(v1, v2)
+    assert len(calls) == 2 * n_own and calls[0] == 0.5

@@ -3,7 +3,9 @@
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from scipy.spatial.transform import Rotation
 
 import vehicle
 from plant_emulator import Plant, PlantConfig
@@ -24,6 +26,31 @@ def test_state_and_link_states_agree_with_vehicle():
     p, R = vehicle.link_poses(model, vehicle.Data(model), s.x)
     assert np.allclose(links.position, p, atol=1e-12) and np.allclose(links.rotation, R, atol=1e-12)
     assert links.velocity.shape == (9, 3) and np.abs(links.omega).max() == 0.0
+
+
+@pytest.mark.parametrize("make", [vehicle.eelume_2020, vehicle.eelume_2016], ids=["2020-base5", "2016-base1"])
+def test_link_poses_equal_link_states_and_a_reference_conversion(make):
+    """link_poses() (forward kinematics + per-frame quaternion) against link_states() and scipy's matrix →
+    quaternion in 20 random configurations: positions and [x, y, z, w] to 1e-12, unit, w >= 0. The set holds
+    rotations whose direct conversion has w < 0, so the sign convention is exercised."""
+    plant = Plant(make())
+    rng = np.random.default_rng(11)
+    negative_w = 0
+    for _ in range(20):
+        quat = rng.normal(size=4)
+        plant.reset(position=rng.uniform(-3, 3, 3), quaternion=quat / np.linalg.norm(quat),
+                    q=rng.uniform(-1.2, 1.2, 8), zeta=rng.normal(size=14))  # fmt: skip
+        positions, quats = plant.link_poses()
+        links = plant.link_states()
+        ref = Rotation.from_matrix(links.rotation).as_quat()  # [x, y, z, w], either sign
+        ref *= np.where(ref[:, 3:] < 0.0, -1.0, 1.0)
+        negative_w += sum(pin.Quaternion(r).coeffs()[3] < 0 for r in links.rotation)
+        assert positions.shape == (9, 3) and quats.shape == (9, 4)
+        assert np.allclose(positions, links.position, rtol=0, atol=1e-12)
+        assert np.allclose(quats, ref, rtol=0, atol=1e-12)
+        assert np.all(quats[:, 3] >= 0.0) and np.allclose(np.linalg.norm(quats, axis=1), 1.0, atol=1e-14)
+        assert np.allclose(Rotation.from_quat(quats).as_matrix(), links.rotation, rtol=0, atol=1e-12)
+    assert negative_w > 0
 
 
 def test_link_velocities_are_world_frame():
