@@ -3,21 +3,25 @@ baselines measured in the same run, and where each tick's wall time goes.
 
 Measured: ``ops.launcher.run_scenario`` (what ``ops run`` does: plant, mocap bridge, controller, thruster
 driver, recorder on Zenoh) of ``inspection_2020`` (lockstep, ideal, adaptive GSTA) for ``--duration`` s of sim
-time. The real-time factor is sim time over wall time between the recorder's receipt of the first and the
-last clock tick (start-up and shutdown excluded; the whole `ops run` wall time is reported beside it).
+time, ``--rounds`` times (median). The real-time factor is sim time over wall time between the recorder's
+receipt of the first and the last clock tick (start-up and shutdown excluded; what the recorder logged, so a
+recorder that fell behind would lower it); the whole `ops run` wall time is reported beside it.
 
 Baselines, same run, same machine:
+- the rig itself without the nodes' CPU wake-up latency request (``bus.cpu_latency_us = -1``, one run):
+  what the request is worth;
 - the offline loop (``controller.offline.run_offline``): the same plant and controller logic in one process,
   no bus: the compute floor of the lockstep tick;
 - the bus alone (``python -m bus.demo`` with the rig's topology: plant -> mocap -> controller -> driver ->
   plant, 4 sequential hops, trivial on_ticks, a recorder-like subscriber): the transport floor.
 
-Breakdown per tick: each node's segment of the lockstep chain from the recorder's receive times (command k ->
-truth k+1 is the plant's, truth k -> mocap k the bridge's, mocap k -> desired k the controller's, desired k ->
-command k the driver's: each is one hop plus that node's runner work), against that node's on_tick compute
-(the runner's perf counters).
+Breakdown per tick, from the runners' timeline traces (bus/node.py, ``AIAUV_TRACE_DIR``; CLOCK_MONOTONIC
+stamps of one machine): for each node on the chain, its on_tick, the put of its first output (the one the
+next node waits for), and the hop from the end of the upstream node's put to the moment this node's gates were
+met (Zenoh's transport plus the wake-up and decode on the receiving side); after_tick is the work each node
+does off the chain once its output is on the wire.
 
-Reproduce: /work/venv/bin/python benchmarks/bench_lockstep.py [--duration 60] [--no-doc]
+Reproduce: /work/venv/bin/python benchmarks/bench_lockstep.py [--duration 60] [--rounds 3] [--no-doc]
 """
 
 from __future__ import annotations
@@ -41,12 +45,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 HEADING = "## Lockstep real-time factor"
 SCENARIO = "inspection_2020"
 BAR = 5.0
-SEGMENTS = (  # (node, from topic at tick k + offset, to topic at tick k)
-    ("plant_emulator", "driver/command", -1, "plant/truth"),
-    ("mocap_bridge", "plant/truth", 0, "mocap/pose"),
-    ("controller", "mocap/pose", 0, "controller/desired"),
-    ("thruster_driver", "controller/desired", 0, "driver/command"),
-)
+CHAIN = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
 
 
 def offline_rtf(duration_s: float) -> float:
@@ -98,34 +97,54 @@ def demo_per_tick(ticks: int) -> float:
     return (last - first) * 1e-9 / (ticks - 1)
 
 
-def rig(duration_s: float, out_dir: Path):
+def rig(duration_s: float, out_dir: Path, **overrides) -> dict:
+    """One traced `ops run`: its real-time factor and the chain's per-tick timeline."""
     from rig_helpers import launch, load
 
-    t0 = time.perf_counter()
-    run = launch(load(SCENARIO, scenario__duration_s=duration_s), out_dir)
-    total_wall = time.perf_counter() - t0
+    from bus.node import TRACE_COLUMNS, TRACE_ENV
+
+    trace_dir = out_dir / "trace"
+    trace_dir.mkdir()
+    os.environ[TRACE_ENV] = str(trace_dir)
+    try:
+        t0 = time.perf_counter()
+        run = launch(load(SCENARIO, scenario__duration_s=duration_s, **overrides), out_dir)
+        total_wall = time.perf_counter() - t0
+    finally:
+        del os.environ[TRACE_ENV]
     if not run.outcome.ok:
         raise SystemExit(f"the rig run failed: {run.explain()}")
-    log = run.log
-    recv = {s: {m.tick: r.log_ns for m, r in zip(log.decoded(s), log.by_suffix[s], strict=True)}
-            for s in ("clock", "plant/truth", "mocap/pose", "controller/desired", "driver/command")}
-    clock = recv["clock"]
-    ticks = sorted(clock)
-    wall = (clock[ticks[-1]] - clock[ticks[0]]) * 1e-9
-    per_tick = wall / (len(ticks) - 1)
-    segments = {}
-    for node, src, off, dst in SEGMENTS:
-        d = [recv[dst][k] - recv[src][k + off] for k in ticks[1:] if k + off in recv[src] and k in recv[dst]]
-        segments[node] = np.array(d) * 1e-3  # us
-    perf = {n: log.perf(n) for n, *_ in SEGMENTS}
-    sim = (ticks[-1] - ticks[0]) / run.resolved["rates"]["controller_hz"]
-    return {"rtf": sim / wall, "per_tick": per_tick, "segments": segments, "perf": perf,
-            "total_wall": total_wall, "ticks": len(ticks)}
+    clock = [r.log_ns for r in run.log.by_suffix["clock"]]
+    ticks = len(clock)
+    wall = (clock[-1] - clock[0]) * 1e-9
+    sim = (ticks - 1) / run.resolved["rates"]["controller_hz"]
+    col = {c: i for i, c in enumerate(TRACE_COLUMNS)}
+    tr = {n: {int(row[0]): row for row in np.load(trace_dir / f"{n}.npy")} for n in CHAIN}
+    common = sorted(set.intersection(*(set(t) for t in tr.values())))
+    ks = [k for k in common[20:-5] if k + 1 in tr[CHAIN[0]]]  # steady state
+
+    def seg(node, a, b, up=None, k_off=0):
+        src = tr[up] if up else tr[node]
+        return np.array([tr[node][k + k_off][col[b]] - src[k][col[a]] for k in ks]) * 1e-3  # us
+
+    parts = {}
+    for i, node in enumerate(CHAIN):
+        up = CHAIN[i - 1]
+        hop = (seg(node, "first_put_end", "gates_met", up=up, k_off=1) if i == 0
+               else seg(node, "first_put_end", "gates_met", up=up))
+        parts[node] = {"hop": hop, "on_tick": seg(node, "on_tick_start", "on_tick_end"),
+                       "put": seg(node, "on_tick_end", "first_put_end"),
+                       "runner": seg(node, "gates_met", "on_tick_start"),
+                       "after": seg(node, "puts_end", "after_end")}
+    period = seg(CHAIN[0], "gates_met", "gates_met", up=CHAIN[0], k_off=1)
+    return {"rtf": sim / wall, "per_tick": wall / (ticks - 1), "ticks": ticks, "total_wall": total_wall,
+            "parts": parts, "period_us": period}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=60.0, help="sim time of the rig run [s]")
+    ap.add_argument("--duration", type=float, default=60.0, help="sim time of each rig run [s]")
+    ap.add_argument("--rounds", type=int, default=3, help="rig runs (the median one is reported)")
     ap.add_argument("--offline-duration", type=float, default=20.0, help="sim time of the offline loop [s]")
     ap.add_argument("--demo-ticks", type=int, default=2000)
     ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
@@ -133,49 +152,63 @@ def main(argv=None) -> int:
     load = os.getloadavg()[0]
     off = offline_rtf(args.offline_duration)
     demo = demo_per_tick(args.demo_ticks)
+    runs = []
     with tempfile.TemporaryDirectory() as tmp:
-        r = rig(args.duration, Path(tmp))
+        for i in range(args.rounds):
+            d = Path(tmp) / f"round{i}"
+            d.mkdir()
+            runs.append(rig(args.duration, d))
+            print(f"round {i + 1}/{args.rounds}: {runs[-1]['rtf']:.2f}x real time", flush=True)
+        d = Path(tmp) / "no_latency_request"
+        d.mkdir()
+        nolat = rig(args.duration, d, bus__cpu_latency_us=-1)
+        print(f"without the CPU latency request: {nolat['rtf']:.2f}x real time", flush=True)
+    rtfs = sorted(r["rtf"] for r in runs)
+    r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
     cmd = "/work/venv/bin/python benchmarks/bench_lockstep.py" + (
-        f" --duration {args.duration:g}" if args.duration != 60.0 else "")
+        f" --duration {args.duration:g}" if args.duration != 60.0 else "") + (
+        f" --rounds {args.rounds}" if args.rounds != 3 else "")
     rows = [
         f"| offline loop, one process, no bus (baseline) | {10.0 / off:.2f} | {off:.1f}x | "
         f"{r['rtf'] / off:.2f} |",
         f"| bus alone: `bus.demo`, rig topology (baseline) | {demo * 1e3:.2f} | {0.01 / demo:.1f}x | "
         f"{r['rtf'] / (0.01 / demo):.2f} |",
-        f"| **the rig: five processes (`ops run`)** | **{r['per_tick'] * 1e3:.2f}** | **{r['rtf']:.1f}x** | "
-        f"1.00 |",
+        f"| the rig without its CPU wake-up latency request (`bus.cpu_latency_us = -1`), one run | "
+        f"{nolat['per_tick'] * 1e3:.2f} | {nolat['rtf']:.1f}x | {r['rtf'] / nolat['rtf']:.2f} |",
+        f"| **the rig: five processes (`ops run`), median of {len(runs)}** | **{r['per_tick'] * 1e3:.2f}** | "
+        f"**{r['rtf']:.1f}x** | 1.00 |",
     ]
-    seg_rows = []
-    for node, *_ in SEGMENTS:
-        seg = r["segments"][node]
-        comp = r["perf"][node]["compute_p50_ns"] / 1e3 if r["perf"][node] else float("nan")
-        p50 = float(np.percentile(seg, 50))
-        p99 = float(np.percentile(seg, 99))
-        seg_rows.append(f"| {node} | {p50:.0f} | {p99:.0f} | {comp:.0f} | {p50 - comp:.0f} |")
-    seg_sum = sum(float(np.percentile(r["segments"][n], 50)) for n, *_ in SEGMENTS)
+    seg_rows, total = [], 0.0
+    for node in CHAIN:
+        p = r["parts"][node]
+        med = {k: float(np.median(v)) for k, v in p.items()}
+        chain = med["hop"] + med["runner"] + med["on_tick"] + med["put"]
+        total += chain
+        seg_rows.append(f"| {node} | {med['hop']:.0f} | {med['runner']:.0f} | {med['on_tick']:.0f} | "
+                        f"{med['put']:.0f} | {chain:.0f} | {med['after']:.0f} |")
+    period = float(np.median(r["period_us"]))
     verdict = "meets" if r["rtf"] >= BAR else "misses"
-    floor_ms = 10.0 / off + demo * 1e3
     section = "\n".join([
         HEADING, "",
         f"`{SCENARIO}` (2020 robot, ideal profile, adaptive GSTA with the EKF, 100 Hz ticks), "
-        f"{args.duration:g} s of sim time ({r['ticks']} ticks), measured between the recorder's receipt of "
-        f"the first and the last clock tick; 2 cores shared with the rest of the team's work (load average "
-        f"{load:.1f} at the start). Baselines in the same run: the offline loop "
+        f"{args.duration:g} s of sim time ({r['ticks']} ticks) per run, {len(runs)} runs (real-time factors "
+        f"{', '.join(f'{x:.2f}x' for x in rtfs)}; the median run is shown), each measured between the "
+        f"recorder's receipt of the first and the last clock tick; 2 cores shared with the rest of the "
+        f"team's work (load average {load:.1f} at the start). Baselines in the same run: the offline loop "
         f"({args.offline_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
         f"Reproduce: `{cmd}`.", "",
         "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",
-        f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.1f}x; the whole `ops run`, "
-        f"start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
-        f"{args.duration:g} s). The two floors measured beside it add up to {floor_ms:.2f} ms per tick "
-        f"(compute {10.0 / off:.2f} + bus {demo * 1e3:.2f}) against the {10.0 / BAR:.1f} ms per tick of "
-        f"{BAR:g}x; the rest ({r['per_tick'] * 1e3 - floor_ms:.2f} ms) is the five processes, the recorder "
-        f"and the launcher competing for the 2 cores.",
+        f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.2f}x, median; the whole `ops run` "
+        f"of that round, start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
+        f"{args.duration:g} s).",
         "",
-        "Where a tick goes (the lockstep chain's segments from the recorder's receive times; each is one hop "
-        "plus the node's runner work; compute is on_tick alone):", "",
-        "| segment (node) | p50 [µs] | p99 [µs] | on_tick p50 [µs] | hop + runner p50 [µs] |",
-        "|---|---|---|---|---|", *seg_rows,
-        f"| sum of p50 | {seg_sum:.0f} | | | |", ""])
+        "Where a tick goes (median run, p50 per segment in µs, from the runners' timeline traces): hop = end "
+        "of the upstream node's first put to this node's gates met; runner = gates met to on_tick; put = the "
+        "first output on the wire; after_tick runs off the chain.", "",
+        "| node | hop | runner | on_tick | put | on the chain | after_tick (off it) |",
+        "|---|---|---|---|---|---|---|", *seg_rows,
+        f"| sum (p50s) | | | | | {total:.0f} | |",
+        f"| the plant's tick period (p50) | | | | | {period:.0f} | |", ""])
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import time
 from abc import ABC, abstractmethod
 
@@ -160,3 +161,45 @@ def realtime_scheduling(priority: int) -> tuple[int, str]:
     except (AttributeError, OSError) as exc:
         return 0, f"real-time scheduling not applied (SCHED_FIFO {priority}): {exc}; ordinary scheduling"
     return priority, ""
+
+
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+
+
+class CpuLatencyRequest:
+    """A PM QoS request for the CPUs' wake-up latency, held while the object is open (Linux: the value written
+    to /dev/cpu_dma_latency stays in force until that file is closed; the kernel honours the smallest of all
+    requests). 0 µs keeps idle CPUs in the polling idle state instead of halting, as real-time test tools do
+    (cyclictest by default). Measured here (docs/benchmarks.md "Lockstep real-time factor"): a node woken
+    after a 1.5 ms blocking wait ran its next 0.3 ms of compute at about half speed without it, and at about
+    full speed with it (the CPU had gone idle between ticks). The cost: idle CPUs spin while a run lasts.
+
+    ``CpuLatencyRequest(us)``: us < 0 makes no request. `note` is "" or why the request could not be made
+    (not Linux, no permission: the device is root's)."""
+
+    def __init__(self, latency_us: int, device: str = CPU_LATENCY_DEVICE):
+        self.latency_us, self.fd, self.note = int(latency_us), None, ""
+        if self.latency_us < 0:
+            return
+        try:
+            fd = os.open(device, os.O_WRONLY)
+        except OSError as exc:
+            self.note = f"CPU wake-up latency request ({self.latency_us} us) not made: {exc}"
+            return
+        try:
+            os.write(fd, struct.pack("i", self.latency_us))
+        except OSError as exc:
+            os.close(fd)
+            self.note = f"CPU wake-up latency request ({self.latency_us} us) not made: {exc}"
+            return
+        self.fd = fd
+
+    @property
+    def held(self) -> bool:
+        return self.fd is not None
+
+    def close(self) -> None:
+        """Withdraw the request."""
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None

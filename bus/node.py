@@ -7,17 +7,27 @@ A node's logic is a plain object that declares, up front:
 - ``gates``: lockstep gates, a list of ``(suffix, tick_offset)`` or ``(suffix, tick_offset, every)``: tick k
   waits for the message of tick ``j = k + tick_offset`` on `suffix` when ``j >= 0`` and ``j % every == 0``
   (e.g. the plant gates on ("driver/command", -1), so tick 0 runs unconditionally);
-- ``on_tick(tick, t, inputs) -> {suffix: msg or [msgs]}`` (None for nothing);
+- ``on_tick(tick, t, inputs) -> {suffix: msg or [msgs]}`` (None for nothing), put in dict order;
+- optionally ``after_tick(tick, t) -> {suffix: msg or [msgs]}``, called once on_tick's outputs are on the
+  wire: the work of the tick that no node on the lockstep chain waits for (telemetry, outputs nobody gates
+  on, precomputation for the next tick), done while the next node computes. Its outputs are put after
+  on_tick's, stamped with the same tick;
 - optionally ``on_start(start_ns)`` and ``on_stop()``.
 
 The `Runner` owns everything else: the session; subscriptions (Zenoh FIFO channels read on the node's thread,
 `bus.inbox`) and decoding
 (malformed input is counted and reported once per topic on ops/events, never a crash); headers (seq, stamp_ns,
 source); the clock; per-node perf counters; the liveliness token; the start barrier; the stop conditions
-(``duration_ticks``, OpsEvent kind="stop", SIGINT/SIGTERM); a clean close.
+(``duration_ticks``, OpsEvent kind="stop", SIGINT/SIGTERM); a clean close. While it runs, a node process
+is on SCHED_FIFO (``bus.lockstep_priority`` / ``bus.realtime_priority``) and holds a CPU wake-up latency
+request (``bus.cpu_latency_us``, `bus.clock.CpuLatencyRequest`).
 
 In lockstep, a message whose ``tick`` is ahead of the node's tick is held back until the node reaches that
 tick, so what on_tick sees depends only on the tick-stamped messages (a run is deterministic given its seed).
+
+Timeline trace (a diagnostic, off by default): with ``AIAUV_TRACE_DIR`` set, each runner writes
+``<dir>/<node>.npy`` at close, one int64 row per tick of `TRACE_COLUMNS` (CLOCK_MONOTONIC ns, comparable
+across the processes of one machine); benchmarks/bench_lockstep.py splits the lockstep chain with it.
 """
 
 from __future__ import annotations
@@ -25,6 +35,7 @@ from __future__ import annotations
 import gc
 import json
 import math
+import os
 import queue
 import signal
 import sys
@@ -36,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bus import keys
-from bus.clock import Clock, LockstepClock, RealTimeClock, realtime_scheduling
+from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, realtime_scheduling
 from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
@@ -44,6 +55,12 @@ from bus.messages import TOPICS, OpsEvent
 from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
+TRACE_ENV = "AIAUV_TRACE_DIR"
+TRACE_COLUMNS = ("tick", "gates_met", "on_tick_start", "on_tick_end", "first_put_end", "puts_end",
+                 "after_end")
+"""One row per tick of the timeline trace: the tick, then CLOCK_MONOTONIC ns when its gates were met (real
+time: when it woke), when on_tick began and ended, when its first output and all of on_tick's outputs were
+put, and when after_tick's were (= puts_end without after_tick)."""
 
 
 @dataclass(slots=True)
@@ -59,8 +76,9 @@ class Received:
 
 @dataclass
 class Perf:
-    """Per-node counters. Deadline miss: real time, a tick's work ended after the next deadline; lockstep, a
-    tick's compute took longer than the node's period (it would have missed in real time)."""
+    """Per-node counters. Compute is on_tick plus after_tick (``on_tick_ns`` the first alone). Deadline miss:
+    real time, a tick's work ended after the next deadline; lockstep, a tick's compute took longer than the
+    node's period (it would have missed in real time)."""
 
     ticks: int = 0
     deadline_misses: int = 0
@@ -69,12 +87,15 @@ class Perf:
     stale: int = 0
     sched_priority: int = 0  # SCHED_FIFO priority in effect, 0: ordinary scheduling
     last_compute_ns: int = 0
-    compute_ns: array = field(default_factory=lambda: array("q"))
+    compute_ns: array = field(default_factory=lambda: array("q"))  # on_tick + after_tick, per tick
+    on_tick_ns: array = field(default_factory=lambda: array("q"))  # on_tick alone: the chain's share
 
     def summary(self) -> dict:
-        c = np.frombuffer(self.compute_ns, dtype=np.int64) if len(self.compute_ns) else np.zeros(1, np.int64)
+        c, o = (np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(1, np.int64)
+                for a in (self.compute_ns, self.on_tick_ns))
         return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
                 "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
+                "on_tick_p50_ns": int(np.percentile(o, 50)), "on_tick_p99_ns": int(np.percentile(o, 99)),
                 "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
                 "malformed": self.malformed, "stale": self.stale, "sched_priority": self.sched_priority}
 
@@ -156,6 +177,11 @@ class Runner:
         self.stop_requested = False
         self.stop_reason = ""
         self.session = None
+        self._after = getattr(node, "after_tick", None)
+        self._trace_dir = os.environ.get(TRACE_ENV) or None
+        self._trace = array("q")
+        self._gates_met_ns = 0
+        self._first_put_ns = 0
 
     def _gate(self, g):
         suffix, offset, every = (tuple(g) + (1,))[:3]
@@ -182,6 +208,9 @@ class Runner:
         """Undeclare the token and everything else, close the session."""
         if self.session is None:
             return
+        if self._trace_dir is not None:
+            rows = np.frombuffer(self._trace, dtype=np.int64).reshape(-1, len(TRACE_COLUMNS))
+            np.save(os.path.join(self._trace_dir, f"{self.name}.npy"), rows)
         try:
             self.token.undeclare()
             self.liveliness.close()
@@ -269,6 +298,7 @@ class Runner:
         self._release(k)
         missing = self._missing(k)
         if not missing:
+            self._gates_met_ns = time.monotonic_ns()
             return
         end = time.monotonic() + self.bus.lockstep_timeout_s
         while missing and not self.stop_requested:
@@ -280,6 +310,7 @@ class Runner:
             self._drain()
             self._release(k)
             missing = self._missing(k)
+        self._gates_met_ns = time.monotonic_ns()
 
     def _wait_start(self) -> None:
         end = time.monotonic() + self.bus.start_timeout_s
@@ -306,24 +337,44 @@ class Runner:
                 r.stale = True
                 self.perf.stale += 1
         inputs = Inputs(self.latest, self.new, self.perf, k)
+        t = self.clock.t(k)
+        trace = self._trace_dir is not None
+        m0 = time.monotonic_ns() if trace else 0
         t0 = time.perf_counter_ns()
-        out = self.node.on_tick(k, self.clock.t(k), inputs)
+        out = self.node.on_tick(k, t, inputs)
         dt = time.perf_counter_ns() - t0
-        self.perf.compute_ns.append(dt)
-        self.perf.last_compute_ns = dt
+        m1 = time.monotonic_ns() if trace else 0
+        self.perf.on_tick_ns.append(dt)
         self.perf.ticks += 1
         self.new = {s: [] for s in self.subs}
         stamp = self.clock.stamp_ns(k)
-        for suffix, msgs in (out or {}).items():
-            if suffix not in self.pubs and suffix != "ops/events":
-                raise ValueError(f"node {self.name}: on_tick returned {suffix!r}, not a declared publication")
-            for msg in msgs if isinstance(msgs, list | tuple) else (msgs,):
-                self.outlet.publish(suffix, msg, stamp)
+        self._first_put_ns = 0
+        self._publish(out, stamp, "on_tick")
+        m2 = time.monotonic_ns() if trace else 0
+        if self._after is not None:
+            t1 = time.perf_counter_ns()
+            late = self._after(k, t)
+            dt += time.perf_counter_ns() - t1
+            self._publish(late, stamp, "after_tick")
+        if trace:
+            gates = self._gates_met_ns if self.lockstep else m0
+            self._trace.extend((k, gates, m0, m1, self._first_put_ns or m2, m2, time.monotonic_ns()))
+        self.perf.compute_ns.append(dt)
+        self.perf.last_compute_ns = dt
         if self.lockstep:
             if dt > self.budget_ns:
                 self.perf.deadline_misses += 1
         elif time.monotonic_ns() > self.clock.deadline_ns(k + 1):
             self.perf.deadline_misses += 1
+
+    def _publish(self, out: dict | None, stamp: int, where: str) -> None:
+        for suffix, msgs in (out or {}).items():
+            if suffix not in self.pubs and suffix != "ops/events":
+                raise ValueError(f"node {self.name}: {where} returned {suffix!r}, not a declared publication")
+            for msg in msgs if isinstance(msgs, list | tuple) else (msgs,):
+                self.outlet.publish(suffix, msg, stamp)
+                if not self._first_put_ns:
+                    self._first_put_ns = time.monotonic_ns()
 
     def loop(self) -> None:
         stop = lambda: self.stop_requested  # noqa: E731
@@ -356,10 +407,12 @@ class Runner:
         # before the session exists, so that Zenoh's threads inherit the policy
         prio = self.bus.lockstep_priority if self.lockstep else self.bus.realtime_priority
         self.perf.sched_priority, sched_note = realtime_scheduling(prio)
+        latency = CpuLatencyRequest(self.bus.cpu_latency_us)
         try:
             self.open()
-            if sched_note:
-                self.event("info", sched_note)
+            for note in (sched_note, latency.note):
+                if note:
+                    self.event("info", note)
             # Everything alive now (modules, the model, the node) lives for the whole run: freeze it out of
             # the cyclic GC, whose full collections otherwise scan it (~15-20 ms in a node process, a stall
             # of one or two ticks every so often); only what the loop allocates is still collected.
@@ -396,9 +449,20 @@ class Runner:
                     self.event("info", summary, max(self.clock.tick, 0))
         finally:
             self.close()
+            latency.close()
             for sig, h in handlers.items():
                 signal.signal(sig, h)
         return code
+
+
+def tick_outputs(node, tick: int, t: float, inputs) -> dict:
+    """What a runner puts for one tick of `node`, without a bus: on_tick's outputs, then after_tick's (for
+    tests and tools that drive a node's logic directly)."""
+    out = dict(node.on_tick(tick, t, inputs) or {})
+    after = getattr(node, "after_tick", None)
+    if after is not None:
+        out.update(after(tick, t) or {})
+    return out
 
 
 def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:
@@ -406,4 +470,4 @@ def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:
     sys.exit(Runner(node, run_id, mode, **kwargs).run())
 
 
-__all__ = ["Inputs", "PassiveSubscriber", "Perf", "Received", "Runner", "run_node"]
+__all__ = ["Inputs", "PassiveSubscriber", "Perf", "Received", "Runner", "run_node", "tick_outputs"]

@@ -9,7 +9,14 @@ host without editing the scenario):
 
 How the processes of a run find each other (measured, see docs/bus.md "Discovery"): the launcher listens on
 one free port; every node connects to it and listens on ``tcp/127.0.0.1:0``; Zenoh's gossip then gives a
-direct peer-to-peer mesh, which keeps working when the launcher's session is gone.
+direct peer-to-peer mesh, which keeps working when the launcher's session is gone (of each pair, the peer with
+the greater Zenoh id opens the link: ``autoconnect_strategy`` "greater-zid").
+
+Transport (``low_latency``, default on; docs/bus.md "Transport"): Zenoh's lowlatency unicast mode writes a put
+to the socket on the publishing thread instead of handing it to a transmission task, which halves a hop of the
+lockstep chain (≈ 220 → ≈ 110 µs, docs/benchmarks.md). It has no QoS priorities and no fragmentation (every
+message of the rig is < 3 kB, a batch is 64 kB), and a peer in this mode cannot talk to one that is not: a
+third-party tool joining a run takes the run's ``[bus]`` section (``RUN/bus.json``) or sets the same two keys.
 """
 
 from __future__ import annotations
@@ -55,6 +62,10 @@ class BusConfig:
     mode: str = field("peer", choices=("peer", "client"), doc="Zenoh mode")
     multicast_scouting: bool = field(False, doc="multicast discovery (off: the lab network is not ours)")
     gossip: bool = field(True, doc="gossip scouting: peers learn each other through the first connection")
+    low_latency: bool = field(
+        True,
+        doc="Zenoh's lowlatency unicast transport (QoS off): a put is written to the socket on the caller's "
+            "thread, no transmission queue; every process of a run must agree")
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
     realtime_priority: int = field(
@@ -63,6 +74,10 @@ class BusConfig:
     lockstep_priority: int = field(
         10, min=0, max=99,
         doc="lockstep: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
+    cpu_latency_us: int = field(
+        0, min=-1, max=2_000_000,
+        doc="PM QoS CPU wake-up latency each node requests while it runs (/dev/cpu_dma_latency, Linux, root): "
+            "0 keeps idle CPUs polling, not halting, between ticks; -1: no request")
     phase_s: dict[str, float] = field(
         dict(PHASE_S), min=0.0,
         doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "
@@ -106,6 +121,12 @@ class BusConfig:
         cfg.insert_json5("mode", json.dumps(self.mode))
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         cfg.insert_json5("scouting/gossip/enabled", json.dumps(self.gossip))
+        # Of two peers that learn of each other by gossip only the one with the greater Zenoh id connects: no
+        # simultaneous open (with the lowlatency transport two crossing opens could leave a pair unlinked).
+        cfg.insert_json5("scouting/gossip/autoconnect_strategy", '{"peer": {"to_peer": "greater-zid"}}')
+        if self.low_latency:
+            cfg.insert_json5("transport/unicast/lowlatency", "true")
+            cfg.insert_json5("transport/unicast/qos/enabled", "false")
         if self.mode == "peer" or self.listen:
             cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))

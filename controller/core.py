@@ -11,6 +11,12 @@ with `position`, `quaternion` ([x, y, z, w]), `q`, and optionally `velocity` (in
 body frame), `qdot`. In SRMTP mode the task set-points are the poses of the
 reference configuration: the front and back ends of x_d for (2.13), the centre-link pose and the front/back
 pitch and yaw of x_d for (7.29) (our reconstruction; the thesis sets them by hand through a filter).
+
+Ahead of the tick (`prepare`): the node calls ``prepare(t_next, dt_next)`` once its command is on the wire, to
+do the next tick's work that needs no measurement: the EKF's time update (2.6) by dt_next and the reference at
+t_next. `tick` then uses them when its (t, dt) match, so a lockstep run with prepare is the same run, bit for
+bit, as one without (tests/test_controller_offline.py); a longer dt (real time, after a skipped tick) predicts
+the remainder and re-samples the reference.
 """
 
 from __future__ import annotations
@@ -143,6 +149,7 @@ class Controller:
         lb = self._l_back = description.links[0].length_m / 2
         self._S_front = np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]], dtype=float)
         self._S_back = np.array([[0, 0, 0], [0, 0, lb], [0, -lb, 0]], dtype=float)
+        self._predicted_s, self._prepared_ref = 0.0, None  # see prepare()
 
     def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
         self.ekf.reset(x0, zeta0, t)
@@ -155,6 +162,16 @@ class Controller:
         self.law.reset()
         self.rate.reset()
         self._ends_d_cache = None
+        self._predicted_s = 0.0  # EKF time update already done by prepare() for the coming tick [s]
+        self._prepared_ref: tuple[float, Any] | None = None
+
+    def prepare(self, t_next: float, dt_next: float) -> None:
+        """The next tick's work that needs no measurement, done now (module docstring): the EKF's time update
+        by dt_next (observer "ekf") and the reference sample at t_next."""
+        if self.config.observer == "ekf" and self._predicted_s == 0.0:
+            self.ekf.predict(dt_next)
+            self._predicted_s = float(dt_next)
+        self._prepared_ref = (float(t_next), self._sample(t_next))
 
     # ---------------------------------------------------------------------------------------------------
 
@@ -167,7 +184,12 @@ class Controller:
         m = meas or Measurements()
         if self.hosmo is not None:
             return self._hosmo_correct(m)
-        self.ekf.step(dt, m.position, m.position_age_s, m.quaternion, m.q)
+        done, self._predicted_s = self._predicted_s, 0.0
+        if dt > done + 1e-12:
+            self.ekf.predict(dt - done)  # the whole time update, or what prepare() left of it
+        elif dt < done - 1e-12:
+            raise ValueError(f"tick dt {dt} s is shorter than the prepared time update {done} s")
+        self.ekf.update(m.position, m.position_age_s, m.quaternion, m.q)
         return self.ekf.x, self.ekf.zeta
 
     def _hosmo_correct(self, m: Measurements) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +239,8 @@ class Controller:
         t0 = time.perf_counter()
         x, zeta = self.estimate(dt, meas, truth)
         self._kinematics(x)
-        ref = self._sample(t)
+        prepared, self._prepared_ref = self._prepared_ref, None
+        ref = prepared[1] if prepared is not None and prepared[0] == t else self._sample(t)
         task_error: list = []
         zeta_r = zeta_r_dot = None
         if self.config.reference == "srmtp":

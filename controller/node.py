@@ -6,7 +6,8 @@
 (mode, duration_s) and ``[bus]``.
 
 Lockstep (docs/ARCHITECTURE.md step 3): tick k waits for ``robot/sensors`` k and ``mocap/pose`` k on the ticks
-their rates schedule, then publishes ``controller/desired`` k and ``controller/telemetry`` k. Real time: the
+their rates schedule, then publishes ``controller/desired`` k (on_tick) and, once that is on the wire,
+``controller/telemetry`` k (after_tick: nobody on the chain waits for it). Real time: the
 node ticks on its own clock with the latest inputs (zero-order hold); inputs older than
 ``controller.max_input_age_s`` are dropped for that tick and listed in ``telemetry.stale``. An invalid mocap
 frame (``valid=false``) is not used: the EKF predicts through it. The mocap exposure age (tick time minus
@@ -59,6 +60,7 @@ class ControllerNode:
         self.start_ns = 0
         self.ticks = 0
         self.mocap_invalid = 0
+        self._pending = None  # what after_tick turns into this tick's telemetry
 
     def on_start(self, start_ns: int) -> None:
         self.start_ns = 0 if self.lockstep else int(start_ns)
@@ -116,9 +118,25 @@ class ControllerNode:
         joint_ref = np.asarray(ref.q, dtype=float) if self.position_mode else np.zeros(self.nq)
         desired = Desired(tick=tick, thrust=out.thrust.tolist(), joint_torque=out.joint_torque.tolist(),
                           joint_reference=joint_ref.tolist())
+        self._pending = (tick, out, ages, stale, mocap_valid, inputs.perf, time.perf_counter_ns() - t0)
+        return {"controller/desired": desired}
+
+    def after_tick(self, tick: int, t: float) -> dict:
+        """Once controller/desired is on the wire: the tick's telemetry (its compute_ns is on_tick's), then
+        the next tick's time update and reference (`Controller.prepare`)."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return {}
+        if isinstance(pending, dict):  # before the estimator has a state (`_zero`)
+            return pending
+        out = self._telemetry(*pending)
+        self.ctrl.prepare((tick + 1) * self.period_s, self.period_s)
+        return out
+
+    def _telemetry(self, tick, out, ages, stale, mocap_valid, perf, compute_ns) -> dict:
+        ref = out.reference
         x, z = out.x_hat, out.zeta_hat
         zeta_d = np.asarray(getattr(ref, "zeta_d", np.zeros(6 + self.nq)), dtype=float)
-        compute_ns = time.perf_counter_ns() - t0
         telemetry = ControllerTelemetry(
             tick=tick, law=self.config.law, observer=self.config.observer,
             sigma=np.asarray(out.sigma, float).tolist(), k1=np.asarray(out.k1, float).tolist(),
@@ -131,10 +149,10 @@ class ControllerNode:
             tau=np.asarray(out.tau, float).tolist(), wrench_error=out.wrench_error.tolist(),
             task_error=[np.asarray(e, float).tolist() for e in out.task_error],
             compute_ns=int(compute_ns), budget_ns=round(self.config.budget_s * 1e9),
-            deadline_misses=int(inputs.perf.deadline_misses), ticks_skipped=int(inputs.perf.ticks_skipped),
+            deadline_misses=int(perf.deadline_misses), ticks_skipped=int(perf.ticks_skipped),
             input_age_ns=ages, stale=stale, mocap_valid=bool(mocap_valid),
         )  # fmt: skip
-        return {"controller/desired": desired, "controller/telemetry": telemetry}
+        return {"controller/telemetry": telemetry}
 
     def _zero(self, tick, t0, ages, stale, mocap_valid) -> dict:
         """Before the estimator has a state: zero thrust and torque (and the telemetry says so)."""
@@ -148,7 +166,8 @@ class ControllerNode:
             budget_ns=round(self.config.budget_s * 1e9), input_age_ns=ages, stale=stale,
             mocap_valid=bool(mocap_valid),
         )  # fmt: skip
-        return {"controller/desired": desired, "controller/telemetry": telemetry}
+        self._pending = {"controller/telemetry": telemetry}
+        return {"controller/desired": desired}
 
 
 def build(scenario: dict) -> tuple[ControllerNode, dict]:

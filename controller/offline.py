@@ -87,8 +87,12 @@ def run_offline(
     initial: dict | None = None,
     plant_description: Any = None,
     noise: MeasurementNoise = MeasurementNoise(),
+    prepare: bool = False,
 ) -> OfflineResult:
     """Close the loop for `duration` seconds; see the module docstring.
+
+    prepare: call ``Controller.prepare`` after each tick, as the controller node does in its after_tick (the
+    same run, bit for bit: tests/test_controller_offline.py).
 
     initial: keyword arguments of Plant.reset (position, quaternion, q, zeta); default: the reference at t=0.
     plant_description: the "true" vehicle for the plant (default `description`, which the controller uses).
@@ -135,6 +139,8 @@ def run_offline(
         task_errors.append(out.task_error)
         # position-mode joints (2016) take the reference angles q_d, as the node's joint_reference
         plant.step(cmd, np.asarray(out.reference.q, dtype=float) if position_mode else out.joint_torque, dt)
+        if prepare:
+            ctrl.prepare((k + 1) * dt, dt)
     arrays = {k: np.array(v) for k, v in rec.items()}  # k1, k2: (K, n), or (K, 0) for laws without gains
     return OfflineResult(**arrays, task_error=task_errors, ekf_rejected=dict(ctrl.ekf.rejected))
 

@@ -165,7 +165,8 @@ class PlantNode:
         self.last_tick = tick
         sim_ns = round(tick * self.period_s * 1e9)
         # Put order = dict order. Lockstep: plant/truth first (the mocap bridge, next on the chain, gates on
-        # it), then robot/sensors (the controller's other gate), then clock (nobody on the chain waits on it).
+        # it), then robot/sensors (the controller's other gate); the clock, which nobody on the chain waits
+        # on, comes from after_tick.
         out: dict = {}
         s = self.plant.state
         if tick % self.truth_every == 0:
@@ -186,9 +187,17 @@ class PlantNode:
             q = np.asarray(s.q, dtype=float) + self.sigma_q * noise[3:]
             out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
                                                 q=q.tolist())
-        out["clock"] = ClockTick(tick=tick, sim_ns=sim_ns)
         if not self.lockstep and "robot/sensors" in out:  # real time: the bridge works on delayed truth, the
             out = {"robot/sensors": out.pop("robot/sensors"), **out}  # controller (+2 ms) on these sensors
+        return out
+
+    def after_tick(self, tick: int, t: float) -> dict:
+        """Once truth and sensors are on the wire: the clock, and the next step's first right-hand-side
+        evaluation, which needs no command (`Plant.prepare`)."""
+        out = {"clock": ClockTick(tick=tick, sim_ns=round(tick * self.period_s * 1e9))}
+        prepare = getattr(self.plant, "prepare", None)
+        if prepare is not None:
+            prepare()
         return out
 
 

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from bus.clock import LockstepClock, RealTimeClock
+from bus.clock import CPU_LATENCY_DEVICE, CpuLatencyRequest, LockstepClock, RealTimeClock
 
 
 def test_lockstep_ticks_and_sim_stamps():
@@ -123,3 +123,34 @@ def test_realtime_scheduling_applies_fifo_where_permitted():
     else:
         assert out["result"][0] == 0 and "not applied" in out["result"][1]
         assert out["policy"] == os.SCHED_OTHER
+
+
+def _cpu_latency_now() -> int:
+    import os
+    import struct
+
+    fd = os.open(CPU_LATENCY_DEVICE, os.O_RDONLY)
+    try:
+        return struct.unpack("i", os.read(fd, 4))[0]
+    finally:
+        os.close(fd)
+
+
+def test_cpu_latency_request_is_held_until_closed(tmp_path):
+    import os
+
+    none = CpuLatencyRequest(-1)
+    assert not none.held and none.note == ""
+    missing = CpuLatencyRequest(0, device=str(tmp_path / "no-such-device"))
+    assert not missing.held and "not made" in missing.note and "no-such-device" in missing.note
+    if not os.access(CPU_LATENCY_DEVICE, os.W_OK):
+        pytest.skip(f"{CPU_LATENCY_DEVICE} is not writable here (root's)")
+    before = _cpu_latency_now()
+    req = CpuLatencyRequest(0)
+    try:
+        assert req.held and req.note == ""
+        assert _cpu_latency_now() == 0  # the kernel's effective target while the request is held
+    finally:
+        req.close()
+    assert not req.held
+    assert _cpu_latency_now() == before  # withdrawn (unless another process holds one of its own)

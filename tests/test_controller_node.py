@@ -8,7 +8,7 @@ import numpy as np
 import vehicle
 from bus.codec import decode, encode
 from bus.messages import ControllerTelemetry, Desired, MocapPose, RobotSensors
-from bus.node import Inputs, Perf, Received
+from bus.node import Inputs, Perf, Received, tick_outputs
 from controller.node import ControllerNode, build
 from plant_emulator import Plant, PlantConfig
 
@@ -48,12 +48,12 @@ def test_node_closes_the_loop_on_the_plant():
     node.on_start(0)
     perf = Perf()
     # tick 0 without a valid mocap frame: no estimator state yet, zero output
-    out = node.on_tick(0, 0.0, _inputs(0, {"robot/sensors": _messages(plant, 0)["robot/sensors"]}, perf))
+    out = tick_outputs(node, 0, 0.0, _inputs(0, {"robot/sensors": _messages(plant, 0)["robot/sensors"]}, perf))
     assert not node.started and not any(out["controller/desired"].thrust)
     err0 = np.linalg.norm(plant.state.position - [0, 0, -1.0])
     for tick in range(1, 500):
         msgs = _messages(plant, tick, valid=not (200 <= tick < 230))  # a 0.3 s mocap dropout
-        out = node.on_tick(tick, tick * 0.01, _inputs(tick, msgs, perf))
+        out = tick_outputs(node, tick, tick * 0.01, _inputs(tick, msgs, perf))
         d, tel = out["controller/desired"], out["controller/telemetry"]
         assert tel.mocap_valid == (not (200 <= tick < 230))
         # what goes on the wire decodes back to the same message
@@ -88,7 +88,7 @@ def test_hosmo_observer_closes_the_loop_through_a_dropout():
     verr = []
     for tick in range(0, 400):
         msgs = _messages(plant, tick, valid=not (200 <= tick < 230))
-        out = node.on_tick(tick, tick * 0.01, _inputs(tick, msgs, perf))
+        out = tick_outputs(node, tick, tick * 0.01, _inputs(tick, msgs, perf))
         d, tel = out["controller/desired"], out["controller/telemetry"]
         if tick >= 300:
             verr.append(np.array(tel.zeta_hat[:3]) - plant.state.v)

@@ -80,3 +80,36 @@ def test_bad_use_raises():
     hold = Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)
     with pytest.raises(ValueError, match="duration"):
         run_offline(desc, PlantConfig.profile("ideal"), _cfg(), hold, 0.0)
+
+
+def test_prepare_ahead_of_the_tick_is_the_same_run():
+    """Controller.prepare (the node's after_tick: EKF time update and reference ahead) changes nothing: the
+    run with it is bit-identical to the run without, with a moving reference and measurement noise."""
+    sched = Schedule.from_mapping({"times_s": [0.0, 0.5], "x_m": [0.0, 0.05], "z_m": -1.0,
+                                   "yaw_deg": [0.0, 3.0], "shape_angle_deg": 55.0})
+    init = {"position": [0.0, 0.0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55}
+    noise = MeasurementNoise(position_std_m=5e-4, orientation_std_rad=2e-4, joint_std_rad=2e-4)
+    cfg = ControllerConfig.from_mapping({"law": "gsta_adaptive", "preset": "table_6_1", "ekf": IDEAL_EKF})
+    a, b = (run_offline(vehicle.eelume_2020(), PlantConfig.profile("ideal"), cfg, sched, 1.5, seed=3,
+                        initial=init, noise=noise, prepare=p) for p in (False, True))
+    for name in ("position", "x_hat", "zeta_hat", "tau", "thrust", "position_d", "k1"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.abs(a.position_d[-1] - a.position_d[0]).max() > 1e-5  # the (filtered) reference did move
+
+
+def test_prepare_then_a_longer_tick_predicts_the_remainder():
+    """A tick after a skipped one (dt = 2 periods) after prepare(dt = 1 period): the EKF predicts the rest,
+    so the filter time advances by 2 periods either way; a shorter dt than prepared is refused."""
+    desc = vehicle.eelume_2020()
+    x0 = np.r_[0.0, 0.0, -1.0, 0, 0, 0, 1.0, Q55]
+    meas = Measurements(quaternion=x0[3:7], q=x0[7:], position=x0[:3])
+    c1, c2 = (Controller(desc, _cfg(), Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)) for _ in range(2))
+    for c in (c1, c2):
+        c.reset(x0, None, 0.0)
+        c.tick(0.01, 0.01, meas)
+    c2.prepare(0.02, 0.01)
+    o1, o2 = c1.tick(0.03, 0.02, meas), c2.tick(0.03, 0.02, meas)
+    assert np.allclose(o1.x_hat, o2.x_hat, atol=1e-12) and np.allclose(o1.tau, o2.tau, atol=1e-9)
+    c2.prepare(0.04, 0.01)
+    with pytest.raises(ValueError, match="shorter than the prepared"):
+        c2.tick(0.035, 0.005, meas)

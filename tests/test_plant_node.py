@@ -283,7 +283,7 @@ def test_realtime_plant_holds_the_latest_command(tmp_path):
 
 def test_2016_node_in_process_drives_the_joint_servo_from_references():
     """The node's on_tick without the bus (the real Plant): 2016 joints take angle references."""
-    from bus.node import Inputs, Received
+    from bus.node import Inputs, Received, tick_outputs
     from plant_emulator.node import build
 
     sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
@@ -292,14 +292,14 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
     node, kwargs = build(sc)
     assert node.position_mode and node.m == 7 and kwargs["duration_ticks"] == 101
     ref = [0.3, 0, 0, 0, 0, 0, 0, 0]
-    out = node.on_tick(0, 0.0, None)
+    out = tick_outputs(node, 0, 0.0, None)
     assert out["plant/truth"].q == [0.0] * 8 and out["plant/truth"].position == [0.0, 0.0, -0.7]
     for k in range(1, 151):
         c = DriverCommand(tick=k - 1, thruster_command=[0.0] * 7, joint_torque=[0.0] * 8, joint_reference=ref,
                           armed=True, watchdog=False, desired_age_ns=0)
-        out = node.on_tick(k, k * 0.01, Inputs({"driver/command": Received(c, 0)}, {}, None, k))
+        out = tick_outputs(node, k, k * 0.01, Inputs({"driver/command": Received(c, 0)}, {}, None, k))
     q = out["plant/truth"].q
     assert q[0] == pytest.approx(0.3, abs=0.03) and max(abs(x) for x in q[1:]) < 0.05
     assert out["clock"].sim_ns == 150 * PERIOD_NS
     with pytest.raises(RuntimeError, match="expected driver/command 150"):
-        node.on_tick(151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
+        tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
