@@ -1,4 +1,4 @@
-"""Plant.prepare: the command-free part of a step's first stage evaluated ahead, with bit-identical results."""
+"""Plant.prepare: the command-free part of a first stage evaluated ahead, with bit-identical results."""
 
 import math
 
@@ -37,10 +37,8 @@ def _inputs(rng, plant: Plant):
 
 
 def _same(a, b) -> bool:
-    return all(
-        np.array_equal(getattr(a, k), getattr(b, k))
-        for k in ("position", "quaternion", "q", "v", "omega", "qdot", "thrust", "joint_torque")
-    ) and a.t == b.t
+    keys = ("position", "quaternion", "q", "v", "omega", "qdot", "thrust", "joint_torque")
+    return a.t == b.t and all(np.array_equal(getattr(a, k), getattr(b, k)) for k in keys)
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -50,7 +48,6 @@ def test_prepare_before_every_step_is_bit_identical(case):
     make, kw = CASES[case]
     a, b = _plant(make, kw), _plant(make, kw)
     rng = np.random.default_rng(7)
-    moved = 0.0
     for k in range(200):
         u, joints = _inputs(rng, a)
         a.link_poses()
