@@ -8,6 +8,13 @@ Pinocchio model (rigid body only). The items are timed in interleaved rounds, so
 machine hits them alike; reported: median and best round of µs per call, the ratio to aba, and the real-time
 factor dt / (time per step). The bar (issue 2): full model >= 20x real time.
 
+For the lockstep rig (issue 4), where only the plant's work after the command arrives lies on the tick's
+chain: the step after `Plant.prepare()` (each step timed alone, prepare() run before it off the clock),
+prepare() alone, the truth readout `Plant.link_poses()` against what the node did before it
+(`link_states()` + `matrices_to_quaternions`, copied here from plant_emulator/node.py at fabce19), and the
+plant's whole on-chain tick both ways (step, state, link poses with quaternions). The real-time factor is
+given for whole steps only.
+
     /work/venv/bin/python benchmarks/bench_plant.py [--steps 300] [--rounds 9] [--no-write]
 
 Figures go to docs/benchmarks.md under "Plant physics step".
@@ -51,6 +58,26 @@ def _batch_us(fn, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
+    """The node's conversion before link_poses() (fabce19): per matrix through pin.Quaternion, w >= 0."""
+    q = np.empty((len(R), 4))
+    for i, r in enumerate(R):
+        q[i] = pin.Quaternion(r).coeffs()
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q * np.where(q[:, 3:4] < 0.0, -1.0, 1.0)
+
+
+def _split_us(prep, fn, n: int) -> float:
+    """µs per call of fn alone, prep() run before each call outside the clock."""
+    clock, total = time.perf_counter, 0.0
+    for _ in range(n):
+        prep()
+        t0 = clock()
+        fn()
+        total += clock() - t0
+    return total / n * 1e6
+
+
 def _plant(profile: str) -> tuple[Plant, np.ndarray, np.ndarray]:
     plant = Plant(vehicle.eelume_2020(), PlantConfig.profile(profile))
     q = np.radians([45, 0, 45, 0, 45, 0, 45, 0])
@@ -59,15 +86,48 @@ def _plant(profile: str) -> tuple[Plant, np.ndarray, np.ndarray]:
     return plant, np.full(12, 30.0), np.full(8, 1.0)
 
 
+def _tick_before(p: Plant, u, tau, dt):
+    """What the node did on the chain before (fabce19): step, state, link_states(), the quaternions."""
+    p.step(u, tau, dt)
+    _ = p.state
+    matrices_to_quaternions(p.link_states().rotation)
+
+
+def _tick_after(p: Plant, u, tau, dt):
+    """The same with this module's pieces: the step after prepare(), state, link_poses()."""
+    p.step(u, tau, dt)
+    _ = p.state
+    p.link_poses()
+
+
 def measure(steps: int, rounds: int) -> dict:
+    """{item: (median µs, best µs)}: every item timed once per round, rounds interleaved. A timer of None
+    means the item's function times itself and returns µs per call."""
     dt = PlantConfig().step_s
     items = {}
     for profile in ("ideal", "lab"):
         plant, u, tau = _plant(profile)
+        after, _, _ = _plant(profile)
         for _ in range(50):
             plant.step(u, tau, dt)  # warm-up
+            after.prepare()
+            after.step(u, tau, dt)
         items[profile] = (lambda p=plant, u=u, tau=tau: p.step(u, tau, dt), steps)
-    plant, _, _ = _plant("ideal")
+        step_after = lambda p=after, u=u, tau=tau: p.step(u, tau, dt)  # noqa: E731
+        items[f"{profile}_after"] = (lambda p=after, f=step_after: _split_us(p.prepare, f, steps), None)
+    plant, u, tau = _plant("ideal")
+    for _ in range(50):
+        plant.step(u, tau, dt)
+    items["prepare"] = (plant.prepare, 4 * steps)
+    items["link_poses"] = (plant.link_poses, 20 * steps)
+    readout = lambda p=plant: matrices_to_quaternions(p.link_states().rotation)  # noqa: E731
+    items["link_states_quat"] = (readout, 20 * steps)
+    before, _, _ = _plant("ideal")
+    after, _, _ = _plant("ideal")
+    items["tick_before"] = (lambda p=before: _tick_before(p, u, tau, dt), steps)
+    tick_after = lambda p=after: _tick_after(p, u, tau, dt)  # noqa: E731
+    items["tick_after"] = (lambda p=after, f=tick_after: _split_us(p.prepare, f, steps), None)
+
     m, d = plant.model, plant.data
     xp, vp, th = plant._xp.copy(), plant._vp.copy(), np.full(12, 10.0)
     tau14 = np.zeros(14)
@@ -82,7 +142,7 @@ def measure(steps: int, rounds: int) -> dict:
     samples = {k: [] for k in items}
     for _ in range(rounds):
         for key, (fn, n) in items.items():
-            samples[key].append(_batch_us(fn, n))
+            samples[key].append(fn() if n is None else _batch_us(fn, n))
     out = {k: (statistics.median(v), min(v)) for k, v in samples.items()}
     out["dt"] = dt
     return out
@@ -95,6 +155,13 @@ def report(r: dict, where: str) -> str:
         ("one RHS evaluation: M, h (hydro), Cholesky", r["rhs"], False),
         ("Plant.step, ideal profile (full hydro, 12 thrusters)", r["ideal"], True),
         ("Plant.step, lab profile (+ thruster lag, joint delay)", r["lab"], True),
+        ("Plant.prepare() alone (M factored, h without thrust, B; ideal)", r["prepare"], False),
+        ("Plant.step after prepare(), ideal (the part after the command)", r["ideal_after"], False),
+        ("Plant.step after prepare(), lab", r["lab_after"], False),
+        ("truth readout before: link_states() + matrices_to_quaternions", r["link_states_quat"], False),
+        ("truth readout: Plant.link_poses()", r["link_poses"], False),
+        ("plant on-chain tick before: step + state + link_states + quaternions", r["tick_before"], False),
+        ("plant on-chain tick: step after prepare() + state + link_poses()", r["tick_after"], False),
     ]
     lines = [
         HEADING,
