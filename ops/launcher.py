@@ -487,7 +487,7 @@ def plan(
         ]
         if rerun_target:
             argv.append(rerun_target)
-        specs.append(NodeSpec("monitor", tuple(argv), alive_token=False, exits_at_end=False))
+        specs.append(NodeSpec("monitor", tuple(argv), exits_at_end=False))  # waited for: alive/monitor
     return specs
 
 

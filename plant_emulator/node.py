@@ -28,7 +28,6 @@ import time
 import zlib
 
 import numpy as np
-import pinocchio as pin
 
 from bus import process
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
@@ -53,18 +52,6 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     bx, by, bz, bw = b
     return np.array([aw * bx + bw * ax + ay * bz - az * by, aw * by + bw * ay + az * bx - ax * bz,
                      aw * bz + bw * az + ax * by - ay * bx, aw * bw - ax * bx - ay * by - az * bz])
-
-
-def matrices_to_quaternions(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (n, 3, 3) → unit quaternions (n, 4) [x, y, z, w] with w >= 0. Per matrix through
-    Pinocchio's (Eigen's) conversion, which picks the well-conditioned branch (Shepperd's method) itself:
-    ≈ 14 µs for the 9 links, against ≈ 70 µs for the masked vectorized numpy version it replaced."""
-    R = np.asarray(R, dtype=float)
-    q = np.empty((len(R), 4))
-    for i, r in enumerate(R):
-        q[i] = pin.Quaternion(r).coeffs()
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q * np.where(q[:, 3:4] < 0.0, -1.0, 1.0)
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -170,13 +157,12 @@ class PlantNode:
         out: dict = {}
         s = self.plant.state
         if tick % self.truth_every == 0:
-            links = self.plant.link_states()
+            link_position, link_quaternion = self.plant.link_poses()
             out["plant/truth"] = Truth(
                 tick=tick, position=s.position.tolist(), quaternion=s.quaternion.tolist(), q=s.q.tolist(),
                 v=s.v.tolist(), omega=s.omega.tolist(), qdot=s.qdot.tolist(),
                 thrust=np.atleast_1d(s.thrust).tolist(), joint_torque=s.joint_torque.tolist(),
-                link_position=links.position.tolist(),
-                link_quaternion=matrices_to_quaternions(links.rotation).tolist())
+                link_position=link_position.tolist(), link_quaternion=link_quaternion.tolist())
         if tick % self.sensors_every == 0:
             sample_ns = sim_ns if self.lockstep else time.monotonic_ns()
             noise = self.rng.standard_normal(3 + self.nq)
@@ -195,9 +181,7 @@ class PlantNode:
         """Once truth and sensors are on the wire: the clock, and the next step's first right-hand-side
         evaluation, which needs no command (`Plant.prepare`)."""
         out = {"clock": ClockTick(tick=tick, sim_ns=round(tick * self.period_s * 1e9))}
-        prepare = getattr(self.plant, "prepare", None)
-        if prepare is not None:
-            prepare()
+        self.plant.prepare()
         return out
 
 

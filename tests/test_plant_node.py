@@ -18,7 +18,7 @@ from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, Desired, DriverCommand, OpsEvent
 from bus.session import env_for, launcher_configs
-from plant_emulator.node import euler_to_quaternion, initial_state, matrices_to_quaternions
+from plant_emulator.node import euler_to_quaternion, initial_state
 
 PERIOD_NS = 10_000_000
 
@@ -41,16 +41,10 @@ def test_initial_state_from_the_reference():
         initial_state({"reference": {"q_deg": [[1, 2]]}}, 8)
 
 
-def test_rotation_conversions_agree():
+def test_euler_to_quaternion_is_fossens_zyx():
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(0)
-    axes = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5**0.5, 0.5**0.5, 0], [0, 0, 0]])
-    half_turns = Rotation.from_rotvec(np.pi * axes)  # w = 0: the x, y, z branches (and the identity)
-    R = np.concatenate([Rotation.random(40, random_state=1).as_matrix(), half_turns.as_matrix()])
-    q = matrices_to_quaternions(R)
-    assert np.all(q[:, 3] >= 0)
-    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), R, atol=1e-12)
     for _ in range(5):
         r, p, y = rng.uniform(-1, 1, 3)
         np.testing.assert_allclose(Rotation.from_quat(euler_to_quaternion(r, p, y)).as_matrix(),
