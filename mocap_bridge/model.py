@@ -20,72 +20,135 @@ asked with `frame(t)` for the frame delivered at each of its frame instants t:
 
 An invalid frame carries a reason, in priority order "surface", "volume", "dropout". Each random effect has
 its own stream spawned from the seed, and every stream is drawn every frame, so the same seed gives identical
-frames and switching one effect on or off does not change the others.
+frames and switching one effect on or off does not change the others. (A stream whose effect is off, e.g.
+jitter with ``jitter_s = 0``, is not drawn at all: nothing else reads it, so the frames are the same.)
+
+Implementation (the bridge runs on the lockstep chain's critical path): the per-frame work is plain Python
+floats on 3- and 4-tuples, not numpy calls on tiny arrays; the jitter, noise and dropout streams are drawn in
+batches of `BATCH` frames (a batch of n draws is the same numbers as n single draws, tested). The arithmetic
+is the same operation for operation as the numpy formulation it replaced, so frames are bit-identical: the
+one exception is a vector norm, where numpy's dot product fuses multiply and add (different last bits for
+~10 % of vectors), so `_norm3`/`_norm4` keep that dot on a preallocated buffer (one ~0.3 µs call, not the
+~3 µs of `np.linalg.norm` on a fresh array), and `np.arctan2` (numpy's own, not libm's) in the slerp.
+These helpers share module-level buffers: call them from one thread at a time.
 """
 
 from __future__ import annotations
 
 import bisect
-from collections import deque
-from dataclasses import dataclass
+import math
+import struct
+from typing import NamedTuple
 
 import numpy as np
 
 from .config import MocapConfig
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+BATCH = 1024
+"""Frames per batch of the jitter, noise and dropout streams."""
+
+_B3, _B4 = np.empty(3), np.empty(4)
+_DOT3, _DOT4 = _B3.dot, _B4.dot
+_PACK3, _PACK4 = struct.Struct("3d").pack_into, struct.Struct("4d").pack_into  # fill the buffers in one call
+_SMALL = 1e-12  # below this rotation angle / vector norm the exp and log use their first-order forms
+_SMALL_SQ = 1e-24 * (1.0 - 1e-9)  # squared norms below this are below _SMALL whichever way they are summed
 
 
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _norm3(x: float, y: float, z: float) -> float:
+    """‖(x, y, z)‖ exactly as ``np.linalg.norm`` computes it (module docstring)."""
+    if x == 0.0 and y == 0.0 and z == 0.0:
+        return 0.0
+    _PACK3(_B3, 0, x, y, z)
+    return math.sqrt(_DOT3(_B3))
+
+
+def _norm4(x: float, y: float, z: float, w: float) -> float:
+    """‖(x, y, z, w)‖ exactly as ``np.linalg.norm`` computes it."""
+    _PACK4(_B4, 0, x, y, z, w)
+    return math.sqrt(_DOT4(_B4))
+
+
+def _mul(ax, ay, az, aw, bx, by, bz, bw) -> tuple[float, float, float, float]:
+    """Hamilton product (ax, ay, az, aw) ⊗ (bx, by, bz, bw)."""
+    return (aw * bx + bw * ax + ay * bz - az * by,
+            aw * by + bw * ay + az * bx - ax * bz,
+            aw * bz + bw * az + ax * by - ay * bx,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _exp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """Unit quaternion of the rotation vector (x, y, z)."""
+    if x * x + y * y + z * z < _SMALL_SQ:  # first order; the divisor sqrt(1 + angle²/4) is then exactly 1
+        return (0.5 * x, 0.5 * y, 0.5 * z, 1.0)
+    angle = _norm3(x, y, z)
+    if angle < _SMALL:
+        d = math.sqrt(1.0 + 0.25 * angle * angle)
+        return (0.5 * x / d, 0.5 * y / d, 0.5 * z / d, 1.0 / d)
+    k = math.sin(0.5 * angle) / angle
+    return (k * x, k * y, k * z, math.cos(0.5 * angle))
+
+
+def _log(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """Rotation vector of the unit quaternion (x, y, z, w), angle in [0, π]."""
+    if not w >= 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    if x * x + y * y + z * z < _SMALL_SQ:
+        return (2.0 * x, 2.0 * y, 2.0 * z)
+    s = _norm3(x, y, z)
+    if s < _SMALL:
+        return (2.0 * x, 2.0 * y, 2.0 * z)
+    k = 2.0 * float(np.arctan2(s, w)) / s
+    return (k * x, k * y, k * z)
+
+
+def _slerp(q0: tuple, q1: tuple, s: float) -> tuple[float, float, float, float]:
+    """Spherical linear interpolation from q0 (s = 0) to q1 (s = 1) along the shorter arc."""
+    x0, y0, z0, w0 = q0
+    x1, y1, z1, w1 = q1
+    d = x0 * x1 + y0 * y1 + z0 * z1 + w0 * w1
+    if abs(d) < 1e-9:  # the sign could depend on the summation: numpy's own
+        d = float(np.array(q0) @ np.array(q1))
+    if d < 0.0:
+        x1, y1, z1, w1 = -x1, -y1, -z1, -w1
+    lx, ly, lz = _log(*_mul(-x0, -y0, -z0, w0, x1, y1, z1, w1))
+    return _mul(x0, y0, z0, w0, *_exp(s * lx, s * ly, s * lz))
+
+
+def quat_multiply(a, b) -> np.ndarray:
     """Hamilton product a ⊗ b of quaternions [x, y, z, w]."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([
-        aw * bx + bw * ax + ay * bz - az * by,
-        aw * by + bw * ay + az * bx - ax * bz,
-        aw * bz + bw * az + ax * by - ay * bx,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ])
+    return np.array(_mul(*a, *b))
 
 
-def quat_exp(rotvec: np.ndarray) -> np.ndarray:
+def quat_exp(rotvec) -> np.ndarray:
     """Unit quaternion of a rotation vector (angle · axis)."""
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-12:
-        return np.concatenate([0.5 * rotvec, [1.0]]) / np.sqrt(1.0 + 0.25 * angle * angle)
-    return np.concatenate([np.sin(0.5 * angle) / angle * rotvec, [np.cos(0.5 * angle)]])
+    return np.array(_exp(*rotvec))
 
 
-def quat_log(q: np.ndarray) -> np.ndarray:
+def quat_log(q) -> np.ndarray:
     """Rotation vector of a unit quaternion, angle in [0, π]."""
-    q = q if q[3] >= 0.0 else -q
-    s = float(np.linalg.norm(q[:3]))
-    if s < 1e-12:
-        return 2.0 * q[:3]
-    return 2.0 * np.arctan2(s, q[3]) / s * q[:3]
+    return np.array(_log(*q))
 
 
-def quat_conj(q: np.ndarray) -> np.ndarray:
+def quat_conj(q) -> np.ndarray:
     return np.array([-q[0], -q[1], -q[2], q[3]])
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+def slerp(q0, q1, s: float) -> np.ndarray:
     """Spherical linear interpolation from q0 (s = 0) to q1 (s = 1) along the shorter arc."""
-    if q0 @ q1 < 0.0:
-        q1 = -q1
-    return quat_multiply(q0, quat_exp(s * quat_log(quat_multiply(quat_conj(q0), q1))))
+    return np.array(_slerp(tuple(q0), tuple(q1), float(s)))
 
 
-@dataclass(frozen=True)
-class Frame:
-    """One delivered mocap frame. `position`/`quaternion` are zeros/identity when `valid` is False."""
+class Frame(NamedTuple):
+    """One delivered mocap frame. `position`/`quaternion` are zeros/identity when `valid` is False. Plain
+    lists of floats, owned by the frame (the bridge puts them on the wire as they are)."""
 
     index: int  # frame counter from 0
     t: float  # delivery instant [s]
     sample_t: float  # exposure instant the pose belongs to [s]
     valid: bool
-    position: np.ndarray
-    quaternion: np.ndarray
+    position: list[float]
+    quaternion: list[float]
     reason: str  # "" | "dropout" | "volume" | "surface"
     outlier: bool = False  # diagnostics only (the wire does not say)
 
@@ -99,6 +162,39 @@ def _vector(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+def _pose(position, quaternion) -> tuple[float, ...]:
+    """(px, py, pz, qx, qy, qz, qw) as floats: one sum for the common case of 7 finite numbers, the full
+    check (naming the field at fault) otherwise."""
+    try:
+        px, py, pz = position
+        qx, qy, qz, qw = quaternion
+        total = px + py + pz + qx + qy + qz + qw
+        if isinstance(total, float) and math.isfinite(total):
+            return px, py, pz, qx, qy, qz, qw
+    except (TypeError, ValueError):
+        pass
+    p = _vector("position", position, (3,))
+    q = _vector("quaternion", quaternion, (4,))
+    return (*p.tolist(), *q.tolist())
+
+
+def _heights(link_positions) -> tuple[float, ...]:
+    """The z of every link centre, after checking every coordinate (finite, rows of 3)."""
+    try:
+        total, zs = 0.0, []
+        for x, y, z in link_positions:
+            total += x + y + z
+            zs.append(z)
+        if zs and isinstance(total, float) and math.isfinite(total):
+            return tuple(zs)
+    except (TypeError, ValueError):
+        pass
+    links = np.asarray(link_positions, dtype=float)
+    if links.ndim != 2 or links.shape[1] != 3 or not np.all(np.isfinite(links)):
+        raise ValueError(f"mocap truth link_positions: expected finite (n, 3), got {links.shape}")
+    return tuple(links[:, 2].tolist())
+
+
 class MocapModel:
     """Seeded Qualisys emulator over a truth history (module docstring). Mutable; `reset` starts over."""
 
@@ -107,6 +203,15 @@ class MocapModel:
             raise ValueError(f"MocapModel.config: expected a MocapConfig, got {type(config).__name__}")
         self.config = config
         self._seed = seed
+        c = config
+        # which effects can change a frame (decided once: a stream whose effect is off is not drawn)
+        self._jitter_on = c.jitter_s > 0.0
+        self._dropout_on = c.dropout_p_enter > 0.0  # the chain starts good and can never leave it otherwise
+        self._outlier_on = c.outlier_p > 0.0
+        self._keep_s = c.latency_s + c.jitter_s + 2.0 * c.period_s + 0.5
+        lo = tuple(m - 0.5 * s for m, s in zip(c.volume_center_m, c.volume_size_m, strict=True))
+        self._lo, self._hi = lo, tuple(a + s for a, s in zip(lo, c.volume_size_m, strict=True))
+        self._sigma_theta = float(np.deg2rad(c.noise_orientation_deg))
         self.reset()
 
     def reset(self) -> None:
@@ -117,18 +222,26 @@ class MocapModel:
             ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
             streams = [np.random.default_rng(s) for s in ss.spawn(4)]
         self._rng_jitter, self._rng_noise, self._rng_dropout, self._rng_outlier = streams
+        self._jitter: list[float] = []  # batches of draws and the index of the next one
+        self._noise: list[float] = []
+        self._chain: list[float] = []
+        self._i_jitter = self._i_noise = self._i_chain = 0
         self._t: list[float] = []
-        self._pos: deque[np.ndarray] = deque()
-        self._quat: deque[np.ndarray] = deque()
-        self._links: deque[np.ndarray | None] = deque()
+        self._pose: list[tuple[float, ...]] = []  # per truth sample: (px, py, pz, qx, qy, qz, qw) unit q
+        self._links: list[tuple[float, ...] | None] = []  # per truth sample: link-centre heights
         self._lost = False  # Gilbert–Elliott state
-        self._last_frame_t = -np.inf
+        self._last_frame_t = -math.inf
         self.frames = 0
-        c = self.config
-        self._keep_s = c.latency_s + c.jitter_s + 2.0 * c.period_s + 0.5
-        lo = np.asarray(c.volume_center_m) - 0.5 * np.asarray(c.volume_size_m)
-        self._box = (lo, lo + np.asarray(c.volume_size_m))
-        self._sigma_theta = np.deg2rad(c.noise_orientation_deg)
+
+    def prefetch(self) -> None:
+        """Draw the next batch of each stream now if the current one is used up (only then: the numbers are
+        the same whenever this is called); the bridge calls it off the lockstep chain's critical path."""
+        if self._i_noise >= len(self._noise):
+            self._noise, self._i_noise = self._rng_noise.standard_normal(6 * BATCH).tolist(), 0
+        if self._jitter_on and self._i_jitter >= len(self._jitter):
+            self._jitter, self._i_jitter = self._rng_jitter.random(BATCH).tolist(), 0
+        if self._dropout_on and self._i_chain >= len(self._chain):
+            self._chain, self._i_chain = self._rng_dropout.random(BATCH).tolist(), 0
 
     @property
     def last_truth_t(self) -> float | None:
@@ -138,81 +251,89 @@ class MocapModel:
     # -- truth ---------------------------------------------------------------------------------------------
     def add_truth(self, t: float, position, quaternion, link_positions=None) -> None:
         """Append one truth sample (times strictly increasing; a repeated time replaces the last sample)."""
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f"mocap truth t: non-finite {t!r}")
-        p = _vector("position", position, (3,))
-        q = _vector("quaternion", quaternion, (4,))
-        norm = float(np.linalg.norm(q))
+        px, py, pz, qx, qy, qz, qw = _pose(position, quaternion)
+        norm = _norm4(qx, qy, qz, qw)
         if abs(norm - 1.0) > 1e-3:
             raise ValueError(f"mocap truth quaternion: not a unit quaternion (norm {norm:.6f})")
-        links = None
-        if link_positions is not None:
-            links = np.asarray(link_positions, dtype=float)
-            if links.ndim != 2 or links.shape[1] != 3 or not np.all(np.isfinite(links)):
-                raise ValueError(f"mocap truth link_positions: expected finite (n, 3), got {links.shape}")
-        if self._t and t < self._t[-1]:
-            raise ValueError(f"mocap truth t: {t!r} is before the last sample {self._t[-1]!r}")
-        if self._t and t == self._t[-1]:
-            self._t.pop()
-            self._pos.pop()
-            self._quat.pop()
-            self._links.pop()
-        self._t.append(float(t))
-        self._pos.append(p)
-        self._quat.append(q / norm)
-        self._links.append(links)
-        while len(self._t) > 2 and self._t[1] < t - self._keep_s:
-            self._t.pop(0)
-            self._pos.popleft()
-            self._quat.popleft()
-            self._links.popleft()
-
-    def truth_at(self, e: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(instant, position, quaternion, link positions) of the truth at e, interpolated (ends held)."""
-        if not self._t:
-            raise ValueError("mocap: no truth sample yet (add_truth before frame)")
+        heights = None if link_positions is None else _heights(link_positions)
         ts = self._t
+        if ts and t < ts[-1]:
+            raise ValueError(f"mocap truth t: {t!r} is before the last sample {ts[-1]!r}")
+        if ts and t == ts[-1]:
+            ts.pop()
+            self._pose.pop()
+            self._links.pop()
+        ts.append(float(t))
+        self._pose.append((px, py, pz, qx / norm, qy / norm, qz / norm, qw / norm))
+        self._links.append(heights)
+        if len(ts) > 2 and ts[1] < t - self._keep_s:
+            n = 1
+            while len(ts) - n > 2 and ts[n + 1] < t - self._keep_s:
+                n += 1
+            del ts[:n], self._pose[:n], self._links[:n]
+
+    def truth_at(self, e: float) -> tuple[float, tuple, tuple | None]:
+        """(instant, (px, py, pz, qx, qy, qz, qw), link-centre heights or None) of the truth at e,
+        interpolated (ends held)."""
+        ts = self._t
+        if not ts:
+            raise ValueError("mocap: no truth sample yet (add_truth before frame)")
         if e <= ts[0]:
-            return ts[0], self._pos[0].copy(), self._quat[0].copy(), self._links[0]
+            return ts[0], self._pose[0], self._links[0]
         if e >= ts[-1]:
-            return ts[-1], self._pos[-1].copy(), self._quat[-1].copy(), self._links[-1]
+            return ts[-1], self._pose[-1], self._links[-1]
         i = bisect.bisect_right(ts, e) - 1
         s = (e - ts[i]) / (ts[i + 1] - ts[i])
-        pos = (1.0 - s) * self._pos[i] + s * self._pos[i + 1]
-        quat = slerp(self._quat[i], self._quat[i + 1], s)
+        r = 1.0 - s
+        a, b = self._pose[i], self._pose[i + 1]
+        quat = _slerp(a[3:], b[3:], s)
+        pose = (r * a[0] + s * b[0], r * a[1] + s * b[1], r * a[2] + s * b[2], *quat)
         l0, l1 = self._links[i], self._links[i + 1]
-        links = None if l0 is None or l1 is None or l0.shape != l1.shape else (1.0 - s) * l0 + s * l1
-        return e, pos, quat, links
+        links = None if l0 is None or l1 is None or len(l0) != len(l1) else tuple(
+            r * z0 + s * z1 for z0, z1 in zip(l0, l1, strict=True))
+        return e, pose, links
 
     # -- frames --------------------------------------------------------------------------------------------
     def frame(self, t: float) -> Frame:
         """The frame delivered at t (one call per frame instant; see the module docstring)."""
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f"mocap frame t: non-finite {t!r}")
         if t <= self._last_frame_t:
             raise ValueError(f"mocap frame t: {t!r} is not after the previous frame {self._last_frame_t!r}")
-        self._last_frame_t = float(t)
+        t = self._last_frame_t = float(t)
         c = self.config
-        # every stream is drawn every frame, whatever happens to it
-        jitter = c.jitter_s * self._rng_jitter.random()
-        noise = self._rng_noise.standard_normal(6)
-        u_chain = self._rng_dropout.random()
-        u_outlier = self._rng_outlier.random()
-        direction = self._rng_outlier.standard_normal(3)
+        # every stream whose effect is on is drawn every frame, whatever happens to it
+        i = self._i_noise
+        if i >= len(self._noise):  # all three batches are used up together (one draw each per frame)
+            self.prefetch()
+            i = 0
+        n0, n1, n2, n3, n4, n5 = self._noise[i:i + 6]
+        self._i_noise = i + 6
+        jitter = 0.0
+        if self._jitter_on:
+            jitter = c.jitter_s * self._jitter[self._i_jitter]
+            self._i_jitter += 1
+        if self._dropout_on:
+            u_chain = self._chain[self._i_chain]
+            self._i_chain += 1
+        outlier = False
+        if self._outlier_on:
+            outlier = self._rng_outlier.random() < c.outlier_p
+            direction = self._rng_outlier.standard_normal(3).tolist()
 
-        exposure = t - c.latency_s - jitter
-        sample_t, pos, quat, links = self.truth_at(exposure)
-
-        if self._lost:
-            self._lost = not (u_chain < c.dropout_p_exit)
-        else:
-            self._lost = u_chain < c.dropout_p_enter
-
-        lo, hi = self._box
-        heights = links[:, 2] if links is not None else pos[2:3]
-        if np.any(heights > c.surface_z_m):
+        sample_t, pose, heights = self.truth_at(t - c.latency_s - jitter)
+        px, py, pz, qx, qy, qz, qw = pose
+        if self._dropout_on:
+            if self._lost:
+                self._lost = not (u_chain < c.dropout_p_exit)
+            else:
+                self._lost = u_chain < c.dropout_p_enter
+        lo, hi = self._lo, self._hi
+        if (pz > c.surface_z_m) if heights is None else (heights != () and max(heights) > c.surface_z_m):
             reason = "surface"
-        elif np.any(pos < lo) or np.any(pos > hi):
+        elif not (lo[0] <= px <= hi[0] and lo[1] <= py <= hi[1] and lo[2] <= pz <= hi[2]):
             reason = "volume"
         elif self._lost:
             reason = "dropout"
@@ -222,13 +343,16 @@ class MocapModel:
         index = self.frames
         self.frames += 1
         if reason:
-            return Frame(index, float(t), float(sample_t), False, np.zeros(3), IDENTITY.copy(), reason)
-        meas_pos = pos + c.noise_position_m * noise[:3]
-        outlier = u_outlier < c.outlier_p
+            return Frame(index, t, float(sample_t), False, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], reason)
+        sp = c.noise_position_m
+        mx, my, mz = px + sp * n0, py + sp * n1, pz + sp * n2
         if outlier:
-            norm = float(np.linalg.norm(direction))
-            unit = direction / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
-            meas_pos = meas_pos + c.outlier_m * unit
-        meas_quat = quat_multiply(quat, quat_exp(self._sigma_theta * noise[3:]))
-        meas_quat /= np.linalg.norm(meas_quat)
-        return Frame(index, float(t), float(sample_t), True, meas_pos, meas_quat, "", bool(outlier))
+            norm = _norm3(*direction)
+            ux, uy, uz = (d / norm for d in direction) if norm > 1e-12 else (1.0, 0.0, 0.0)
+            om = c.outlier_m
+            mx, my, mz = mx + om * ux, my + om * uy, mz + om * uz
+        st = self._sigma_theta
+        x, y, z, w = _mul(qx, qy, qz, qw, *_exp(st * n3, st * n4, st * n5))
+        norm = _norm4(x, y, z, w)
+        return Frame(index, t, float(sample_t), True, [mx, my, mz], [x / norm, y / norm, z / norm, w / norm],
+                     "", outlier)

@@ -36,7 +36,7 @@ from bus import process
 from bus.messages import MocapPose, Truth
 
 from .config import MocapConfig
-from .model import IDENTITY, MocapModel
+from .model import MocapModel
 
 NAME = "mocap_bridge"
 
@@ -85,27 +85,33 @@ class MocapNode:
         return ready
 
     def on_tick(self, tick: int, t: float, inputs) -> dict | None:
+        model = self.model
         for m in self._truths(tick, inputs):
-            t_truth = self._seconds(m.header.stamp_ns)
-            last = self.model.last_truth_t
+            t_truth = (m.header.stamp_ns - self.start_ns) * 1e-9
+            last = model.last_truth_t
             if last is not None and t_truth < last:
                 continue  # out of order in real time: an older truth than the history's end adds nothing
-            self.model.add_truth(t_truth, m.position, m.quaternion, m.link_position)
-        if self.model.last_truth_t is None:
+            model.add_truth(t_truth, m.position, m.quaternion, m.link_position)
+        if model.last_truth_t is None:
             return None  # real time, before the first truth: nothing to measure yet
         now = t if self.lockstep else self._seconds(time.monotonic_ns())
-        f = self.model.frame(now)
+        f = model.frame(now)
         valid, reason = f.valid, f.reason
-        if valid and any(a <= now < a + d for a, d in self.blackouts):
+        if valid and self.blackouts and any(a <= now < a + d for a, d in self.blackouts):
             valid, reason = False, "dropout"
-        position = f.position.tolist() if valid else [0.0, 0.0, 0.0]
-        quaternion = f.quaternion.tolist() if valid else IDENTITY.tolist()
-        if not valid:
+        if valid:
+            position, quaternion = f.position, f.quaternion  # the frame's own lists
+        else:
+            position, quaternion = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
             self.invalid[reason] = self.invalid.get(reason, 0) + 1
         self.published += 1
         sample_ns = int(round(f.sample_t * 1e9)) + self.start_ns
         return {"mocap/pose": MocapPose(tick=tick, frame=f.index, sample_ns=sample_ns, valid=valid,
                                         position=position, quaternion=quaternion, reason=reason)}
+
+    def after_tick(self, tick: int, t: float) -> None:
+        """Off the critical path (bus.node): draw the model's next batch of random numbers if it is due."""
+        self.model.prefetch()
 
 
 def build(scenario: dict) -> tuple[MocapNode, dict]:
@@ -124,7 +130,7 @@ def build(scenario: dict) -> tuple[MocapNode, dict]:
     faults = scenario.get("faults", {}).get("events", ())
     blackouts = tuple((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
                       for f in faults if f.get("kind") == "mocap_blackout")
-    truth_every = max(1, round(tick_hz / truth_hz))
+    truth_every = process.every(tick_hz, truth_hz, "truth_hz")
     node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz)
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),

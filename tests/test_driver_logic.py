@@ -118,3 +118,54 @@ def test_config_section():
         with pytest.raises(ConfigError) as exc:
             DriverConfig.from_mapping(data)
         assert exc.value.key == key
+
+
+def test_lists_and_arrays_give_the_same_output():
+    """The one-check path (lists of floats, as decoded from the bus) and the detailed one (anything else:
+    arrays, ints) accept the same commands and send the same floats."""
+    a = Driver(DriverConfig(armed_on_start=True), M, NQ)
+    b = Driver(DriverConfig(armed_on_start=True), M, NQ)
+    c = Driver(DriverConfig(armed_on_start=True), M, NQ)
+    thrust, torque, ref = desired(1.3)
+    assert a.accept(0.0, thrust, torque, ref)
+    assert b.accept(0.0, thrust.tolist(), torque.tolist(), ref.tolist())
+    assert c.accept(0.0, [int(x) for x in thrust], [int(x) for x in torque], [0] * NQ)
+    oa, ob = a.output(0.01), b.step(0.01)
+    for x, y in zip((oa.thruster_command, oa.joint_torque, oa.joint_reference), ob[:3], strict=True):
+        assert x.tolist() == y and all(type(v) is float for v in y)
+    assert (oa.watchdog, oa.desired_age_s, oa.event) == ob[3:]
+    cmd, tau, reference = c.step(0.01)[:3]
+    assert cmd == force_to_command_list([int(x) for x in thrust]) and reference == [0.0] * NQ
+    assert all(type(v) is float for v in cmd + tau + reference)
+
+
+def force_to_command_list(f):
+    from thruster_driver.mapping import force_to_command
+
+    return force_to_command(np.asarray(f, dtype=float)).tolist()
+
+
+@pytest.mark.parametrize(
+    "make, text",
+    [
+        (lambda t, q, r: (t[:3] + [float("nan")] + t[4:], q, r), "thrust[3] is not finite (np.float64(nan))"),
+        (lambda t, q, r: (t, q[:1] + [-np.inf] + q[2:], r),
+         "joint_torque[1] is not finite (np.float64(-inf))"),
+        (lambda t, q, r: (t, q, r + [0.0]), "joint_reference: expected 8 values, got shape (9,)"),
+        (lambda t, q, r: ([[x] for x in t], q, r), "thrust: expected 12 values, got shape (12, 1)"),
+    ],
+)
+def test_bad_lists_are_rejected_with_the_detailed_reason(make, text):
+    d = Driver(DriverConfig(armed_on_start=True), M, NQ)
+    thrust, torque, ref = (x.tolist() for x in desired())
+    assert d.accept(0.0, thrust, torque, ref)
+    held = d.step(0.0)[0]
+    assert not d.accept(0.01, *make(thrust, torque, ref))
+    assert d.last_rejection == text and d.rejected == 1 and d.step(0.01)[0] == held
+
+
+def test_bad_limits_are_refused_at_construction():
+    with pytest.raises(ValueError, match="f_max"):
+        Driver(DriverConfig(), M, NQ, f_max=np.r_[np.full(M - 1, 60.0), 0.0])
+    with pytest.raises(ValueError, match="torque limit"):
+        Driver(DriverConfig(), M, NQ, torque_limit=-1.0)

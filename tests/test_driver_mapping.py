@@ -46,3 +46,17 @@ def test_torque_clamp():
 def test_bad_input_raises(call, word):
     with pytest.raises(ValueError, match=word):
         call()
+
+
+def test_list_maps_equal_the_numpy_maps_bit_for_bit():
+    from thruster_driver.mapping import clamped, commands
+
+    rng = np.random.default_rng(4)
+    f = np.concatenate([rng.normal(0, 80, 500), [0.0, -0.0, 60.0, -60.0, 1e-300, -1e300]])
+    f_max = rng.uniform(20, 70, f.size)
+    got, ref = commands(f.tolist(), f_max.tolist()), force_to_command(f, f_max).tolist()
+    assert got == ref and [np.copysign(1, v) for v in got] == [np.copysign(1, v) for v in ref]
+    assert min(got) == -100.0 and max(got) == 100.0
+    tau = np.concatenate([rng.normal(0, 20, 500), [0.0, -0.0, 16.0, -16.0]])
+    got, ref = clamped(tau.tolist(), 16.0), clamp_torque(tau, 16.0).tolist()
+    assert got == ref and [np.copysign(1, v) for v in got] == [np.copysign(1, v) for v in ref]

@@ -17,13 +17,16 @@ arrived then), so the watchdog is tripped from the start.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import DriverConfig
-from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, clamp_torque, force_to_command
+from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, _positive, clamped, commands
 from .watchdog import Watchdog
+
+_FLOAT = {float}
 
 
 @dataclass(frozen=True)
@@ -50,15 +53,16 @@ class Driver:
         lim = config.torque_limit_nm
         self.torque_limit = float(lim if lim is not None else (TORQUE_LIMIT_2020_NM if torque_limit is None
                                                                  else torque_limit))
+        # checked once here (force_to_command and clamp_torque would refuse them with these errors)
+        self._f_max = _positive("f_max", self.f_max).tolist()
+        _positive("torque limit", self.torque_limit)
         self.watchdog = Watchdog(config.watchdog_timeout_s)
         self.armed = bool(config.armed_on_start)
         self.accepted = 0
         self.rejected = 0
         self.last_rejection = ""
-        self._thrust = np.zeros(self.m)
-        self._torque = np.zeros(self.nq)
-        self._reference = np.zeros(self.nq)
-        self._command, self._torque_cmd = np.zeros(self.m), np.zeros(self.nq)
+        self._reference = [0.0] * self.nq
+        self._command, self._torque_cmd = [0.0] * self.m, [0.0] * self.nq
         self._t_desired: float | None = None
         self._t_first: float | None = None
 
@@ -68,43 +72,59 @@ class Driver:
     def disarm(self) -> None:
         self.armed = False
 
-    def accept(self, t: float, thrust, joint_torque, joint_reference) -> bool:
-        """Take a desired command that arrived at t [s]; False (rejected, counted, reason kept) if bad."""
-        problem = ""
+    def _checked(self, thrust, joint_torque, joint_reference) -> tuple[list, list, list] | str:
+        """The three as lists of finite floats of the right lengths, or the problem. One check for the common
+        case (lists of floats, as decoded from the bus); the detailed one, which names the first value at
+        fault, otherwise."""
+        m, nq = self.m, self.nq
+        if (type(thrust) is list and type(joint_torque) is list and type(joint_reference) is list
+                and len(thrust) == m and len(joint_torque) == nq and len(joint_reference) == nq):
+            values = thrust + joint_torque + joint_reference
+            if {*map(type, values)} == _FLOAT and math.isfinite(sum(values)):
+                return thrust, joint_torque, joint_reference.copy()  # the first two are mapped into new lists
         arrays = []
         for name, value, n in (("thrust", thrust, self.m), ("joint_torque", joint_torque, self.nq),
                                ("joint_reference", joint_reference, self.nq)):
             a = np.asarray(value, dtype=float)
             if a.shape != (n,):
-                problem = f"{name}: expected {n} values, got shape {a.shape}"
-                break
+                return f"{name}: expected {n} values, got shape {a.shape}"
             bad = np.flatnonzero(~np.isfinite(a))
             if bad.size:
-                problem = f"{name}[{int(bad[0])}] is not finite ({a[bad[0]]!r})"
-                break
-            arrays.append(a)
-        if problem:
+                return f"{name}[{int(bad[0])}] is not finite ({a[bad[0]]!r})"
+            arrays.append(a.tolist())
+        return tuple(arrays)
+
+    def accept(self, t: float, thrust, joint_torque, joint_reference) -> bool:
+        """Take a desired command that arrived at t [s]; False (rejected, counted, reason kept) if bad."""
+        checked = self._checked(thrust, joint_torque, joint_reference)
+        if type(checked) is str:
             self.rejected += 1
-            self.last_rejection = problem
+            self.last_rejection = checked
             return False
-        self._thrust, self._torque, self._reference = (a.copy() for a in arrays)
-        self._command = force_to_command(self._thrust, self.f_max)  # mapped once, sent while it is live
-        self._torque_cmd = clamp_torque(self._torque, self.torque_limit)
+        thrust, torque, self._reference = checked
+        self._command = commands(thrust, self._f_max)  # mapped once, sent while it is live
+        self._torque_cmd = clamped(torque, self.torque_limit)
         self._t_desired = float(t)
         self.accepted += 1
         return True
 
-    def output(self, t: float) -> DriverOutput:
-        """What is sent to the robot at t [s] (see the module docstring)."""
+    def step(self, t: float) -> tuple[list[float], list[float], list[float], bool, float, str]:
+        """What is sent to the robot at t [s] (module docstring) as (thruster_command, joint_torque,
+        joint_reference, watchdog, desired_age_s, event), plain lists of their own: `output` without the
+        numpy arrays (the node's per-tick path)."""
         if self._t_first is None:
             self._t_first = float(t)
         since = self._t_desired if self._t_desired is not None else self._t_first
         age = max(float(t) - since, 0.0)
         stale = self.watchdog.check(age if self._t_desired is not None else None)
-        live = self.armed and not stale
-        if live:
+        if self.armed and not stale:
             command, torque = self._command.copy(), self._torque_cmd.copy()
         else:
-            command, torque = np.zeros(self.m), np.zeros(self.nq)
-        return DriverOutput(command, torque, self._reference.copy(), self.armed, bool(stale), age,
-                            self.watchdog.event)
+            command, torque = [0.0] * self.m, [0.0] * self.nq
+        return command, torque, self._reference.copy(), bool(stale), age, self.watchdog.event
+
+    def output(self, t: float) -> DriverOutput:
+        """What is sent to the robot at t [s] (see the module docstring)."""
+        command, torque, reference, stale, age, event = self.step(t)
+        return DriverOutput(np.array(command), np.array(torque), np.array(reference), self.armed, stale, age,
+                            event)

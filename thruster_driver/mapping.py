@@ -7,6 +7,10 @@ motor current (±23 A) and, by the driver's *linear* assumption, to the force (�
 
 The plant's true map is not linear (plant_emulator.actuators); the driver does not know that, as in the lab.
 Joint torques are clamped to ±16 Nm (2020, thesis 2.2.2).
+
+`force_to_command`/`clamp_torque` take and give numpy arrays (any shape, checked); `commands`/`clamped` are
+the same maps on plain lists of floats already checked by the caller (the driver's per-tick path: one Python
+loop over 12 or 8 numbers instead of a dozen numpy calls), equal to them bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -48,3 +52,15 @@ def clamp_torque(tau, limit=TORQUE_LIMIT_2020_NM) -> np.ndarray:
     """Joint torque(s) [Nm] clamped to ±limit."""
     lim = _positive("torque limit", limit)
     return np.clip(_finite("desired joint torque", tau), -lim, lim)
+
+
+def commands(f: list[float], f_max: list[float]) -> list[float]:
+    """`force_to_command` on lists: f finite, f_max > 0 per thruster (the caller checked both)."""
+    lim = COMMAND_LIMIT
+    return [u if -lim <= (u := lim * x / m) <= lim else (lim if u > 0.0 else -lim)
+            for x, m in zip(f, f_max, strict=True)]
+
+
+def clamped(tau: list[float], limit: float) -> list[float]:
+    """`clamp_torque` on a list: tau finite, limit > 0 (the caller checked both)."""
+    return [x if -limit <= x <= limit else (limit if x > 0.0 else -limit) for x in tau]

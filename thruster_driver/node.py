@@ -60,26 +60,24 @@ class DriverNode:
                     d.disarm()
         for r in inputs.new.get("controller/desired", ()):
             m = r.msg
-            if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque, m.joint_reference):
+            if not d.accept((m.header.stamp_ns - self.start_ns) * 1e-9, m.thrust, m.joint_torque,
+                            m.joint_reference):
                 if d.rejected == 1 or d.rejected % 100 == 0:
                     events.append(OpsEvent(kind="info", node=NAME, tick=tick,
                                            text=f"rejected desired #{d.rejected} (tick {m.tick}): "
                                                 f"{d.last_rejection}; holding the last good command"))
         now = t if self.lockstep else self._seconds(time.monotonic_ns())
-        out = d.output(now)
-        if out.event:
+        command, torque, reference, stale, age, event = d.step(now)
+        if event:
             events.append(OpsEvent(kind="info", node=NAME, tick=tick,
-                                   text=f"watchdog {out.event}: desired age {out.desired_age_s:.3f} s "
+                                   text=f"watchdog {event}: desired age {age:.3f} s "
                                         f"(timeout {d.watchdog.timeout_s:g} s)"))
-        cmd = DriverCommand(tick=tick, thruster_command=out.thruster_command.tolist(),
-                            joint_torque=out.joint_torque.tolist(),
-                            joint_reference=out.joint_reference.tolist(),
-                            armed=out.armed, watchdog=out.watchdog,
-                            desired_age_ns=int(round(out.desired_age_s * 1e9)))
-        result: dict = {"driver/command": cmd}
+        cmd = DriverCommand(tick=tick, thruster_command=command, joint_torque=torque,
+                            joint_reference=reference, armed=d.armed, watchdog=stale,
+                            desired_age_ns=int(round(age * 1e9)))
         if events:
-            result["ops/events"] = events
-        return result
+            return {"driver/command": cmd, "ops/events": events}
+        return {"driver/command": cmd}
 
 
 def duration_ticks(scenario: dict, tick_hz: float, rate_hz: float, lockstep: bool) -> int:
