@@ -14,6 +14,9 @@ t_0 holds the first truth). The bridge then computes frame k while the plant ste
 from t_{k-1} to t_k, and the mocap hop leaves the lockstep critical path; frames are bit-identical to the
 gate-0 ones (tested), so the run stays deterministic. (The 1 ns margin: an exposure exactly one period back,
 t_k - T in floating point, lands just after t_{k-1} for ~2 % of the ticks, where truth k would matter.)
+`after_tick` (bus.node: run once the pose is on the wire) draws the model's next batch of random numbers
+when it is due, so no on_tick pays for it. Truth must come at a rate that divides the tick
+(`bus.process.every`, ValueError naming ``rates.truth_hz``).
 Times: sim time (stamps are k·period). Real time: the node ticks at the mocap rate on its own clock; truth
 times are their publish stamps and the frame is the one delivered now, both relative to the run's start
 instant; `sample_ns` is then CLOCK_MONOTONIC like every stamp.
