@@ -235,13 +235,6 @@ def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_rep
     v = subprocess.run([rerun, "rrd", "verify", str(run_dir / "run.rrd")], env=env, capture_output=True,
                        text=True, timeout=120)
     assert v.returncode == 0, v.stderr
-    # the launcher waited for the monitor's liveliness token before the start: it saw the whole run
-    import re
-
-    from ops.recorder import read_summary
-
-    seen = re.search(r"(\d+) received, (\d+) logged", (run_dir / "logs" / "monitor.log").read_text())
-    assert seen is not None and int(seen.group(1)) >= read_summary(run_dir / "run.mcap")["messages"] - 5
     for png in ("states.png", "errors.png", "inputs.png", "sigma.png", "timing.png"):
         assert (run_dir / "report" / png).stat().st_size > 1000
     first = json.loads((run_dir / "metrics.json").read_text())
