@@ -1,18 +1,19 @@
 """The five-process lockstep rig, before and after a change of the bus and node wiring, in the same run:
 real-time factor, wall time per tick and CPU per tick of every process.
 
-    /work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref REF [--duration 20] [--rounds 3] [--no-doc]
+    /work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref REF [--owned PATH ...] [--duration 20]
+        [--rounds 3] [--label TEXT] [--no-doc]
 
-Two source trees are built from ``HEAD`` (``git archive``): "before" with the files of this work
-(``bus/``, ``plant_emulator/node.py``, ``mocap_bridge/node.py``, ``thruster_driver/node.py``) taken from
-`--base-ref`, "after" with them taken from the working tree; everything else (controller, ops, vehicle) is the
-same in both. Rounds alternate before/after; each round, in a child process whose PYTHONPATH is that tree
-(the node processes inherit it), runs ``ops.launcher.run_scenario`` of ``inspection_2020`` (lockstep) twice,
-`--short` and `--duration` s of sim time, while a sampler thread reads /proc utime+stime of each child
-process every 10 ms. The differences of the two runs cancel start-up and shutdown: the real-time factor is
-the extra sim time over the extra wall time, CPU per tick each process's extra CPU over the extra ticks;
-"launcher" is the `ops run` process itself (its passive subscription and its supervision). Medians over the
-rounds; the recorder-stamped RTF (as benchmarks/bench_lockstep.py measures it) is reported beside.
+Two source trees are built from ``HEAD`` (``git archive``): "before" with the files of this work (``--owned``;
+default ``bus/``, ``plant_emulator/node.py``, ``mocap_bridge/node.py``, ``thruster_driver/node.py``) taken
+from `--base-ref`, "after" with them taken from the working tree; everything else is the same in both. Rounds
+alternate before/after; each round, in a child process whose PYTHONPATH is that tree (the node processes
+inherit it), runs ``ops.launcher.run_scenario`` of ``inspection_2020`` (lockstep) twice, `--short` and
+`--duration` s of sim time, while a sampler thread reads /proc utime+stime of each child process every 10 ms.
+The differences of the two runs cancel start-up and shutdown: the real-time factor is the extra sim time over
+the extra wall time, CPU per tick each process's extra CPU over the extra ticks; "launcher" is the `ops run`
+process itself (its passive subscription and its supervision). Medians over the rounds; the recorder-stamped
+RTF (as benchmarks/bench_lockstep.py measures it) is reported beside.
 """
 
 from __future__ import annotations
@@ -127,12 +128,12 @@ def round_child(duration_s: float, scenario: str = SCENARIO, short_s: float = 5.
             "rtf_recorder": b["rtf_recorder"], "compute_p50_us": b["compute_p50_us"]}
 
 
-def build_tree(dest: Path, ref_for_owned: str | None) -> None:
-    """HEAD, with the owned files from `ref_for_owned` (a git ref) or from the working tree (None)."""
+def build_tree(dest: Path, ref_for_owned: str | None, owned=OWNED) -> None:
+    """HEAD, with the `owned` files from `ref_for_owned` (a git ref) or from the working tree (None)."""
     dest.mkdir(parents=True)
     archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
-    for path in OWNED:
+    for path in owned:
         target = dest / path
         if target.is_dir():
             shutil.rmtree(target)
@@ -194,6 +195,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--scenario", default=SCENARIO, help="scenario (run in lockstep whatever its mode)")
     ap.add_argument("--short", type=float, default=5.0, help="sim time of the short run of each round [s]")
+    ap.add_argument("--owned", nargs="+", default=list(OWNED),
+                    help="the paths taken from --base-ref in 'before' (default: the bus and the node wiring)")
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
@@ -202,8 +205,8 @@ def main(argv=None) -> int:
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_rig_cpu_") as tmp:
         before, after = Path(tmp) / "before", Path(tmp) / "after"
-        build_tree(before, args.base_ref)
-        build_tree(after, None)
+        build_tree(before, args.base_ref, args.owned)
+        build_tree(after, None, args.owned)
         res = {"before": [], "after": []}
         for _ in range(args.rounds):
             for name, tree in (("before", before), ("after", after)):
@@ -230,6 +233,7 @@ def main(argv=None) -> int:
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
     cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
            f"{args.duration:g} --rounds {args.rounds}"
+           + ("" if list(args.owned) == list(OWNED) else " --owned " + " ".join(args.owned))
            + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else ""))
     text = " ".join([
         f"`{args.scenario}` lockstep, {args.rounds} interleaved rounds per variant (median);",
@@ -240,7 +244,8 @@ def main(argv=None) -> int:
         "its supervision). The RTF from the recorder's first and last clock stamps (the measure of",
         "benchmarks/bench_lockstep.py) is beside it: with the nodes on SCHED_FIFO the recorder (ordinary",
         "scheduling) can fall behind and stamp some ticks late, so that figure can be off either way.",
-        f"Before: the owned files at `{args.base_ref}`; after: the working tree; all other packages",
+        f"Before: {', '.join(f'`{p}`' for p in args.owned)} at `{args.base_ref}`; after: the working tree;"
+        " all other files",
         f"identical. Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
         f"Reproduce: `{cmd}`."])
     block = "\n".join([text, "", *rows, ""])
