@@ -25,9 +25,8 @@ request (``bus.cpu_latency_us``, `bus.clock.CpuLatencyRequest`).
 In lockstep, a message whose ``tick`` is ahead of the node's tick is held back until the node reaches that
 tick, so what on_tick sees depends only on the tick-stamped messages (a run is deterministic given its seed).
 
-Timeline trace (a diagnostic, off by default): with ``AIAUV_TRACE_DIR`` set, each runner writes
-``<dir>/<node>.npy`` at close, one int64 row per tick of `TRACE_COLUMNS` (CLOCK_MONOTONIC ns, comparable
-across the processes of one machine); benchmarks/bench_lockstep.py splits the lockstep chain with it.
+Perf counters and the timeline trace (a diagnostic, off unless ``AIAUV_TRACE_DIR`` is set) are in
+`bus.perf`; benchmarks/bench_lockstep.py splits the lockstep chain with the trace.
 """
 
 from __future__ import annotations
@@ -35,16 +34,12 @@ from __future__ import annotations
 import gc
 import json
 import math
-import os
 import queue
 import signal
 import sys
 import threading
 import time
-from array import array
-from dataclasses import dataclass, field
-
-import numpy as np
+from dataclasses import dataclass
 
 from bus import keys
 from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, realtime_scheduling
@@ -52,15 +47,10 @@ from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
+from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
 from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
-TRACE_ENV = "AIAUV_TRACE_DIR"
-TRACE_COLUMNS = ("tick", "gates_met", "on_tick_start", "on_tick_end", "first_put_end", "puts_end",
-                 "after_end")
-"""One row per tick of the timeline trace: the tick, then CLOCK_MONOTONIC ns when its gates were met (real
-time: when it woke), when on_tick began and ended, when its first output and all of on_tick's outputs were
-put, and when after_tick's were (= puts_end without after_tick)."""
 
 
 @dataclass(slots=True)
@@ -72,32 +62,6 @@ class Received:
     recv_ns: int
     age_ns: int = 0
     stale: bool = False
-
-
-@dataclass
-class Perf:
-    """Per-node counters. Compute is on_tick plus after_tick (``on_tick_ns`` the first alone). Deadline miss:
-    real time, a tick's work ended after the next deadline; lockstep, a tick's compute took longer than the
-    node's period (it would have missed in real time)."""
-
-    ticks: int = 0
-    deadline_misses: int = 0
-    ticks_skipped: int = 0
-    malformed: int = 0
-    stale: int = 0
-    sched_priority: int = 0  # SCHED_FIFO priority in effect, 0: ordinary scheduling
-    last_compute_ns: int = 0
-    compute_ns: array = field(default_factory=lambda: array("q"))  # on_tick + after_tick, per tick
-    on_tick_ns: array = field(default_factory=lambda: array("q"))  # on_tick alone: the chain's share
-
-    def summary(self) -> dict:
-        c, o = (np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(1, np.int64)
-                for a in (self.compute_ns, self.on_tick_ns))
-        return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
-                "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
-                "on_tick_p50_ns": int(np.percentile(o, 50)), "on_tick_p99_ns": int(np.percentile(o, 99)),
-                "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
-                "malformed": self.malformed, "stale": self.stale, "sched_priority": self.sched_priority}
 
 
 class Inputs:
@@ -178,8 +142,7 @@ class Runner:
         self.stop_reason = ""
         self.session = None
         self._after = getattr(node, "after_tick", None)
-        self._trace_dir = os.environ.get(TRACE_ENV) or None
-        self._trace = array("q")
+        self.timeline = Timeline.from_env()
         self._gates_met_ns = 0
         self._first_put_ns = 0
 
@@ -208,9 +171,7 @@ class Runner:
         """Undeclare the token and everything else, close the session."""
         if self.session is None:
             return
-        if self._trace_dir is not None:
-            rows = np.frombuffer(self._trace, dtype=np.int64).reshape(-1, len(TRACE_COLUMNS))
-            np.save(os.path.join(self._trace_dir, f"{self.name}.npy"), rows)
+        self.timeline.save(self.name)
         try:
             self.token.undeclare()
             self.liveliness.close()
@@ -338,7 +299,7 @@ class Runner:
                 self.perf.stale += 1
         inputs = Inputs(self.latest, self.new, self.perf, k)
         t = self.clock.t(k)
-        trace = self._trace_dir is not None
+        trace = self.timeline.enabled
         m0 = time.monotonic_ns() if trace else 0
         t0 = time.perf_counter_ns()
         out = self.node.on_tick(k, t, inputs)
@@ -358,7 +319,7 @@ class Runner:
             self._publish(late, stamp, "after_tick")
         if trace:
             gates = self._gates_met_ns if self.lockstep else m0
-            self._trace.extend((k, gates, m0, m1, self._first_put_ns or m2, m2, time.monotonic_ns()))
+            self.timeline.add(k, gates, m0, m1, self._first_put_ns or m2, m2, time.monotonic_ns())
         self.perf.compute_ns.append(dt)
         self.perf.last_compute_ns = dt
         if self.lockstep:
@@ -470,4 +431,5 @@ def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:
     sys.exit(Runner(node, run_id, mode, **kwargs).run())
 
 
-__all__ = ["Inputs", "PassiveSubscriber", "Perf", "Received", "Runner", "run_node", "tick_outputs"]
+__all__ = ["TRACE_COLUMNS", "TRACE_ENV", "Inputs", "PassiveSubscriber", "Perf", "Received", "Runner",
+           "run_node", "tick_outputs"]

@@ -76,8 +76,8 @@ class BusConfig:
         doc="lockstep: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
     cpu_latency_us: int = field(
         0, min=-1, max=2_000_000,
-        doc="PM QoS CPU wake-up latency each node requests while it runs (/dev/cpu_dma_latency, Linux, root): "
-            "0 keeps idle CPUs polling, not halting, between ticks; -1: no request")
+        doc="PM QoS CPU wake-up latency each node requests while it runs (/dev/cpu_dma_latency, Linux, "
+            "root): 0 keeps idle CPUs polling, not halting, between ticks; -1: no request")
     phase_s: dict[str, float] = field(
         dict(PHASE_S), min=0.0,
         doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "

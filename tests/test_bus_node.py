@@ -139,10 +139,11 @@ def test_real_time_overrun_skips_ticks_and_counts_them():
         code, r, _ = finish([p])[0]
     assert code == 0
     perf = r["perf"]
-    assert 30 <= r["ticks"] <= 42  # one tick per ~25 ms of work over ~1 s
-    assert r["ticks"] + perf["ticks_skipped"] in (99, 100, 101)
-    assert perf["deadline_misses"] == r["ticks"]  # every tick's work overran the next deadline
-    assert perf["compute_p50_ns"] > 24e6
+    seen = f"ticks {r['ticks']}, perf {perf}"  # in the message of any failure below
+    assert 30 <= r["ticks"] <= 42, seen  # one tick per ~25 ms of work over ~1 s
+    assert r["ticks"] + perf["ticks_skipped"] in (99, 100, 101), seen
+    assert perf["deadline_misses"] == r["ticks"], seen  # every tick's work overran the next deadline
+    assert perf["compute_p50_ns"] > 24e6, seen
 
 
 class Echoer:
@@ -282,3 +283,4 @@ def test_real_time_phases_let_the_next_node_see_this_period():
                 th.join(10)
         fractions[label] = np.mean(np.array(ctrl.lag) == 0)
     assert fractions["phased"] >= 0.7 and fractions["phased"] > fractions["same"] + 0.3, fractions
+

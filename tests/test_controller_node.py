@@ -48,7 +48,8 @@ def test_node_closes_the_loop_on_the_plant():
     node.on_start(0)
     perf = Perf()
     # tick 0 without a valid mocap frame: no estimator state yet, zero output
-    out = tick_outputs(node, 0, 0.0, _inputs(0, {"robot/sensors": _messages(plant, 0)["robot/sensors"]}, perf))
+    sensors0 = {"robot/sensors": _messages(plant, 0)["robot/sensors"]}
+    out = tick_outputs(node, 0, 0.0, _inputs(0, sensors0, perf))
     assert not node.started and not any(out["controller/desired"].thrust)
     err0 = np.linalg.norm(plant.state.position - [0, 0, -1.0])
     for tick in range(1, 500):
