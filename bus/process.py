@@ -32,6 +32,13 @@ def every(tick_hz: float, rate_hz: float, key: str) -> int:
     return round(n)
 
 
+def in_window(t: float, at_s: float, duration_s: float) -> bool:
+    """Whether sim time t [s] lies in a fault's window [at_s, at_s + duration_s) (duration 0: from at_s to the
+    end), with 1e-12 s of slack so that tick times k * period computed in floating point fall on the side
+    of a boundary they are meant to (0.05 + 0.1 is 0.15000000000000002: the tick at 0.15 is outside)."""
+    return at_s <= t + 1e-12 and (duration_s <= 0.0 or t + 1e-12 < at_s + duration_s)
+
+
 def main(name: str, description: str, build: Callable, report: Callable, argv=None) -> int:
     ap = argparse.ArgumentParser(prog=f"python -m {name}", description=description)
     ap.add_argument("--scenario", required=True, help="the resolved scenario (JSON) of the run")

@@ -23,7 +23,7 @@ instant; `sample_ns` is then CLOCK_MONOTONIC like every stamp.
 
 Faults: ``[[faults.events]]`` of kind "mocap_blackout" are applied here, in sim time, from the scenario
 itself (deterministic, unlike the launcher's wall-timed announcement): frames delivered in
-[at_s, at_s + duration_s) are invalid with reason "dropout".
+[at_s, at_s + duration_s) are invalid with reason "dropout" (duration 0: to the end; `bus.process.in_window`).
 The model's seed is derived from ``scenario.seed`` and this node's name.
 """
 
@@ -100,7 +100,7 @@ class MocapNode:
         now = t if self.lockstep else self._seconds(time.monotonic_ns())
         f = model.frame(now)
         valid, reason = f.valid, f.reason
-        if valid and self.blackouts and any(a <= now < a + d for a, d in self.blackouts):
+        if valid and self.blackouts and any(process.in_window(now, a, d) for a, d in self.blackouts):
             valid, reason = False, "dropout"
         if valid:
             position, quaternion = f.position, f.quaternion  # the frame's own lists

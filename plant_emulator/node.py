@@ -129,7 +129,7 @@ class PlantNode:
             joints = np.array(cmd.joint_reference if self.position_mode else cmd.joint_torque, dtype=float)
         for f in self.faults:
             at, dur, i = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)), int(f.get("index", -1))
-            if at <= t + 1e-12 and (dur <= 0.0 or t < at + dur):
+            if process.in_window(t, at, dur):
                 if f["kind"] == "thruster_failure" and 0 <= i < self.m:
                     thrust[i] = 0.0
                 elif f["kind"] == "joint_failure" and 0 <= i < self.nq and not self.position_mode:

@@ -297,3 +297,33 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
     assert out["clock"].sim_ns == 150 * PERIOD_NS
     with pytest.raises(RuntimeError, match="expected driver/command 150"):
         tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
+
+
+def test_thruster_and_joint_failures_act_in_sim_time():
+    """[faults] thruster_failure / joint_failure: the plant gives no thrust / no torque on that actuator from
+    at_s for duration_s of sim time (the commanded value is replaced, the others are untouched)."""
+    from bus.node import Inputs, Received, tick_outputs
+    from plant_emulator.node import build
+
+    faults = [{"kind": "thruster_failure", "index": 3, "at_s": 0.05, "duration_s": 0.1},
+              {"kind": "joint_failure", "index": 2, "at_s": 0.1, "duration_s": 0.0}]
+    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
+          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"},
+          "faults": {"events": faults}}
+    node, _ = build(sc)
+    tick_outputs(node, 0, 0.0, None)
+    thrust, torque = {}, {}
+    for k in range(1, 31):
+        c = DriverCommand(tick=k - 1, thruster_command=[50.0] * 12, joint_torque=[2.0] * 8,
+                          joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+        inputs = Inputs({"driver/command": Received(c, 0)}, {}, None, k)
+        tr = tick_outputs(node, k, k * 0.01, inputs)["plant/truth"]
+        # truth k carries what acted over [t_{k-1}, t_k]: the command of tick k-1 under the faults at t_{k-1}
+        thrust[k - 1], torque[k - 1] = tr.thrust, tr.joint_torque
+    for j in range(30):
+        t = 0.01 * j
+        failed_thruster = 0.05 - 1e-9 <= t < 0.15 - 1e-9
+        assert (thrust[j][3] == 0.0) == failed_thruster, (j, thrust[j][3])
+        assert thrust[j][2] == pytest.approx(30.0) and thrust[j][4] == pytest.approx(30.0)  # 50 % of 60 N
+        assert (torque[j][2] == 0.0) == (t >= 0.1 - 1e-9), (j, torque[j][2])  # duration 0: to the end
+        assert torque[j][1] == pytest.approx(2.0)
