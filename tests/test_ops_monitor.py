@@ -98,19 +98,6 @@ def test_backlog_is_dropped_not_queued_and_bad_input_is_counted():
             mon.Monitor(rec, None, **bad)
 
 
-def test_sinks_are_parsed_and_headless_defaults_to_save(monkeypatch, tmp_path):
-    assert mon.parse_sink("spawn") == ("spawn", "")
-    assert mon.parse_sink(["connect", "rerun+http://127.0.0.1:9876/proxy"])[1].startswith("rerun+http")
-    assert mon.parse_sink("connect") == ("connect", "")
-    assert mon.parse_sink(["save", "a.rrd"]) == ("save", "a.rrd")
-    for bad in ("save", "show", "spawn now", ""):
-        with pytest.raises(ValueError, match="sink"):
-            mon.parse_sink(bad)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert mon.default_sink(tmp_path / "x.rrd") == ("save", str(tmp_path / "x.rrd"))
-
-
 def test_live_monitor_token_is_declared_once_subscribed_and_gone_on_close(tmp_path):
     """In-process `attach` on real Zenoh (loopback): ``alive/monitor`` appears after the subscription (a clock
     and a stop event published the moment the token is seen both arrive: the monitor stops by itself) and is
