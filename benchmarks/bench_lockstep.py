@@ -15,7 +15,7 @@ Baselines, same run, same machine:
 - the bus alone (``python -m bus.demo`` with the rig's topology: plant -> mocap -> controller -> driver ->
   plant, 4 sequential hops, trivial on_ticks, a recorder-like subscriber): the transport floor.
 
-Breakdown per tick, from the runners' timeline traces (bus/node.py, ``AIAUV_TRACE_DIR``; CLOCK_MONOTONIC
+Breakdown per tick, from the runners' timeline traces (bus/perf.py, ``AIAUV_TRACE_DIR``; CLOCK_MONOTONIC
 stamps of one machine): for each node on the chain, its on_tick, the put of its first output (the one the
 next node waits for), and the hop from the end of the upstream node's put to the moment this node's gates were
 met (Zenoh's transport plus the wake-up and decode on the receiving side); after_tick is the work each node

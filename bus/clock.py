@@ -30,6 +30,12 @@ def _period_ns(period_s: float) -> int:
     return round(period_s * 1e9)
 
 
+def period_s(rate_hz: float) -> float:
+    """The period [s] of every Clock of `rate_hz`: a whole number of nanoseconds, so that tick k is at exactly
+    ``k * period_s(rate_hz)`` (what `Clock.t` gives); nodes that need the time of another tick use this."""
+    return _period_ns(1.0 / rate_hz) * 1e-9
+
+
 class Clock(ABC):
     """Common interface: `begin(start_ns)`, then `next()` per tick; `t(tick)` and `stamp_ns(tick)`."""
 
@@ -170,9 +176,9 @@ class CpuLatencyRequest:
     """A PM QoS request for the CPUs' wake-up latency, held while the object is open (Linux: the value written
     to /dev/cpu_dma_latency stays in force until that file is closed; the kernel honours the smallest of all
     requests). 0 µs keeps idle CPUs in the polling idle state instead of halting, as real-time test tools do
-    (cyclictest by default). Measured here (docs/benchmarks.md "Lockstep real-time factor"): a node woken
-    after a 1.5 ms blocking wait ran its next 0.3 ms of compute at about half speed without it, and at about
-    full speed with it (the CPU had gone idle between ticks). The cost: idle CPUs spin while a run lasts.
+    (cyclictest by default). Measured here (docs/benchmarks.md "Wake-up cost"): a plant step of 0.35 ms in a
+    hot loop took 669-700 µs right after a 1.5 ms blocking wait, and 357-456 µs with the request held (the
+    CPU had halted while the process slept). The cost: idle CPUs spin while a run lasts.
 
     ``CpuLatencyRequest(us)``: us < 0 makes no request. `note` is "" or why the request could not be made
     (not Linux, no permission: the device is root's)."""

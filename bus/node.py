@@ -171,7 +171,10 @@ class Runner:
         """Undeclare the token and everything else, close the session."""
         if self.session is None:
             return
-        self.timeline.save(self.name)
+        try:
+            self.timeline.save(self.name)
+        except OSError as exc:  # a diagnostic: never at the cost of a clean close
+            print(f"{self.name}: timeline trace not written: {exc}", file=sys.stderr)
         try:
             self.token.undeclare()
             self.liveliness.close()
@@ -332,7 +335,7 @@ class Runner:
         for suffix, msgs in (out or {}).items():
             if suffix not in self.pubs and suffix != "ops/events":
                 raise ValueError(f"node {self.name}: {where} returned {suffix!r}, not a declared publication")
-            for msg in msgs if isinstance(msgs, list | tuple) else (msgs,):
+            for msg in _listed(msgs):
                 self.outlet.publish(suffix, msg, stamp)
                 if not self._first_put_ns:
                     self._first_put_ns = time.monotonic_ns()
@@ -409,10 +412,12 @@ class Runner:
                     summary = json.dumps(self.perf.summary(), sort_keys=True)
                     self.event("info", summary, max(self.clock.tick, 0))
         finally:
-            self.close()
-            latency.close()
-            for sig, h in handlers.items():
-                signal.signal(sig, h)
+            try:
+                self.close()
+            finally:
+                latency.close()
+                for sig, h in handlers.items():
+                    signal.signal(sig, h)
         return code
 
 
@@ -421,9 +426,16 @@ def tick_outputs(node, tick: int, t: float, inputs) -> dict:
     tests and tools that drive a node's logic directly)."""
     out = dict(node.on_tick(tick, t, inputs) or {})
     after = getattr(node, "after_tick", None)
-    if after is not None:
-        out.update(after(tick, t) or {})
+    for suffix, msgs in ((after(tick, t) or {}) if after is not None else {}).items():
+        if suffix in out:  # both put on this topic: on_tick's messages first, as the runner puts them
+            out[suffix] = [*_listed(out[suffix]), *_listed(msgs)]
+        else:
+            out[suffix] = msgs
     return out
+
+
+def _listed(msgs) -> list:
+    return list(msgs) if isinstance(msgs, list | tuple) else [msgs]
 
 
 def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:

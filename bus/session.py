@@ -15,7 +15,7 @@ the greater Zenoh id opens the link: ``autoconnect_strategy`` "greater-zid").
 Transport (``low_latency``, default on; docs/bus.md "Transport"): Zenoh's lowlatency unicast mode writes a put
 to the socket on the publishing thread instead of handing it to a transmission task, which halves a hop of the
 lockstep chain (≈ 220 → ≈ 110 µs, docs/benchmarks.md). It has no QoS priorities and no fragmentation (every
-message of the rig is < 3 kB, a batch is 64 kB), and a peer in this mode cannot talk to one that is not: a
+message of the rig is ≈ 1.3 kB, a batch is 64 kB), and a peer in this mode cannot talk to one that is not: a
 third-party tool joining a run takes the run's ``[bus]`` section (``RUN/bus.json``) or sets the same two keys.
 """
 

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from bus import process
+from bus import clock, process
 from bus.messages import ControllerTelemetry, Desired, MocapPose, RobotSensors, Truth
 from controller.config import ControllerConfig
 from controller.core import Controller, Measurements
@@ -45,7 +45,7 @@ class ControllerNode:
         self.config = config
         self.ctrl = Controller(description, config, schedule)
         self.rate_hz = float(tick_hz)
-        self.period_s = 1.0 / self.rate_hz
+        self.period_s = clock.period_s(self.rate_hz)  # the runner's: tick k is at exactly k * period_s
         self.lockstep = lockstep
         self.position_mode = description.joint_mode == "position"
         self.truth_mode = config.observer in ("truth", "truth-velocity")
@@ -56,7 +56,7 @@ class ControllerNode:
             self.gates.append(("plant/truth", 0, int(truth_every)))
         self.m, self.nq = self.ctrl.f_max.size, self.ctrl.nq
         self.started = False
-        self.last_t: float | None = None
+        self.last_tick: int | None = None
         self.start_ns = 0
         self.ticks = 0
         self.mocap_invalid = 0
@@ -103,9 +103,10 @@ class ControllerNode:
                 return self._zero(tick, t0, ages, stale, mocap_valid)
             self.ctrl.reset(x0, None, t)
             self.started = True
-            self.last_t = t
-        dt = max(t - self.last_t, self.period_s) if self.last_t is not None else self.period_s
-        self.last_t = t
+            self.last_tick = tick
+        # whole ticks (in real time, skipped ones too): the same dt, bit for bit, as prepare() predicted by
+        dt = max(tick - self.last_tick, 1) * self.period_s if self.last_tick is not None else self.period_s
+        self.last_tick = tick
         meas = Measurements(
             quaternion=None if sensors is None else np.asarray(sensors.quaternion, dtype=float),
             q=None if sensors is None else np.asarray(sensors.q, dtype=float),

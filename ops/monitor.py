@@ -337,8 +337,9 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     config = bus_config or resolve(scenario.get("bus"))
     with open_session(config) as session:
         sub = PassiveSubscriber(session, run_id)
-        token = session.liveliness().declare_token(keys.alive_key(run_id, NODE))
+        token = None
         try:
+            token = session.liveliness().declare_token(keys.alive_key(run_id, NODE))
             while not stop.is_set() and not mon.stopped and (end is None or time.monotonic() < end):
                 first = sub.get(0.05)
                 if first is None:
@@ -346,7 +347,8 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
                 batch = [first, *sub.drain()]
                 mon.handle_batch([(k[len(prefix):], p) for k, p, _ in batch if k.startswith(prefix)])
         finally:
-            token.undeclare()
+            if token is not None:
+                token.undeclare()
             sub.close()
     close_recording(rec)
     return mon.stats

@@ -143,14 +143,15 @@ def test_cpu_latency_request_is_held_until_closed(tmp_path):
     assert not none.held and none.note == ""
     missing = CpuLatencyRequest(0, device=str(tmp_path / "no-such-device"))
     assert not missing.held and "not made" in missing.note and "no-such-device" in missing.note
+    refused = CpuLatencyRequest(0, device=str(tmp_path))  # a directory: the open for writing fails
+    assert not refused.held and "not made" in refused.note
     if not os.access(CPU_LATENCY_DEVICE, os.W_OK):
         pytest.skip(f"{CPU_LATENCY_DEVICE} is not writable here (root's)")
-    before = _cpu_latency_now()
     req = CpuLatencyRequest(0)
     try:
         assert req.held and req.note == ""
         assert _cpu_latency_now() == 0  # the kernel's effective target while the request is held
     finally:
         req.close()
-    assert not req.held
-    assert _cpu_latency_now() == before  # withdrawn (unless another process holds one of its own)
+    assert not req.held and req.fd is None  # withdrawn (the effective value then depends on other holders)
+    req.close()  # closing twice is harmless

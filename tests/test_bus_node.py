@@ -284,3 +284,86 @@ def test_real_time_phases_let_the_next_node_see_this_period():
         fractions[label] = np.mean(np.array(ctrl.lag) == 0)
     assert fractions["phased"] >= 0.7 and fractions["phased"] > fractions["same"] + 0.3, fractions
 
+
+
+class Split:
+    """on_tick puts robot/sensors (what the chain waits for); after_tick the clock and, on tick 3, an event:
+    the runner must put them after on_tick's output, stamped with the same tick."""
+
+    name = "split"
+    rate_hz = 100.0
+    subscriptions = {}
+    publications = {"robot/sensors": RobotSensors, "clock": ClockTick}
+    gates = []
+
+    def __init__(self, bad_at: int | None = None):
+        self.bad_at = bad_at
+        self.after = []
+
+    def on_tick(self, tick, t, inputs):
+        msg = RobotSensors(tick=tick, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.0] * NQ)
+        return {"robot/sensors": msg}
+
+    def after_tick(self, tick, t):
+        self.after.append(tick)
+        if tick == self.bad_at:
+            return {"plant/truth": None}
+        out = {"clock": ClockTick(tick=tick, sim_ns=round(t * 1e9))}
+        if tick == 3:
+            out["ops/events"] = OpsEvent(kind="info", node="split", text="after", tick=tick)
+        return out
+
+
+def test_after_tick_outputs_follow_on_ticks_with_the_same_stamp(tmp_path, monkeypatch):
+    from bus.perf import TRACE_COLUMNS, TRACE_ENV
+
+    monkeypatch.setenv(TRACE_ENV, str(tmp_path))
+    hub, node = launcher_configs()
+    with Control("split", hub) as ctl:
+        sub = PassiveSubscriber(ctl.session, "split")
+        logic = Split()
+        runner = Runner(logic, "split", "lockstep", tick_hz=100, bus=node, duration_ticks=8)
+        th = threading.Thread(target=runner.run)
+        th.start()
+        ctl.wait_for(["split"], 10)
+        ctl.start(["split"], delay_s=0.0)
+        th.join(10)
+        assert not th.is_alive()
+        time.sleep(0.3)
+        got = [(k.rsplit("/", 1)[-1], json.loads(p)) for k, p, _ in sub.drain()
+               if not k.endswith("ops/events") or json.loads(p)["text"] == "after"]
+    assert logic.after == list(range(8))
+    data = [(name, m["tick"], m["header"]["stamp_ns"]) for name, m in got]
+    expected = []
+    for k in range(8):
+        expected += [("sensors", k, k * 10_000_000), ("clock", k, k * 10_000_000)]
+        if k == 3:
+            expected.append(("events", 3, 30_000_000))
+    assert data == expected  # per tick: on_tick's put, then after_tick's, one stamp
+    s = runner.perf.summary()
+    assert s["ticks"] == 8 and s["compute_p50_ns"] >= s["on_tick_p50_ns"] > 0
+    rows = np.load(tmp_path / "split.npy")
+    assert rows.shape == (8, len(TRACE_COLUMNS)) and list(rows[:, 0]) == list(range(8))
+    c = {n: i for i, n in enumerate(TRACE_COLUMNS)}
+    for col_a, col_b in zip(TRACE_COLUMNS[1:-1], TRACE_COLUMNS[2:], strict=True):  # time runs left to right
+        assert (rows[:, c[col_a]] <= rows[:, c[col_b]]).all(), (col_a, col_b)
+
+
+def test_after_tick_must_return_declared_publications():
+    hub, node = launcher_configs()
+    with Control("split_bad", hub) as ctl:
+        runner = Runner(Split(bad_at=2), "split_bad", "lockstep", tick_hz=100, bus=node, duration_ticks=8)
+        failure = []
+
+        def run():
+            try:
+                runner.run()
+            except ValueError as exc:
+                failure.append(str(exc))
+
+        th = threading.Thread(target=run)
+        th.start()
+        ctl.wait_for(["split"], 10)
+        ctl.start(["split"], delay_s=0.0)
+        th.join(10)
+    assert failure and "after_tick returned 'plant/truth'" in failure[0] and runner.perf.ticks == 3

@@ -99,3 +99,39 @@ def test_hosmo_observer_closes_the_loop_through_a_dropout():
     assert tel.observer == "hosmo" and len(tel.zeta_hat) == 14
     assert np.sqrt(np.mean(np.square(verr))) < 5e-3  # base linear velocity, RMS over the last second
     assert np.linalg.norm(plant.state.position - [0, 0, -1.0]) < 0.5 * err0
+
+
+def test_after_tick_prepare_is_the_same_run_at_the_runners_tick_times():
+    """Two nodes on the same inputs, tick times as the runner's clock gives them (k * a whole number of ns):
+    one through on_tick + after_tick (telemetry, then Controller.prepare), one through on_tick alone. Their
+    desired commands are the same bytes at every tick, at 100 Hz and at 300 Hz (where 1/300 s is not a
+    whole number of ns), and the prepared reference and time update are the ones used."""
+    from bus.clock import LockstepClock
+
+    for hz in (100.0, 300.0):
+        sc = {**SCENARIO, "rates": {"controller_hz": hz, "sensors_hz": hz, "mocap_hz": hz},
+              "reference": {**SCENARIO["reference"], "times_s": [0.0, 0.05], "x_m": [0.0, 0.05]}}
+        (a, _), (b, _) = build(sc), build(sc)
+        clk = LockstepClock(1.0 / hz)
+        plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("ideal"))
+        c_shape = [math.radians(55.0) if i % 2 == 0 else 0.0 for i in range(8)]
+        plant.reset(position=(0.05, 0.0, -1.0), q=c_shape)
+        used = {"sample": 0}
+
+        def counted(t, _f=a.ctrl._sample, _used=used):
+            _used["sample"] += 1
+            return _f(t)
+
+        a.ctrl._sample = counted
+        for tick in range(60):
+            t = clk.t(tick)
+            msgs = _messages(plant, tick)
+            out_a = tick_outputs(a, tick, t, _inputs(tick, msgs, Perf()))
+            out_b = b.on_tick(tick, t, _inputs(tick, msgs, Perf()))
+            da, db = out_a["controller/desired"], out_b["controller/desired"]
+            assert encode(da) == encode(db), (hz, tick)
+            plant.step(np.clip(np.asarray(da.thrust) * 100.0 / 60.0, -100, 100), da.joint_torque, 1.0 / hz)
+        # node a sampled its reference at tick 0, then once per tick in prepare (for the next tick), never
+        # again inside the tick: 1 + 60
+        assert used["sample"] == 61, (hz, used)
+        assert a.ctrl._prepared_ref is not None and a.ctrl._predicted_s == clk.period_s

@@ -67,7 +67,8 @@ def test_prepared_terms_are_used_only_at_the_state_they_were_computed_at():
     plant = _plant(*CASES["2020-ideal"])
     plant.prepare()
     prepared = plant._prepared
-    assert plant._start_terms() == (prepared.chol, prepared.h0, prepared.B)  # the cache is hit ...
+    terms = plant._start_terms()
+    assert all(x is y for x, y in zip(terms, (prepared.chol, prepared.h0, prepared.B), strict=True))  # hit
     assert plant._prepared is None and plant._start_terms()[0] is not prepared.chol  # ... once
     u, tau = np.full(12, 30.0), np.full(8, 2.0)
     for change in ("current", "reset", "step"):
