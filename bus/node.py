@@ -39,51 +39,18 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
 
 from bus import keys
 from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, realtime_scheduling
 from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
+from bus.inputs import Inputs, Received, listed, tick_outputs
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
 from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
 from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
-
-
-@dataclass(slots=True)
-class Received:
-    """One decoded input: the message, its CLOCK_MONOTONIC arrival, and its age at the tick (clock units: sim
-    ns in lockstep, wall ns in real time: now - header.stamp_ns)."""
-
-    msg: object
-    recv_ns: int
-    age_ns: int = 0
-    stale: bool = False
-
-
-class Inputs:
-    """What on_tick sees: ``latest[suffix]`` (a `Received` or absent), ``new[suffix]`` (every message received
-    since the previous tick, oldest first), `perf`. ``inputs[suffix]`` is the latest message or None."""
-
-    __slots__ = ("latest", "new", "perf", "tick")
-
-    def __init__(self, latest, new, perf, tick):
-        self.latest, self.new, self.perf, self.tick = latest, new, perf, tick
-
-    def __getitem__(self, suffix: str):
-        r = self.latest.get(suffix)
-        return None if r is None else r.msg
-
-    def get(self, suffix: str, default=None):
-        r = self.latest.get(suffix)
-        return default if r is None else r.msg
-
-    def age_s(self, suffix: str) -> float | None:
-        r = self.latest.get(suffix)
-        return None if r is None else r.age_ns * 1e-9
 
 
 class Stall(RuntimeError):
@@ -335,7 +302,7 @@ class Runner:
         for suffix, msgs in (out or {}).items():
             if suffix not in self.pubs and suffix != "ops/events":
                 raise ValueError(f"node {self.name}: {where} returned {suffix!r}, not a declared publication")
-            for msg in _listed(msgs):
+            for msg in listed(msgs):
                 self.outlet.publish(suffix, msg, stamp)
                 if not self._first_put_ns:
                     self._first_put_ns = time.monotonic_ns()
@@ -419,23 +386,6 @@ class Runner:
                 for sig, h in handlers.items():
                     signal.signal(sig, h)
         return code
-
-
-def tick_outputs(node, tick: int, t: float, inputs) -> dict:
-    """What a runner puts for one tick of `node`, without a bus: on_tick's outputs, then after_tick's (for
-    tests and tools that drive a node's logic directly)."""
-    out = dict(node.on_tick(tick, t, inputs) or {})
-    after = getattr(node, "after_tick", None)
-    for suffix, msgs in ((after(tick, t) or {}) if after is not None else {}).items():
-        if suffix in out:  # both put on this topic: on_tick's messages first, as the runner puts them
-            out[suffix] = [*_listed(out[suffix]), *_listed(msgs)]
-        else:
-            out[suffix] = msgs
-    return out
-
-
-def _listed(msgs) -> list:
-    return list(msgs) if isinstance(msgs, list | tuple) else [msgs]
 
 
 def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:

@@ -90,7 +90,7 @@ class MocapNode:
     def on_tick(self, tick: int, t: float, inputs) -> dict | None:
         model = self.model
         for m in self._truths(tick, inputs):
-            t_truth = (m.header.stamp_ns - self.start_ns) * 1e-9
+            t_truth = self._seconds(m.header.stamp_ns)
             last = model.last_truth_t
             if last is not None and t_truth < last:
                 continue  # out of order in real time: an older truth than the history's end adds nothing

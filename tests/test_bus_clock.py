@@ -155,3 +155,14 @@ def test_cpu_latency_request_is_held_until_closed(tmp_path):
         req.close()
     assert not req.held and req.fd is None  # withdrawn (the effective value then depends on other holders)
     req.close()  # closing twice is harmless
+
+
+def test_period_is_whole_nanoseconds_and_tick_times_match_the_clocks():
+    from bus.clock import period_s
+
+    for hz in (100.0, 300.0, 60.0, 1.0):
+        clk = LockstepClock(1.0 / hz)
+        assert period_s(hz) == clk.period_s
+        assert round(period_s(hz) * 1e9) == round(1e9 / hz)
+        assert all(clk.t(k) == k * period_s(hz) for k in (0, 1, 7, 1000, 123457))
+    assert period_s(300.0) != 1.0 / 300.0  # 1/300 s is not a whole number of ns: the clock's is 3333333 ns

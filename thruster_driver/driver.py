@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import DriverConfig
-from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, _positive, clamped, commands
+from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, clamped, commands, positive
 from .watchdog import Watchdog
 
-_FLOAT = {float}
+_ALL_FLOATS = {float}  # the set of element types of a list of plain floats (the fast path's check)
 
 
 @dataclass(frozen=True)
@@ -54,8 +54,8 @@ class Driver:
         self.torque_limit = float(lim if lim is not None else (TORQUE_LIMIT_2020_NM if torque_limit is None
                                                                  else torque_limit))
         # checked once here (force_to_command and clamp_torque would refuse them with these errors)
-        self._f_max = _positive("f_max", self.f_max).tolist()
-        _positive("torque limit", self.torque_limit)
+        self._f_max = positive("f_max", self.f_max).tolist()
+        positive("torque limit", self.torque_limit)
         self.watchdog = Watchdog(config.watchdog_timeout_s)
         self.armed = bool(config.armed_on_start)
         self.accepted = 0
@@ -80,7 +80,7 @@ class Driver:
         if (type(thrust) is list and type(joint_torque) is list and type(joint_reference) is list
                 and len(thrust) == m and len(joint_torque) == nq and len(joint_reference) == nq):
             values = thrust + joint_torque + joint_reference
-            if {*map(type, values)} == _FLOAT and math.isfinite(sum(values)):
+            if {*map(type, values)} == _ALL_FLOATS and math.isfinite(sum(values)):
                 return thrust, joint_torque, joint_reference.copy()  # the first two are mapped into new lists
         arrays = []
         for name, value, n in (("thrust", thrust, self.m), ("joint_torque", joint_torque, self.nq),

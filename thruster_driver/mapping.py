@@ -29,7 +29,8 @@ def _finite(name: str, value) -> np.ndarray:
     return a
 
 
-def _positive(name: str, value) -> np.ndarray:
+def positive(name: str, value) -> np.ndarray:
+    """`value` as a float array, ValueError naming `name` unless every entry is finite and > 0."""
     a = _finite(name, value)
     if np.any(a <= 0.0):
         raise ValueError(f"{name}: must be > 0, got {np.atleast_1d(a).tolist()}")
@@ -38,19 +39,19 @@ def _positive(name: str, value) -> np.ndarray:
 
 def force_to_command(f, f_max=F_MAX_2020_N) -> np.ndarray:
     """Thruster command(s) in [−100, 100] for desired force(s) f [N]; f_max scalar or per thruster."""
-    return np.clip(COMMAND_LIMIT * _finite("desired thrust", f) / _positive("f_max", f_max),
+    return np.clip(COMMAND_LIMIT * _finite("desired thrust", f) / positive("f_max", f_max),
                    -COMMAND_LIMIT, COMMAND_LIMIT)
 
 
 def command_to_force(u, f_max=F_MAX_2020_N) -> np.ndarray:
     """The force [N] the driver *believes* a command gives (the inverse of its linear map)."""
     u = np.clip(_finite("thruster command", u), -COMMAND_LIMIT, COMMAND_LIMIT)
-    return u / COMMAND_LIMIT * _positive("f_max", f_max)
+    return u / COMMAND_LIMIT * positive("f_max", f_max)
 
 
 def clamp_torque(tau, limit=TORQUE_LIMIT_2020_NM) -> np.ndarray:
     """Joint torque(s) [Nm] clamped to ±limit."""
-    lim = _positive("torque limit", limit)
+    lim = positive("torque limit", limit)
     return np.clip(_finite("desired joint torque", tau), -lim, lim)
 
 

@@ -60,7 +60,7 @@ class DriverNode:
                     d.disarm()
         for r in inputs.new.get("controller/desired", ()):
             m = r.msg
-            if not d.accept((m.header.stamp_ns - self.start_ns) * 1e-9, m.thrust, m.joint_torque,
+            if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque,
                             m.joint_reference):
                 if d.rejected == 1 or d.rejected % 100 == 0:
                     events.append(OpsEvent(kind="info", node=NAME, tick=tick,
