@@ -21,6 +21,12 @@ def test_defaults_are_peer_loopback_no_multicast():
     assert _cfg_json(cfg, "scouting/multicast/enabled") is False
     assert _cfg_json(cfg, "listen/endpoints") == ["tcp/127.0.0.1:0"]
     assert _cfg_json(cfg, "connect/endpoints") == []
+    assert _cfg_json(cfg, "transport/unicast/lowlatency") is True  # "Transport" in docs/bus.md
+    assert _cfg_json(cfg, "transport/unicast/qos/enabled") is False
+    assert _cfg_json(cfg, "scouting/gossip/autoconnect_strategy") == {"peer": {"to_peer": "greater-zid"}}
+    assert cfg.cpu_latency_us == 0
+    off = BusConfig.from_mapping({"low_latency": False})
+    assert _cfg_json(off, "transport/unicast/lowlatency") is False
 
 
 def test_scenario_then_environment_override():
@@ -48,6 +54,9 @@ def test_scenario_then_environment_override():
         ({"phase_s": {"controller": -0.001}}, "bus.phase_s.controller"),
         ({"phase_s": {"controller": float("nan")}}, "bus.phase_s.controller"),
         ({"phase_s": 0.002}, "bus.phase_s"),
+        ({"low_latency": "yes"}, "bus.low_latency"),
+        ({"cpu_latency_us": -2}, "bus.cpu_latency_us"),
+        ({"cpu_latency_us": 1.5}, "bus.cpu_latency_us"),
     ],
 )
 def test_bad_sections_name_the_key(section, key):
