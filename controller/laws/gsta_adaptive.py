@@ -3,6 +3,13 @@
     u = -k1 phi1(sigma) + z,   z_dot = -k2 phi2(sigma)                                          (6.7), (6.8)
     k1_dot = omega1 sqrt(gamma1 / 2) if |sigma| > alpha_m, else 0                                (6.51a)
     k2 = 2 eps k1 + lambda + 4 eps^2                                                             (6.51b)
+    k1 <= k1_max (ours, opt-in; None = unbounded, as printed)
+
+k1_max: (6.51a) as printed only ever increases k1 (the boundary alpha_m is there because otherwise the
+gains "increase to infinity", Section 6.2.2). Where |sigma| cannot be held inside alpha_m (the lab profile's
+thruster lag and dead zone, docs/controllers.md item 8) k1 still grows without end and the thrusters
+saturate; the bound clips k1 after each step of (6.51a), and k2 follows through (6.51b). None, the default,
+leaves every preset exactly as printed (bit for bit).
 
 eps is given directly (Tables 6.1, 7.2, 7.8) or, when `eps` is None, set as Theorem 6.1 requires from
 omega2 and gamma2: eps = omega2 / (2 omega1) sqrt(gamma2 / gamma1) (Section 6.2.2).
@@ -35,11 +42,22 @@ class GstaAdaptiveParams:
     omega2: Gain | None = None  # with gamma2, sets eps (Theorem 6.1) when eps is None
     gamma2: Gain | None = None
     k1_0: Gain = 0.0  # initial k1: the thesis prints none (our choice, docs/controllers.md)
+    k1_max: Gain | None = None  # upper bound on k1 (ours, opt-in): > 0, >= k1_0; None = unbounded (6.51a)
     surface: str = "virtual"
     surface_kp: Gain = 0.5
     surface_kq: Gain = 0.5
     surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
     input_transform: bool = True
+
+
+def upper_bound(name: str, value, start_name: str, start: np.ndarray, n: int) -> np.ndarray:
+    """An adaptive gain's opt-in bound (k1_max, alpha_max): (n,) read-only, each > 0 and >= the start."""
+    bound = gain_vector(name, value, n)
+    if np.any(bound < start):
+        bad = np.flatnonzero(bound < start).tolist()
+        raise ValueError(f"{name}: must be >= {start_name} for every coordinate, below it at {bad}: "
+                         f"{bound[bad].tolist()} < {start[bad].tolist()}")
+    return bound
 
 
 def theorem_6_1_eps(omega1, gamma1, omega2, gamma2) -> np.ndarray:
@@ -68,6 +86,7 @@ class GstaAdaptive(Law):
         self.beta = gain_vector("beta", p.beta, n)
         self.alpha_m = gain_vector("alpha_m", p.alpha_m, n, allow_zero=True)
         self.k1_0 = gain_vector("k1_0", p.k1_0, n, allow_zero=True)
+        self.k1_max = None if p.k1_max is None else upper_bound("k1_max", p.k1_max, "k1_0", self.k1_0, n)
         self._k2_0 = self.lam + 4.0 * self.eps**2  # the constant part of (6.51b)
         super().__init__(params, n, model)
 
@@ -82,5 +101,7 @@ class GstaAdaptive(Law):
         k1 = self.k1.copy()
         self.z -= dt * k2 * p2
         self.k1 += dt * self.rate * (np.abs(sigma) > self.alpha_m)
+        if self.k1_max is not None:
+            np.minimum(self.k1, self.k1_max, out=self.k1)
         tau = self.sliding_input(err, u)
         return LawOutput(tau, sigma, k1, k2)
