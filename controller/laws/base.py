@@ -170,6 +170,16 @@ def gain_vector(name: str, value: Any, n: int, positive: bool = True, allow_zero
     return arr
 
 
+def upper_bound(name: str, value, start_name: str, start: np.ndarray, n: int) -> np.ndarray:
+    """An adaptive gain's opt-in bound (k1_max, alpha_max): (n,) read-only, each > 0 and >= the start."""
+    bound = gain_vector(name, value, n)
+    if np.any(bound < start):
+        bad = np.flatnonzero(bound < start).tolist()
+        raise ValueError(f"{name}: must be >= {start_name} for every coordinate, below it at {bad}: "
+                         f"{bound[bad].tolist()} < {start[bad].tolist()}")
+    return bound
+
+
 def check_vector(name: str, value: Any, n: int) -> np.ndarray:
     """An input vector of length n, finite, as float array (raises ValueError naming `name`)."""
     arr = np.asarray(value, dtype=float)

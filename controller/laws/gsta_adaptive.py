@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.laws.base import Law, LawOutput, gain_vector
+from controller.laws.base import Law, LawOutput, gain_vector, upper_bound
 from controller.laws.gsta import phis
 
 Gain = float | tuple[float, ...]
@@ -48,16 +48,6 @@ class GstaAdaptiveParams:
     surface_kq: Gain = 0.5
     surface_ko: Gain = 1.0  # K_o in sgn(eta_tilde) K_o of (6.43); the thesis has 1
     input_transform: bool = True
-
-
-def upper_bound(name: str, value, start_name: str, start: np.ndarray, n: int) -> np.ndarray:
-    """An adaptive gain's opt-in bound (k1_max, alpha_max): (n,) read-only, each > 0 and >= the start."""
-    bound = gain_vector(name, value, n)
-    if np.any(bound < start):
-        bad = np.flatnonzero(bound < start).tolist()
-        raise ValueError(f"{name}: must be >= {start_name} for every coordinate, below it at {bad}: "
-                         f"{bound[bad].tolist()} < {start[bad].tolist()}")
-    return bound
 
 
 def theorem_6_1_eps(omega1, gamma1, omega2, gamma2) -> np.ndarray:

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.laws.base import Law, LawOutput, gain_vector
-from controller.laws.gsta_adaptive import upper_bound
+from controller.laws.base import Law, LawOutput, gain_vector, upper_bound
 
 Gain = float | tuple[float, ...]
 
