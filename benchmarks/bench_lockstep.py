@@ -10,6 +10,9 @@ recorder that fell behind would lower it); the whole `ops run` wall time is repo
 Baselines, same run, same machine:
 - the rig itself without the nodes' CPU wake-up latency request (``bus.cpu_latency_us = -1``, one run):
   what the request is worth;
+- the pipelined rig (``scenario.command_delay_ticks = 1``, one run): each command acts one tick later, so the
+  plant's step runs beside the rest of the chain on the other core. A different loop (one tick of
+  computation delay), not the bar's: it says what the sequential chain costs;
 - the offline loop (``controller.offline.run_offline``): the same plant and controller logic in one process,
   no bus: the compute floor of the lockstep tick;
 - the bus alone (``python -m bus.demo`` with the rig's topology: plant -> mocap -> controller -> driver ->
@@ -163,6 +166,10 @@ def main(argv=None) -> int:
         d.mkdir()
         nolat = rig(args.duration, d, bus__cpu_latency_us=-1)
         print(f"without the CPU latency request: {nolat['rtf']:.2f}x real time", flush=True)
+        d = Path(tmp) / "pipelined"
+        d.mkdir()
+        piped = rig(args.duration, d, scenario__command_delay_ticks=1)
+        print(f"pipelined (command_delay_ticks = 1): {piped['rtf']:.2f}x real time", flush=True)
     rtfs = sorted(r["rtf"] for r in runs)
     r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
     cmd = "/work/venv/bin/python benchmarks/bench_lockstep.py" + (
@@ -175,6 +182,8 @@ def main(argv=None) -> int:
         f"{r['rtf'] / (0.01 / demo):.2f} |",
         f"| the rig without its CPU wake-up latency request (`bus.cpu_latency_us = -1`), one run | "
         f"{nolat['per_tick'] * 1e3:.2f} | {nolat['rtf']:.1f}x | {r['rtf'] / nolat['rtf']:.2f} |",
+        f"| the pipelined rig (`scenario.command_delay_ticks = 1`: one tick of command delay), one run | "
+        f"{piped['per_tick'] * 1e3:.2f} | {piped['rtf']:.1f}x | {r['rtf'] / piped['rtf']:.2f} |",
         f"| **the rig: five processes (`ops run`), median of {len(runs)}** | **{r['per_tick'] * 1e3:.2f}** | "
         f"**{r['rtf']:.1f}x** | 1.00 |",
     ]
@@ -200,7 +209,8 @@ def main(argv=None) -> int:
         "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",
         f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.2f}x, median; the whole `ops run` "
         f"of that round, start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
-        f"{args.duration:g} s).",
+        f"{args.duration:g} s). The pipelined rig, a loop with one tick of command delay, ran at "
+        f"{piped['rtf']:.2f}x.",
         "",
         "Where a tick goes (median run, p50 per segment in µs, from the runners' timeline traces): hop = end "
         "of the upstream node's first put to this node's gates met; runner = gates met to on_tick; put = the "

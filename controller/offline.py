@@ -8,6 +8,9 @@ position, optional seeded Gaussian noise), run one controller tick, map the desi
 driver's linear map (command = 100 f / f_max, clipped to [-100, 100], Section 2.4.2) and the joint torques
 (clipped to the limit; position-mode joints, 2016: the reference angles q_d instead, as the node's
 `joint_reference`), and step the plant by one period. The lockstep rig does the same over the bus.
+With ``command_delay_ticks`` d > 0 the step out of t_k takes the command of tick k-d instead (none, i.e.
+zero thrust and torque or the joints held, for k < d), as the rig's plant does with
+``scenario.command_delay_ticks``.
 
 This module is a test/study harness: it is the only controller module that imports plant_emulator, and it
 does so inside `run_offline` (the controller process itself never does; docs/ARCHITECTURE.md).
@@ -15,6 +18,7 @@ does so inside `run_offline` (the controller process itself never does; docs/ARC
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from typing import Any
 
@@ -88,6 +92,7 @@ def run_offline(
     plant_description: Any = None,
     noise: MeasurementNoise = MeasurementNoise(),
     prepare: bool = False,
+    command_delay_ticks: int = 0,
 ) -> OfflineResult:
     """Close the loop for `duration` seconds; see the module docstring.
 
@@ -103,6 +108,8 @@ def run_offline(
         raise ValueError(f"run_offline: duration must be > 0, got {duration!r}")
     if not (np.isfinite(control_hz) and control_hz > 0):
         raise ValueError(f"run_offline: control_hz must be > 0, got {control_hz!r}")
+    if not (isinstance(command_delay_ticks, int) and command_delay_ticks >= 0):
+        raise ValueError(f"run_offline: command_delay_ticks must be an int >= 0, got {command_delay_ticks!r}")
     rng = np.random.default_rng(seed)
     dt = 1.0 / control_hz
     ctrl = Controller(description, controller_config, schedule)
@@ -120,6 +127,7 @@ def run_offline(
     K = int(round(duration * control_hz))
     rec = {k: [] for k in OfflineResult.__dataclass_fields__ if k not in ("task_error", "ekf_rejected")}
     task_errors = []
+    queue: collections.deque = collections.deque()  # commands computed, not yet applied
     for k in range(K):
         t = k * dt
         s = plant.state
@@ -138,7 +146,11 @@ def run_offline(
             rec[name].append(np.array(val, dtype=float, copy=True))
         task_errors.append(out.task_error)
         # position-mode joints (2016) take the reference angles q_d, as the node's joint_reference
-        plant.step(cmd, np.asarray(out.reference.q, dtype=float) if position_mode else out.joint_torque, dt)
+        queue.append((cmd, np.asarray(out.reference.q if position_mode else out.joint_torque, dtype=float)))
+        if len(queue) > command_delay_ticks:
+            plant.step(*queue.popleft(), dt)
+        else:  # no command yet: what the plant node does without one
+            plant.step(np.zeros_like(cmd), s.q.copy() if position_mode else np.zeros(ctrl.nq), dt)
         if prepare:
             ctrl.prepare((k + 1) * dt, dt)
     arrays = {k: np.array(v) for k, v in rec.items()}  # k1, k2: (K, n), or (K, 0) for laws without gains

@@ -306,6 +306,8 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
         "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
                    "stop_reason": log.stop_reason, "decode_errors": log.decode_errors},
         "run": {"run_id": log.run_id, "law": first.get("law", ""), "observer": first.get("observer", ""),
+                "scenario": {k.removeprefix("scenario."): v for k, v in
+                             log.metadata.get("recorder.run", {}).items() if k.startswith("scenario.")},
                 "period_s": period_s(log), "duration_s": (last_ns - t0) * 1e-9,
                 "window_s": list(window) if window else None},
         "tracking": tracking,

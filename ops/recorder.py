@@ -10,7 +10,8 @@ open
 chunk, i.e. at most ~`max_chunk_age_s` of traffic, and the file up to the last complete chunk is readable with
 mcap's non-seeking reader (`read_messages`). At `finish()` a summary — per topic the message count, bytes and
 sequence gaps from the ``header.seq`` of each publisher — is written as MCAP metadata ``"recorder.summary"``
-and returned.
+and returned. At the start, ``"recorder.run"`` holds the run id, the pid and (``--scenario``) the scenario's
+name, mode, seed, duration and command delay, as strings.
 
 The chunk size: a lockstep tick of the 2020 rig (truth, sensors, clock, mocap, desired, telemetry, driver
 command) is about 5.1 kB of JSON, 0.51 MB per second of traffic at 100 Hz; the default 256 kB chunk is
@@ -335,9 +336,10 @@ def main(argv: list[str] | None = None) -> int:
     from bus.lifecycle import PassiveSubscriber  # Zenoh only in the process part
     from bus.session import open_session, resolve
 
-    section = {}
-    if args.scenario:
-        section = json.loads(Path(args.scenario).read_text()).get("bus", {})
+    resolved = json.loads(Path(args.scenario).read_text()) if args.scenario else {}
+    section = resolved.get("bus", {})
+    run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # what the report names
+    run_meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
     stop = threading.Event()
 
     def _on_signal(signum, _frame):
@@ -351,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
         chunk_size=args.chunk_size,
         max_chunk_age_s=args.max_chunk_age,
         compression=args.compression,
-        metadata={"pid": str(os.getpid())},
+        metadata={"pid": str(os.getpid()), **run_meta},
     )
     session = open_session(resolve(section))
     try:

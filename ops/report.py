@@ -183,6 +183,15 @@ def _fmt(x, digits=4) -> str:
     return f"{x:.{digits}f}"
 
 
+def _scenario_line(sc: dict) -> list[str]:
+    """The run's scenario as the recorder noted it (name, mode, seed, command delay), one bullet, or none."""
+    if not sc:
+        return []
+    delay = str(sc.get("command_delay_ticks", "0"))
+    return [f"- scenario `{sc.get('name', '?')}`, {sc.get('mode', '?')}, seed {sc.get('seed', '?')}"
+            + ("" if delay in ("0", "") else f", **command delay {delay} tick(s)** (not the thesis's loop)")]
+
+
 def _group_rows(metrics: dict) -> list[tuple[str, dict]]:
     tr = metrics["tracking"]
     rows = [(g.capitalize(), tr[g]) for g in ("position", "orientation", "joints")]
@@ -259,6 +268,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         + ("complete" if src["complete"] else f"**truncated** ({src['stop_reason']})"),
         f"- law `{run['law']}`, observer `{run['observer']}`, period {_fmt(run['period_s'], 4)} s, "
         f"duration {run['duration_s']:.2f} s",
+        *_scenario_line(run.get("scenario") or {}),
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

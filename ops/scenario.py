@@ -162,7 +162,8 @@ class Scenario:
         lines = [
             f"{s.name}: {s.description}",
             f"  vehicle     {plant}, base link {v.base_link}",
-            f"  run         {s.mode}, {s.duration_s:g} s, seed {s.seed}",
+            f"  run         {s.mode}, {s.duration_s:g} s, seed {s.seed}"
+            + (f", command delay {s.command_delay_ticks} tick(s)" if s.command_delay_ticks else ""),
             f"  rates       tick {r.controller_hz:g} Hz, sensors {r.sensors_hz:g} Hz, "
             f"truth {r.truth_hz:g} Hz, "
             f"mocap {r.mocap_hz:g} Hz",

@@ -27,12 +27,20 @@ class ScenarioSection:
     duration_s: float = field(60.0, min=0.01, max=1.0e5, doc="sim time of the run [s]")
     seed: int = field(0, min=0, max=2**63 - 1, doc="master seed of every random thing in the run")
     mode: str = field("lockstep", choices=MODES, doc="lockstep (deterministic) or realtime")
+    command_delay_ticks: int = field(
+        0, min=0, max=10, doc="lockstep only: the plant applies the command of tick k-d over step k -> k+1 "
+        "(0: the thesis's loop; 1: one tick of computation delay, the plant's step beside the rest of the "
+        "chain)")
     start_timeout_s: float = field(30.0, min=0.5, max=600.0, doc="wall time to wait for every node's token")
     stall_timeout_s: float = field(5.0, min=0.1, max=600.0, doc="wall time without clock progress = stalled")
 
     def __post_init__(self):
         if not self.name.strip():
             raise ConfigError("scenario.name", "must be a non-empty string")
+        if self.command_delay_ticks and self.mode != "lockstep":
+            raise ConfigError("scenario.command_delay_ticks", "applies to lockstep only (in real time the "
+                              f"delay is the wall clock's); got {self.command_delay_ticks} with mode = "
+                              f"{self.mode!r}")
         if any(c in self.name for c in "/*?# "):
             raise ConfigError(
                 "scenario.name", f"must not contain '/', '*', '?', '#' or spaces: {self.name!r}"

@@ -5,8 +5,12 @@
 truth_hz), ``[scenario]`` (mode, duration_s, seed), ``[reference]`` (the initial pose, see `initial_state`),
 ``[faults]`` and ``[bus]``.
 
-Lockstep (docs/ARCHITECTURE.md): gates on ("driver/command", -1). Tick 0 publishes the initial state; tick
-k > 0 first steps the plant from t_{k-1} to t_k with driver/command k-1, then publishes. Real time: the node
+Lockstep (docs/ARCHITECTURE.md): gates on ("driver/command", -1 - d), d = ``scenario.command_delay_ticks``
+(default 0). Tick 0 publishes the initial state; tick k > 0 first steps the plant from t_{k-1} to t_k with
+driver/command k-1-d (no command, i.e. zero thrust and torque or the joints held, while k-1-d < 0), then
+publishes. With d = 0 that is the thesis's loop (the command computed from the state at t_{k-1} acts from
+t_{k-1}); with d = 1 it acts one tick later (a computation delay), and the plant's step of tick k runs while
+the rest of the chain computes command k-1 on the other core (the pipelined lockstep). Real time: the node
 ticks at the tick rate on its own clock and steps over the time since its previous tick (skipped ticks
 included) with the latest command (zero-order hold; zero before the first).
 
@@ -96,11 +100,16 @@ class PlantNode:
     name = NAME
     subscriptions = {"driver/command": DriverCommand}
     publications = {"plant/truth": Truth, "robot/sensors": RobotSensors, "clock": ClockTick}
-    gates = [("driver/command", -1)]
 
     def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
                  sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
-                 noise_joint_rad: float = 0.0, faults=()):
+                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0):
+        self.delay = int(command_delay_ticks)
+        if self.delay != command_delay_ticks or self.delay < 0 or (self.delay and not lockstep):
+            raise ValueError("scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
+                             f"got {command_delay_ticks!r}")
+        self.gates = [("driver/command", -1 - self.delay)]
+        self.pending: dict[int, DriverCommand] = {}  # lockstep: commands received, by tick, until used
         self.plant = plant
         self.rate_hz = float(tick_hz)
         self.period_s = 1.0 / self.rate_hz
@@ -136,12 +145,26 @@ class PlantNode:
                     joints[i] = 0.0
         return thrust, joints
 
+    def _command(self, tick: int, inputs) -> DriverCommand | None:
+        """Lockstep: driver/command k-1-d for the step into tick k (None while k-1-d < 0)."""
+        for r in (*inputs.new.get("driver/command", ()), inputs.latest.get("driver/command")):
+            if r is not None:
+                self.pending[r.msg.tick] = r.msg
+        want = tick - 1 - self.delay
+        for j in [j for j in self.pending if j < want]:
+            del self.pending[j]
+        if want < 0:
+            return None
+        cmd = self.pending.pop(want, None)
+        if cmd is None:
+            latest = inputs["driver/command"]
+            raise RuntimeError(f"tick {tick}: expected driver/command {want}, got "
+                               f"{None if latest is None else latest.tick}")
+        return cmd
+
     def on_tick(self, tick: int, t: float, inputs) -> dict:
         if tick > 0:
-            cmd = inputs["driver/command"]
-            if self.lockstep and (cmd is None or cmd.tick != tick - 1):
-                raise RuntimeError(f"tick {tick}: expected driver/command {tick - 1}, got "
-                                   f"{None if cmd is None else cmd.tick}")
+            cmd = self._command(tick, inputs) if self.lockstep else inputs["driver/command"]
             t_prev = self.last_tick * self.period_s
             dt = (tick - self.last_tick) * self.period_s
             thrust, joints = self._inputs(cmd, t_prev)
@@ -209,7 +232,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
         seed=node_seed(sc.get("seed", 0)),
         noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
         noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
-        faults=scenario.get("faults", {}).get("events", ()))
+        faults=scenario.get("faults", {}).get("events", ()),
+        command_delay_ticks=sc.get("command_delay_ticks", 0))
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
                   duration_ticks=round(duration * tick_hz) + 1)

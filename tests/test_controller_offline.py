@@ -97,6 +97,24 @@ def test_prepare_ahead_of_the_tick_is_the_same_run():
     assert np.abs(a.position_d[-1] - a.position_d[0]).max() > 1e-5  # the (filtered) reference did move
 
 
+def test_command_delay_applies_each_command_d_ticks_later():
+    """command_delay_ticks = d: the step out of t_k takes the command of tick k-d (ideal thrusters: the plant
+    delivers the desired thrust of tick k-1-d at t_k), none before; d = 0 is the undelayed run, bit for
+    bit."""
+    sched = Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)
+    init = {"position": [0.05, 0.0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55}
+    args = (vehicle.eelume_2020(), PlantConfig.profile("ideal"), _cfg(), sched, 1.0)
+    r0, r0b, r2 = (run_offline(*args, initial=init, **kw)
+                   for kw in ({}, {"command_delay_ticks": 0}, {"command_delay_ticks": 2}))
+    assert np.array_equal(r0.tau, r0b.tau) and np.array_equal(r0.position, r0b.position)
+    np.testing.assert_array_equal(r2.actual_thrust[:3], 0.0)
+    assert np.abs(r2.thrust[:-3]).max() > 1.0
+    np.testing.assert_allclose(r2.actual_thrust[3:], r2.thrust[:-3], atol=1e-9)
+    assert not np.allclose(r2.position, r0.position, atol=1e-6)  # the delay changes the run
+    with pytest.raises(ValueError, match="command_delay_ticks"):
+        run_offline(*args, command_delay_ticks=-1)
+
+
 def test_prepare_then_a_longer_tick_predicts_the_remainder():
     """A tick after a skipped one (dt = 2 periods) after prepare(dt = 1 period): the EKF predicts the rest,
     so the filter time advances by 2 periods either way; a shorter dt than prepared is refused."""

@@ -118,6 +118,8 @@ def test_wrong_unit_is_an_unknown_key(section, key, value):
         ("scenario.mode", "fast", "scenario.mode", ("lockstep",)),
         ("scenario.seed", 1.5, "scenario.seed", ("integer",)),
         ("scenario.name", "a/b", "scenario.name", ("/",)),
+        ("scenario.command_delay_ticks", 11, "scenario.command_delay_ticks", ("<= 10",)),
+        ("scenario.command_delay_ticks", 0.5, "scenario.command_delay_ticks", ("integer",)),
         ("vehicle.base_link", 12, "vehicle.base_link", ("<= 9",)),
         ("vehicle.model", "eelume_2030", "vehicle.model", ("eelume_2020",)),
         ("rates.mocap_hz", 30.0, "rates.mocap_hz", ("divide",)),
@@ -132,6 +134,13 @@ def test_wrong_unit_is_an_unknown_key(section, key, value):
 def test_impossible_values_are_refused_naming_the_key(dotted, value, key, words):
     raw = sc.apply_overrides(_raw(), {dotted: value})
     _refused(raw, key, *words)
+
+
+def test_command_delay_is_for_lockstep_only():
+    raw = sc.apply_overrides(_raw(), {"scenario.mode": "realtime", "scenario.command_delay_ticks": 1})
+    _refused(raw, "scenario.command_delay_ticks", "lockstep only", "realtime")
+    ok = sc.validate(sc.apply_overrides(_raw(), {"scenario.command_delay_ticks": 1}))
+    assert ok.scenario.command_delay_ticks == 1
 
 
 def test_unknown_section_and_non_table_section():

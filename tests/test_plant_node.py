@@ -327,3 +327,34 @@ def test_thruster_and_joint_failures_act_in_sim_time():
         assert thrust[j][2] == pytest.approx(30.0) and thrust[j][4] == pytest.approx(30.0)  # 50 % of 60 N
         assert (torque[j][2] == 0.0) == (t >= 0.1 - 1e-9), (j, torque[j][2])  # duration 0: to the end
         assert torque[j][1] == pytest.approx(2.0)
+
+
+def test_command_delay_takes_the_command_of_tick_k_minus_1_minus_d():
+    """scenario.command_delay_ticks = 1: the gate is driver/command k-2; the step into tick 1 has no command
+    (zero thrust) even with command 0 at hand, the step into tick k takes command k-2 whatever newer command
+    has arrived, and a missing one is an error naming it. Real time refuses a delay."""
+    from bus.node import Inputs, Received, tick_outputs
+    from plant_emulator.node import build
+
+    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0, "command_delay_ticks": 1},
+          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+    node, _ = build(sc)
+    assert node.gates == [("driver/command", -2)]
+
+    def cmd(j):
+        return DriverCommand(tick=j, thruster_command=[10.0 * (j + 1)] * 12, joint_torque=[0.0] * 8,
+                             joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+
+    tick_outputs(node, 0, 0.0, None)
+    seen = {}
+    for k in range(1, 5):  # at tick k the runner has delivered commands up to k-1 (k is held back)
+        new = [Received(cmd(j), 0) for j in (k - 2, k - 1) if j >= 0]
+        inputs = Inputs({"driver/command": new[-1]}, {"driver/command": new}, None, k)
+        seen[k] = tick_outputs(node, k, k * 0.01, inputs)["plant/truth"].thrust[0]
+    assert seen[1] == 0.0  # no command for the first step
+    # the step into tick k took command k-2: 10 (k-1) % of 60 N
+    assert [seen[k] for k in (2, 3, 4)] == pytest.approx([6.0 * j for j in (1, 2, 3)])
+    with pytest.raises(RuntimeError, match="expected driver/command 4"):
+        tick_outputs(node, 6, 0.06, Inputs({"driver/command": Received(cmd(5), 0)}, {}, None, 6))
+    with pytest.raises(ValueError, match="command_delay_ticks"):
+        build({**sc, "scenario": {**sc["scenario"], "mode": "realtime"}})

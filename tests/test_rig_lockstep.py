@@ -189,3 +189,72 @@ def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
     assert np.all(diff.std(axis=0) > 0.7 * np.sqrt(2.0) * sigma)  # two independent draws, at least
     sensors_a, sensors_c = a.log.payloads("robot/sensors"), c.log.payloads("robot/sensors")
     assert sum(x != y for x, y in zip(sensors_a, sensors_c, strict=True)) == len(sensors_a)
+
+
+# --- one tick of command delay (scenario.command_delay_ticks = 1, the pipelined lockstep) ------------------
+
+DELAY_DURATION_S = 5.0
+
+
+@pytest.fixture(scope="module")
+def delayed_run(tmp_path_factory):
+    sc = load("inspection_2020_short", scenario__duration_s=DELAY_DURATION_S, reference__pattern="none",
+              scenario__command_delay_ticks=1)
+    return launch(sc, tmp_path_factory.mktemp("delayed"))
+
+
+def test_delayed_loop_applies_each_command_one_tick_later(delayed_run):
+    """Truth k+2 carries the thrust of command k (ideal thrusters, f = u/100 F_max): the step out of t_{k+1}
+    took command k; the first step had none. Every topic is still complete and gap-free."""
+    run = delayed_run
+    assert run.outcome.ok and run.outcome.reason == "completed", run.explain()
+    for suffix in (*PER_TICK, "mocap/pose"):
+        assert run.log.ticks(suffix) == list(range(expected_count(run.resolved, suffix))), suffix
+    assert run.log.summary["gaps"] == 0
+    f_max = np.array([th.max_thrust_n for th in vehicle.eelume_2020().thrusters])
+    command = np.array([m.thruster_command for m in run.log.decoded("driver/command")])
+    truth = run.log.decoded("plant/truth")
+    thrust = np.array([m.thrust for m in truth])
+    np.testing.assert_array_equal(thrust[:2], 0.0)
+    assert np.abs(command[:-2]).max() > 1.0
+    np.testing.assert_allclose(thrust[2:], command[:-2] / 100.0 * f_max, atol=1e-9)
+    torque = np.array([m.joint_torque for m in truth])
+    cmd_torque = np.array([m.joint_torque for m in run.log.decoded("driver/command")])
+    np.testing.assert_allclose(torque[2:], cmd_torque[:-2], atol=1e-9)
+
+
+def test_delayed_rig_reproduces_the_delayed_offline_loop(delayed_run):
+    from controller.config import ControllerConfig
+    from controller.offline import run_offline
+    from controller.references import Schedule
+    from plant_emulator import PlantConfig
+
+    sc = delayed_run.resolved
+    args = (vehicle.eelume_2020(base_link=5), PlantConfig.from_mapping(sc["plant"]),
+            ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]),
+            DELAY_DURATION_S)  # fmt: skip
+    off = run_offline(*args, control_hz=100.0, command_delay_ticks=1)
+    undelayed = run_offline(*args, control_hz=100.0)
+    truth = delayed_run.log.decoded("plant/truth")[: len(off.t)]
+    p = np.array([m.position for m in truth])
+    q = np.array([m.q for m in truth])
+    assert np.linalg.norm(p - off.position, axis=1).max() < 1e-4
+    assert np.degrees(np.abs(q - off.q)).max() < 0.01
+    # and the delay is visible: the undelayed loop's joints differ by more than that
+    assert np.degrees(np.abs(q - undelayed.q)).max() > 0.05
+
+
+def test_the_report_says_the_loop_was_delayed(delayed_run, run, tmp_path):
+    """The recorder notes the run's scenario in the MCAP; the analysis and the report name the delay (and say
+    nothing of one for the undelayed run)."""
+    from ops import analysis, report
+
+    shown = {}
+    for name, r in (("delayed", delayed_run), ("plain", run)):
+        log = analysis.read_mcap(r.run_dir / "run.mcap")
+        m = analysis.compute_metrics(log)
+        md = report.write_report(log, m, tmp_path / name).read_text()
+        shown[name] = (m["run"]["scenario"], md)
+    assert shown["delayed"][0]["command_delay_ticks"] == "1" and shown["delayed"][0]["mode"] == "lockstep"
+    assert "command delay 1 tick(s)" in shown["delayed"][1]
+    assert shown["plain"][0]["command_delay_ticks"] == "0" and "command delay" not in shown["plain"][1]
