@@ -17,7 +17,7 @@ def write_section(heading: str, text: str, doc: Path = DOC) -> None:
     old = doc.read_text() if doc.exists() else "# Benchmarks\n"
     pattern = re.compile(rf"^{re.escape(heading)}\n.*?(?=\n## |\Z)", re.S | re.M)
     if pattern.search(old):
-        new = pattern.sub(lambda _m: text.rstrip("\n"), old, count=1)
+        new = pattern.sub(lambda _m: text.rstrip("\n") + "\n", old, count=1)  # a blank line before the next
     else:
         new = old.rstrip("\n") + "\n\n" + text
     doc.write_text(new.rstrip("\n") + "\n")
