@@ -125,6 +125,8 @@ class PlantNode:
         self.last_tick = 0
         self.steps = 0
         self.commands_used: list[int] = []
+        self.last_command: DriverCommand | None = None
+        self.commands_held = 0  # lockstep steps that held the last good command (a malformed one on the gate)
 
     def on_start(self, start_ns: int) -> None:
         self.start_ns = 0 if self.lockstep else int(start_ns)
@@ -146,7 +148,9 @@ class PlantNode:
         return thrust, joints
 
     def _command(self, tick: int, inputs) -> DriverCommand | None:
-        """Lockstep: driver/command k-1-d for the step into tick k (None while k-1-d < 0)."""
+        """Lockstep: driver/command k-1-d for the step into tick k (None while k-1-d < 0). The runner only
+        starts tick k once that command has arrived; if it arrived malformed (counted and reported once by the
+        runner), the last good command is held and `commands_held` counts the step."""
         for r in (*inputs.new.get("driver/command", ()), inputs.latest.get("driver/command")):
             if r is not None:
                 self.pending[r.msg.tick] = r.msg
@@ -156,10 +160,10 @@ class PlantNode:
         if want < 0:
             return None
         cmd = self.pending.pop(want, None)
-        if cmd is None:
-            latest = inputs["driver/command"]
-            raise RuntimeError(f"tick {tick}: expected driver/command {want}, got "
-                               f"{None if latest is None else latest.tick}")
+        if cmd is None:  # the gate was met by a malformed command (counted and reported by bus.node):
+            self.commands_held += 1  # hold the last good one (zero-order hold)
+            return self.last_command
+        self.last_command = cmd
         return cmd
 
     def on_tick(self, tick: int, t: float, inputs) -> dict:
@@ -242,7 +246,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
 
 def report(node, runner) -> dict:
     s = node.plant.state
-    return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position))}
+    return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position)),
+            "commands_held": node.commands_held}
 
 
 def main(argv=None) -> int:

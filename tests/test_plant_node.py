@@ -295,8 +295,12 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
     q = out["plant/truth"].q
     assert q[0] == pytest.approx(0.3, abs=0.03) and max(abs(x) for x in q[1:]) < 0.05
     assert out["clock"].sim_ns == 150 * PERIOD_NS
-    with pytest.raises(RuntimeError, match="expected driver/command 150"):
-        tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
+    # command 150 never came usable (the runner met the gate with a malformed one): the last good one is held
+    before = np.array(out["plant/truth"].q)
+    out = tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
+    assert node.commands_held == 1 and node.commands_used[-1] == 149
+    assert out["plant/truth"].q[0] == pytest.approx(0.3, abs=0.03)
+    assert np.abs(np.array(out["plant/truth"].q) - before).max() < 0.01
 
 
 def test_thruster_and_joint_failures_act_in_sim_time():
@@ -354,7 +358,13 @@ def test_command_delay_takes_the_command_of_tick_k_minus_1_minus_d():
     assert seen[1] == 0.0  # no command for the first step
     # the step into tick k took command k-2: 10 (k-1) % of 60 N
     assert [seen[k] for k in (2, 3, 4)] == pytest.approx([6.0 * j for j in (1, 2, 3)])
-    with pytest.raises(RuntimeError, match="expected driver/command 4"):
-        tick_outputs(node, 6, 0.06, Inputs({"driver/command": Received(cmd(5), 0)}, {}, None, 6))
+    # command 5 comes malformed (the runner meets the gate without delivering it): command 4 is held once
+    thrust = {}
+    for k, new in ((5, [4]), (6, []), (7, [6]), (8, [])):
+        got = [Received(cmd(j), 0) for j in new]
+        inputs = Inputs({"driver/command": got[-1]} if got else {}, {"driver/command": got}, None, k)
+        thrust[k] = tick_outputs(node, k, k * 0.01, inputs)["plant/truth"].thrust[0]
+    assert [thrust[k] for k in (5, 6, 7, 8)] == pytest.approx([24.0, 30.0, 30.0, 42.0])
+    assert node.commands_held == 1
     with pytest.raises(ValueError, match="command_delay_ticks"):
         build({**sc, "scenario": {**sc["scenario"], "mode": "realtime"}})
