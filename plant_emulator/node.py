@@ -104,8 +104,8 @@ class PlantNode:
     def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
                  sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
                  noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0):
-        self.delay = int(command_delay_ticks)
-        if self.delay != command_delay_ticks or self.delay < 0 or (self.delay and not lockstep):
+        self.delay = command_delay_ticks if isinstance(command_delay_ticks, int) else -1
+        if isinstance(command_delay_ticks, bool) or self.delay < 0 or (self.delay and not lockstep):
             raise ValueError("scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
                              f"got {command_delay_ticks!r}")
         self.gates = [("driver/command", -1 - self.delay)]
