@@ -153,7 +153,8 @@ class ControllerTelemetry(_Msg, kw_only=True):
     wrench_error: D(Wrench, "allocation residual, requested - achieved base wrench [N; Nm]")
     task_error: D(list[list[float]], "SRMTP task errors, one list per task") = msgspec.field(
         default_factory=list)
-    compute_ns: D(int, "[ns] compute time of this tick") = 0
+    compute_ns: D(int, "[ns] compute time of this tick: on_tick, plus its estimation and reference done "
+                  "ahead in the previous tick's after_tick") = 0
     budget_ns: D(int, "[ns] per-tick time budget") = 0
     deadline_misses: D(int, "deadline misses so far") = 0
     ticks_skipped: D(int, "ticks skipped so far") = 0

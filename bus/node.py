@@ -282,6 +282,7 @@ class Runner:
         self._first_put_ns = 0
         self._publish(out, stamp, "on_tick")
         m2 = time.monotonic_ns() if trace else 0
+        first_put = self._first_put_ns or m2  # on_tick's first put (none: the end of its puts)
         if self._after is not None:
             t1 = time.perf_counter_ns()
             late = self._after(k, t)
@@ -289,7 +290,7 @@ class Runner:
             self._publish(late, stamp, "after_tick")
         if trace:
             gates = self._gates_met_ns if self.lockstep else m0
-            self.timeline.add(k, gates, m0, m1, self._first_put_ns or m2, m2, time.monotonic_ns())
+            self.timeline.add(k, gates, m0, m1, first_put, m2, time.monotonic_ns())
         self.perf.compute_ns.append(dt)
         self.perf.last_compute_ns = dt
         if self.lockstep:

@@ -61,6 +61,7 @@ class ControllerNode:
         self.ticks = 0
         self.mocap_invalid = 0
         self._pending = None  # what after_tick turns into this tick's telemetry
+        self.prepared_ns = 0  # wall time of the previous after_tick's Controller.prepare
 
     def on_start(self, start_ns: int) -> None:
         self.start_ns = 0 if self.lockstep else int(start_ns)
@@ -119,19 +120,23 @@ class ControllerNode:
         joint_ref = np.asarray(ref.q, dtype=float) if self.position_mode else np.zeros(self.nq)
         desired = Desired(tick=tick, thrust=out.thrust.tolist(), joint_torque=out.joint_torque.tolist(),
                           joint_reference=joint_ref.tolist())
-        self._pending = (tick, out, ages, stale, mocap_valid, inputs.perf, time.perf_counter_ns() - t0)
+        compute_ns = time.perf_counter_ns() - t0 + self.prepared_ns  # with its part done ahead (after_tick)
+        self.prepared_ns = 0
+        self._pending = (tick, out, ages, stale, mocap_valid, inputs.perf, compute_ns)
         return {"controller/desired": desired}
 
     def after_tick(self, tick: int, t: float) -> dict:
-        """Once controller/desired is on the wire: the tick's telemetry (its compute_ns is on_tick's), then
-        the next tick's time update and reference (`Controller.prepare`)."""
+        """Once controller/desired is on the wire: the tick's telemetry, then the next tick's time update and
+        reference (`Controller.prepare`), timed: the next tick's compute_ns is its on_tick plus this."""
         pending, self._pending = self._pending, None
         if pending is None:
             return {}
         if isinstance(pending, dict):  # before the estimator has a state (`_zero`)
             return pending
         out = self._telemetry(*pending)
+        t1 = time.perf_counter_ns()
         self.ctrl.prepare((tick + 1) * self.period_s, self.period_s)
+        self.prepared_ns = time.perf_counter_ns() - t1  # counted in the next tick's compute_ns
         return out
 
     def _telemetry(self, tick, out, ages, stale, mocap_valid, perf, compute_ns) -> dict:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from bus.clock import period_s
 from controller.allocation import thrust_to_command
 from controller.config import ControllerConfig
 from controller.core import Controller, Measurements
@@ -111,7 +112,7 @@ def run_offline(
     if not (isinstance(command_delay_ticks, int) and command_delay_ticks >= 0):
         raise ValueError(f"run_offline: command_delay_ticks must be an int >= 0, got {command_delay_ticks!r}")
     rng = np.random.default_rng(seed)
-    dt = 1.0 / control_hz
+    dt = period_s(control_hz)  # whole nanoseconds, as the rig's clocks (bus.clock)
     ctrl = Controller(description, controller_config, schedule)
     plant = plant_emulator.Plant(plant_description or description, plant_config)
     if initial is None:

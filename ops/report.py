@@ -216,6 +216,7 @@ def terminal_summary(metrics: dict, title: str = "") -> str:
         f"   law {run['law'] or '-'}, observer {run['observer'] or '-'}, "
         f"{src['messages_read']} messages read "
         f"({state}), {run['duration_s']:.2f} s, {metrics['integrity']['matched_samples']} matched samples",
+        *(f"   {line[2:]}" for line in _scenario_line(run.get("scenario") or {})),
         f"   {'group':<22}{'RMSE':>12}{'max error':>12}  unit",
     ]
     for name, g in _group_rows(metrics):

@@ -34,6 +34,7 @@ import zlib
 import numpy as np
 
 from bus import process
+from bus.clock import period_s
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
 
 NAME = "plant_emulator"
@@ -112,7 +113,7 @@ class PlantNode:
         self.pending: dict[int, DriverCommand] = {}  # lockstep: commands received, by tick, until used
         self.plant = plant
         self.rate_hz = float(tick_hz)
-        self.period_s = 1.0 / self.rate_hz
+        self.period_s = period_s(self.rate_hz)  # whole nanoseconds, as every Clock (bus.clock)
         self.lockstep = lockstep
         self.sensors_every, self.truth_every = int(sensors_every), int(truth_every)
         self.rng = np.random.default_rng(seed)
@@ -126,7 +127,8 @@ class PlantNode:
         self.steps = 0
         self.commands_used: list[int] = []
         self.last_command: DriverCommand | None = None
-        self.commands_held = 0  # lockstep steps that held the last good command (a malformed one on the gate)
+        self.commands_held = 0  # steps that held the last good command instead of an unusable one
+        self.said_misfit = False
 
     def on_start(self, start_ns: int) -> None:
         self.start_ns = 0 if self.lockstep else int(start_ns)
@@ -148,27 +150,46 @@ class PlantNode:
         return thrust, joints
 
     def _command(self, tick: int, inputs) -> DriverCommand | None:
-        """Lockstep: driver/command k-1-d for the step into tick k (None while k-1-d < 0). The runner only
-        starts tick k once that command has arrived; if it arrived malformed (counted and reported once by the
-        runner), the last good command is held and `commands_held` counts the step."""
-        for r in (*inputs.new.get("driver/command", ()), inputs.latest.get("driver/command")):
-            if r is not None:
-                self.pending[r.msg.tick] = r.msg
-        want = tick - 1 - self.delay
-        for j in [j for j in self.pending if j < want]:
-            del self.pending[j]
-        if want < 0:
-            return None
-        cmd = self.pending.pop(want, None)
-        if cmd is None:  # the gate was met by a malformed command (counted and reported by bus.node):
-            self.commands_held += 1  # hold the last good one (zero-order hold)
+        """The command for the step into tick k. Lockstep: driver/command k-1-d (None while k-1-d < 0); the
+        runner starts tick k only once it has arrived. Real time: the latest (None before the first).
+
+        An unusable command is not applied: one that arrived malformed (the runner met the gate, counted it
+        and reported it once) or one whose arrays do not fit this robot (said once on stderr, i.e. the node's
+        log). The last good command is held instead, and `commands_held` counts the step."""
+        if self.lockstep:
+            for r in (*inputs.new.get("driver/command", ()), inputs.latest.get("driver/command")):
+                if r is not None:
+                    self.pending[r.msg.tick] = r.msg
+            want = tick - 1 - self.delay
+            for j in [j for j in self.pending if j < want]:
+                del self.pending[j]
+            if want < 0:
+                return None
+            cmd = self.pending.pop(want, None)
+        else:
+            cmd = inputs["driver/command"]
+            if cmd is None:
+                return None
+        if cmd is None or not self._fits(cmd):
+            self.commands_held += 1
             return self.last_command
         self.last_command = cmd
         return cmd
 
+    def _fits(self, cmd: DriverCommand) -> bool:
+        joints = cmd.joint_reference if self.position_mode else cmd.joint_torque
+        if len(cmd.thruster_command) == self.m and len(joints) == self.nq:
+            return True
+        if not self.said_misfit:
+            self.said_misfit = True
+            print(f"{NAME}: driver/command tick {cmd.tick}: {len(cmd.thruster_command)} thruster commands "
+                  f"and {len(joints)} joint values, expected {self.m} and {self.nq}; holding the last good "
+                  "command (counted in commands_held)", file=sys.stderr, flush=True)
+        return False
+
     def on_tick(self, tick: int, t: float, inputs) -> dict:
         if tick > 0:
-            cmd = self._command(tick, inputs) if self.lockstep else inputs["driver/command"]
+            cmd = self._command(tick, inputs)
             t_prev = self.last_tick * self.period_s
             dt = (tick - self.last_tick) * self.period_s
             thrust, joints = self._inputs(cmd, t_prev)

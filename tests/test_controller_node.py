@@ -135,3 +135,25 @@ def test_after_tick_prepare_is_the_same_run_at_the_runners_tick_times():
         # again inside the tick: 1 + 60
         assert used["sample"] == 61, (hz, used)
         assert a.ctrl._prepared_ref is not None and a.ctrl._predicted_s == clk.period_s
+
+
+def test_telemetry_compute_counts_the_work_done_ahead():
+    """A tick's compute_ns is its on_tick plus the estimation and reference done for it in the previous
+    after_tick (Controller.prepare), here made 20 ms slow: the first tick, with no prepare before it, is not
+    charged; every later one is."""
+    import time
+
+    node, _ = build(SCENARIO)
+    plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("ideal"))
+    plant.reset(position=(0.0, 0.0, -1.0), q=[math.radians(55.0) if i % 2 == 0 else 0.0 for i in range(8)])
+
+    def slow_prepare(t, dt, _f=node.ctrl.prepare):
+        time.sleep(0.02)
+        return _f(t, dt)
+
+    node.ctrl.prepare = slow_prepare
+    compute = []
+    for tick in range(4):
+        out = tick_outputs(node, tick, tick * 0.01, _inputs(tick, _messages(plant, tick), Perf()))
+        compute.append(out["controller/telemetry"].compute_ns)
+    assert compute[0] < 20_000_000 <= min(compute[1:]), compute

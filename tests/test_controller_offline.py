@@ -115,6 +115,18 @@ def test_command_delay_applies_each_command_d_ticks_later():
         run_offline(*args, command_delay_ticks=-1)
 
 
+def test_tick_times_are_the_rigs_at_300_hz():
+    """The offline loop's ticks are at k * bus.clock.period_s(hz), whole nanoseconds, as the rig's clocks:
+    at 300 Hz that is not k / 300."""
+    from bus.clock import period_s
+
+    sched = Schedule.constant([0, 0, -1.0], np.zeros(3), Q55)
+    r = run_offline(vehicle.eelume_2020(), PlantConfig.profile("ideal"), _cfg(), sched, 0.05,
+                    control_hz=300.0)
+    assert len(r.t) == 15
+    assert np.array_equal(r.t, np.arange(15) * period_s(300.0)) and r.t[3] != 3 / 300.0
+
+
 def test_prepare_then_a_longer_tick_predicts_the_remainder():
     """A tick after a skipped one (dt = 2 periods) after prepare(dt = 1 period): the EKF predicts the rest,
     so the filter time advances by 2 periods either way; a shorter dt than prepared is refused."""

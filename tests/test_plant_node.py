@@ -368,3 +368,51 @@ def test_command_delay_takes_the_command_of_tick_k_minus_1_minus_d():
     assert node.commands_held == 1
     with pytest.raises(ValueError, match="command_delay_ticks"):
         build({**sc, "scenario": {**sc["scenario"], "mode": "realtime"}})
+
+
+def test_a_command_that_does_not_fit_the_robot_is_held_not_applied(capsys):
+    """11 thruster commands for the 12 of the 2020 robot (it decodes: the schema has no length): the plant
+    holds the last good command, counts it, says so once on stderr, and goes on; the same in real time."""
+    from bus.node import Inputs, Received, tick_outputs
+    from plant_emulator.node import build
+
+    def cmd(j, n=12, value=50.0):
+        return DriverCommand(tick=j, thruster_command=[value] * n, joint_torque=[0.0] * 8,
+                             joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+
+    for mode in ("lockstep", "realtime"):
+        sc = {"scenario": {"mode": mode, "duration_s": 1.0, "seed": 0},
+              "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+        node, _ = build(sc)
+        node.on_start(0)
+        tick_outputs(node, 0, 0.0, None)
+        thrust = []
+        for k, c in ((1, cmd(0)), (2, cmd(1, n=11, value=90.0)), (3, cmd(2, value=20.0))):
+            out = tick_outputs(node, k, k * 0.01, Inputs({"driver/command": Received(c, 0)},
+                                                         {"driver/command": [Received(c, 0)]}, None, k))
+            thrust.append(out["plant/truth"].thrust[0])
+        assert thrust == pytest.approx([30.0, 30.0, 12.0]), mode  # 50 %, held 50 %, 20 % of 60 N
+        assert node.commands_held == 1
+        err = capsys.readouterr().err
+        assert err.count("holding the last good command") == 1 and "11 thruster commands" in err
+
+
+def test_tick_times_are_the_clocks_whole_nanoseconds_at_300_hz():
+    """At 300 Hz (1/300 s is not a whole number of ns) the plant's ticks are at k * period_s(300), as every
+    bus Clock's, the mocap bridge's and the controller's: tick 300 is at 0.9999999 s, not 1 s."""
+    from bus.clock import LockstepClock, period_s
+    from bus.node import Inputs, Received, tick_outputs
+    from plant_emulator.node import build
+
+    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
+          "rates": {"controller_hz": 300.0, "sensors_hz": 300.0, "truth_hz": 300.0},
+          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+    node, _ = build(sc)
+    assert node.period_s == period_s(300.0) != 1.0 / 300.0
+    clk = LockstepClock(1.0 / 300.0)
+    tick_outputs(node, 0, 0.0, None)
+    c = DriverCommand(tick=299, thruster_command=[0.0] * 12, joint_torque=[0.0] * 8,
+                      joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+    out = tick_outputs(node, 300, clk.t(300), Inputs({"driver/command": Received(c, 0)}, {}, None, 300))
+    assert out["clock"].sim_ns == clk.stamp_ns(300) == 999_999_900
+    assert node.plant.state.t == pytest.approx(0.9999999, abs=1e-12)

@@ -257,4 +257,6 @@ def test_the_report_says_the_loop_was_delayed(delayed_run, run, tmp_path):
         shown[name] = (m["run"]["scenario"], md)
     assert shown["delayed"][0]["command_delay_ticks"] == "1" and shown["delayed"][0]["mode"] == "lockstep"
     assert "command delay 1 tick(s)" in shown["delayed"][1]
+    assert "command delay 1 tick(s)" in report.terminal_summary(analysis.compute_metrics(
+        analysis.read_mcap(delayed_run.run_dir / "run.mcap")))
     assert shown["plain"][0]["command_delay_ticks"] == "0" and "command delay" not in shown["plain"][1]
