@@ -312,7 +312,12 @@ class Runner:
         stop = lambda: self.stop_requested  # noqa: E731
         while not self.stop_requested:
             k = self.clock.next(stop)
-            if k is None or (self.duration_ticks is not None and k >= self.duration_ticks):
+            if k is not None and self.duration_ticks is not None and k >= self.duration_ticks:
+                # real time may jump past the end: count the ticks skipped before it, not those after
+                self.perf.ticks_skipped = self.clock.skipped - (k - self.duration_ticks)
+                self.stop_reason = self.stop_reason or "duration"
+                break
+            if k is None:
                 break
             if self.lockstep:
                 self._wait_gates(k)

@@ -139,9 +139,11 @@ def test_real_time_overrun_skips_ticks_and_counts_them():
         code, r, _ = finish([p])[0]
     assert code == 0
     perf = r["perf"]
-    seen = f"ticks {r['ticks']}, perf {perf}"  # in the message of any failure below
+    seen = f"ticks {r['ticks']}, perf {perf}, stop {r['stop_reason']!r}"  # in any failure's message
+    assert r["stop_reason"] == "duration", seen
     assert 30 <= r["ticks"] <= 42, seen  # one tick per ~25 ms of work over ~1 s
-    assert r["ticks"] + perf["ticks_skipped"] in (99, 100, 101), seen
+    # every tick of the run was either done or skipped, whatever tick the clock jumped to at the end
+    assert r["ticks"] + perf["ticks_skipped"] == 100, seen
     assert perf["deadline_misses"] == r["ticks"], seen  # every tick's work overran the next deadline
     assert perf["compute_p50_ns"] > 24e6, seen
 
