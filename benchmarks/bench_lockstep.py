@@ -39,7 +39,8 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from docsection import write_section  # noqa: E402
+from docsection import write_section
+from hoststeal import cpu_times, describe, steal_share  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -153,6 +154,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
+    t0 = cpu_times()
     off = offline_rtf(args.offline_duration)
     demo = demo_per_tick(args.demo_ticks)
     runs = []
@@ -170,6 +172,7 @@ def main(argv=None) -> int:
         d.mkdir()
         piped = rig(args.duration, d, scenario__command_delay_ticks=1)
         print(f"pipelined (command_delay_ticks = 1): {piped['rtf']:.2f}x real time", flush=True)
+    steal = steal_share(t0, cpu_times())
     rtfs = sorted(r["rtf"] for r in runs)
     r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
     cmd = "/work/venv/bin/python benchmarks/bench_lockstep.py" + (
@@ -203,7 +206,8 @@ def main(argv=None) -> int:
         f"{args.duration:g} s of sim time ({r['ticks']} ticks) per run, {len(runs)} runs (real-time factors "
         f"{', '.join(f'{x:.2f}x' for x in rtfs)}; the median run is shown), each measured between the "
         f"recorder's receipt of the first and the last clock tick; 2 cores shared with the rest of the "
-        f"team's work (load average {load:.1f} at the start). Baselines in the same run: the offline loop "
+        f"team's work (load average {load:.1f} at the start; {describe(steal)} of the VM's CPU time over the "
+        f"whole benchmark, /proc/stat). Baselines in the same run: the offline loop "
         f"({args.offline_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
         f"Reproduce: `{cmd}`.", "",
         "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",

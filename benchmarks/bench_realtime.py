@@ -30,7 +30,8 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from docsection import write_section  # noqa: E402
+from docsection import write_section
+from hoststeal import cpu_times, describe, steal_share  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -134,9 +135,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
+    t0 = cpu_times()
     base = baseline(args.baseline_duration)
+    t1 = cpu_times()
     with tempfile.TemporaryDirectory() as tmp:
         r = rig(args.duration, Path(tmp))
+    steal = (steal_share(t0, t1), steal_share(t1, cpu_times()))
     cmd = "/work/venv/bin/python benchmarks/bench_realtime.py" + (
         f" --duration {args.duration:g}" if args.duration != 300.0 else "")
     ok_j = r["jitter_p99"] <= BAR_JITTER_P99_MS
@@ -149,7 +153,8 @@ def main(argv=None) -> int:
         f"`controller/desired` messages (stamped at publication, CLOCK_MONOTONIC); lateness: stamp − "
         f"deadline (the tick's compute included); misses: the controller runner's count (work ended after "
         f"the next deadline). 2 cores shared with the rest of the team's work (load average {load:.1f} at "
-        f"the start). Reproduce: `{cmd}`.", "",
+        f"the start); {describe(steal[0])} of the VM's CPU time during the baseline, {describe(steal[1])} "
+        f"during the rig's run (/proc/stat, `benchmarks/hoststeal.py`). Reproduce: `{cmd}`.", "",
         "| chain | ticks | jitter p50 [ms] | jitter p99 [ms] | jitter max [ms] | lateness p50 [ms] | "
         "lateness p99 [ms] | deadline misses | skipped | jitter p99 / baseline |",
         "|---|---|---|---|---|---|---|---|---|---|",
