@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 from docsection import write_section
-from hoststeal import cpu_times, describe, steal_share  # noqa: E402
+from hoststeal import cpu_times, describe, steal_share
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

@@ -183,12 +183,12 @@ def _fmt(x, digits=4) -> str:
     return f"{x:.{digits}f}"
 
 
-def _scenario_line(sc: dict) -> list[str]:
-    """The run's scenario as the recorder noted it (name, mode, seed, command delay), one bullet, or none."""
+def _scenario_lines(sc: dict, prefix: str) -> list[str]:
+    """The run's scenario as the recorder noted it (name, mode, seed, command delay): one line, or none."""
     if not sc:
         return []
     delay = str(sc.get("command_delay_ticks", "0"))
-    return [f"- scenario `{sc.get('name', '?')}`, {sc.get('mode', '?')}, seed {sc.get('seed', '?')}"
+    return [f"{prefix}scenario `{sc.get('name', '?')}`, {sc.get('mode', '?')}, seed {sc.get('seed', '?')}"
             + ("" if delay in ("0", "") else f", **command delay {delay} tick(s)** (not the thesis's loop)")]
 
 
@@ -216,7 +216,7 @@ def terminal_summary(metrics: dict, title: str = "") -> str:
         f"   law {run['law'] or '-'}, observer {run['observer'] or '-'}, "
         f"{src['messages_read']} messages read "
         f"({state}), {run['duration_s']:.2f} s, {metrics['integrity']['matched_samples']} matched samples",
-        *(f"   {line[2:]}" for line in _scenario_line(run.get("scenario") or {})),
+        *_scenario_lines(run.get("scenario") or {}, "   "),
         f"   {'group':<22}{'RMSE':>12}{'max error':>12}  unit",
     ]
     for name, g in _group_rows(metrics):
@@ -269,7 +269,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         + ("complete" if src["complete"] else f"**truncated** ({src['stop_reason']})"),
         f"- law `{run['law']}`, observer `{run['observer']}`, period {_fmt(run['period_s'], 4)} s, "
         f"duration {run['duration_s']:.2f} s",
-        *_scenario_line(run.get("scenario") or {}),
+        *_scenario_lines(run.get("scenario") or {}, "- "),
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

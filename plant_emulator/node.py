@@ -105,10 +105,11 @@ class PlantNode:
     def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
                  sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
                  noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0):
-        self.delay = command_delay_ticks if isinstance(command_delay_ticks, int) else -1
-        if isinstance(command_delay_ticks, bool) or self.delay < 0 or (self.delay and not lockstep):
-            raise ValueError("scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
-                             f"got {command_delay_ticks!r}")
+        d = command_delay_ticks
+        if isinstance(d, bool) or not isinstance(d, int) or d < 0 or (d and not lockstep):
+            raise ValueError(f"scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
+                             f"got {d!r}")
+        self.delay = d
         self.gates = [("driver/command", -1 - self.delay)]
         self.pending: dict[int, DriverCommand] = {}  # lockstep: commands received, by tick, until used
         self.plant = plant
@@ -157,9 +158,8 @@ class PlantNode:
         and reported it once) or one whose arrays do not fit this robot (said once on stderr, i.e. the node's
         log). The last good command is held instead, and `commands_held` counts the step."""
         if self.lockstep:
-            for r in (*inputs.new.get("driver/command", ()), inputs.latest.get("driver/command")):
-                if r is not None:
-                    self.pending[r.msg.tick] = r.msg
+            for r in inputs.new.get("driver/command", ()):  # what arrived since the previous tick
+                self.pending[r.msg.tick] = r.msg
             want = tick - 1 - self.delay
             for j in [j for j in self.pending if j < want]:
                 del self.pending[j]

@@ -291,13 +291,13 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
     for k in range(1, 151):
         c = DriverCommand(tick=k - 1, thruster_command=[0.0] * 7, joint_torque=[0.0] * 8, joint_reference=ref,
                           armed=True, watchdog=False, desired_age_ns=0)
-        out = tick_outputs(node, k, k * 0.01, Inputs({"driver/command": Received(c, 0)}, {}, None, k))
+        out = tick_outputs(node, k, k * 0.01, _delivered(c, k))
     q = out["plant/truth"].q
     assert q[0] == pytest.approx(0.3, abs=0.03) and max(abs(x) for x in q[1:]) < 0.05
     assert out["clock"].sim_ns == 150 * PERIOD_NS
     # command 150 never came usable (the runner met the gate with a malformed one): the last good one is held
     before = np.array(out["plant/truth"].q)
-    out = tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))
+    out = tick_outputs(node, 151, 1.51, Inputs({"driver/command": Received(c, 0)}, {}, None, 151))  # no new
     assert node.commands_held == 1 and node.commands_used[-1] == 149
     assert out["plant/truth"].q[0] == pytest.approx(0.3, abs=0.03)
     assert np.abs(np.array(out["plant/truth"].q) - before).max() < 0.01
@@ -306,7 +306,7 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
 def test_thruster_and_joint_failures_act_in_sim_time():
     """[faults] thruster_failure / joint_failure: the plant gives no thrust / no torque on that actuator from
     at_s for duration_s of sim time (the commanded value is replaced, the others are untouched)."""
-    from bus.node import Inputs, Received, tick_outputs
+    from bus.node import tick_outputs
     from plant_emulator.node import build
 
     faults = [{"kind": "thruster_failure", "index": 3, "at_s": 0.05, "duration_s": 0.1},
@@ -320,7 +320,7 @@ def test_thruster_and_joint_failures_act_in_sim_time():
     for k in range(1, 31):
         c = DriverCommand(tick=k - 1, thruster_command=[50.0] * 12, joint_torque=[2.0] * 8,
                           joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
-        inputs = Inputs({"driver/command": Received(c, 0)}, {}, None, k)
+        inputs = _delivered(c, k)
         tr = tick_outputs(node, k, k * 0.01, inputs)["plant/truth"]
         # truth k carries what acted over [t_{k-1}, t_k]: the command of tick k-1 under the faults at t_{k-1}
         thrust[k - 1], torque[k - 1] = tr.thrust, tr.joint_torque
@@ -373,7 +373,7 @@ def test_command_delay_takes_the_command_of_tick_k_minus_1_minus_d():
 def test_a_command_that_does_not_fit_the_robot_is_held_not_applied(capsys):
     """11 thruster commands for the 12 of the 2020 robot (it decodes: the schema has no length): the plant
     holds the last good command, counts it, says so once on stderr, and goes on; the same in real time."""
-    from bus.node import Inputs, Received, tick_outputs
+    from bus.node import tick_outputs
     from plant_emulator.node import build
 
     def cmd(j, n=12, value=50.0):
@@ -388,8 +388,7 @@ def test_a_command_that_does_not_fit_the_robot_is_held_not_applied(capsys):
         tick_outputs(node, 0, 0.0, None)
         thrust = []
         for k, c in ((1, cmd(0)), (2, cmd(1, n=11, value=90.0)), (3, cmd(2, value=20.0))):
-            out = tick_outputs(node, k, k * 0.01, Inputs({"driver/command": Received(c, 0)},
-                                                         {"driver/command": [Received(c, 0)]}, None, k))
+            out = tick_outputs(node, k, k * 0.01, _delivered(c, k))
             thrust.append(out["plant/truth"].thrust[0])
         assert thrust == pytest.approx([30.0, 30.0, 12.0]), mode  # 50 %, held 50 %, 20 % of 60 N
         assert node.commands_held == 1
@@ -401,7 +400,7 @@ def test_tick_times_are_the_clocks_whole_nanoseconds_at_300_hz():
     """At 300 Hz (1/300 s is not a whole number of ns) the plant's ticks are at k * period_s(300), as every
     bus Clock's, the mocap bridge's and the controller's: tick 300 is at 0.9999999 s, not 1 s."""
     from bus.clock import LockstepClock, period_s
-    from bus.node import Inputs, Received, tick_outputs
+    from bus.node import tick_outputs
     from plant_emulator.node import build
 
     sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
@@ -413,6 +412,14 @@ def test_tick_times_are_the_clocks_whole_nanoseconds_at_300_hz():
     tick_outputs(node, 0, 0.0, None)
     c = DriverCommand(tick=299, thruster_command=[0.0] * 12, joint_torque=[0.0] * 8,
                       joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
-    out = tick_outputs(node, 300, clk.t(300), Inputs({"driver/command": Received(c, 0)}, {}, None, 300))
+    out = tick_outputs(node, 300, clk.t(300), _delivered(c, 300))
     assert out["clock"].sim_ns == clk.stamp_ns(300) == 999_999_900
     assert node.plant.state.t == pytest.approx(0.9999999, abs=1e-12)
+
+
+def _delivered(cmd, tick):
+    """on_tick's inputs when `cmd` has arrived since the previous tick, as the runner gives them."""
+    from bus.node import Inputs, Received
+
+    r = Received(cmd, 0)
+    return Inputs({"driver/command": r}, {"driver/command": [r]}, None, tick)
