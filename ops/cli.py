@@ -1,7 +1,7 @@
 """The ``ops`` command (console script; also ``python -m ops``): what the operator touches (issue 5).
 
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
-            [--profile ideal|lab] [--mode lockstep|realtime] [--duration S] [--seed N] [--out DIR]
+            [--profile ideal|lab] [--mode lockstep|realtime] [--transport zenoh|inproc] [--duration S] [--seed N] [--out DIR]
             [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
     ops scenarios                 one line per scenario file
     ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)
@@ -200,6 +200,8 @@ def parser() -> argparse.ArgumentParser:
         parser_.add_argument("--observer", choices=("ekf", "hosmo", "truth-velocity"))
         parser_.add_argument("--profile", choices=("ideal", "lab"), help="plant (and mocap) profile")
         parser_.add_argument("--mode", choices=("lockstep", "realtime"))
+        parser_.add_argument("--transport", choices=("zenoh", "inproc"),
+                             help="zenoh (default: one process per node) or inproc (one process, lockstep)")
         parser_.add_argument("--duration", type=float, metavar="S", help="sim time [s]")
         parser_.add_argument("--seed", type=int, metavar="N")
         parser_.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any scenario key")

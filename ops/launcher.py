@@ -501,7 +501,9 @@ def run_scenario(
     out=None,
 ) -> tuple[Outcome, Path]:
     """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
-    processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
+    processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory). With
+    ``scenario.transport = "inproc"`` the nodes run in this process instead (`ops.inproc.run_in_process`:
+    the same run directory, without processes.json and bus.json)."""
     import shutil
 
     from bus.config import to_mapping
@@ -512,6 +514,12 @@ def run_scenario(
     resolved = scenario.write(run_dir)
     if scenario.path is not None and Path(scenario.path).suffix == ".toml":
         shutil.copyfile(scenario.path, run_dir / "scenario.toml")
+    if scenario.scenario.transport == "inproc":  # the same nodes in this process, no Zenoh (ops.inproc)
+        from ops import inproc
+
+        outcome = inproc.run_in_process(scenario, run_dir, run_id, progress=progress, out=out, rerun=rerun,
+                                        rerun_target=rerun_target)
+        return outcome, run_dir
     base = scenario.configs.get("bus") or BusConfig()
     hub, node_cfg = launcher_configs(base=base)
     env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}

@@ -47,6 +47,7 @@ from ops.scenario_sections import (  # noqa: F401 - re-exported
     FAULT_KINDS,
     MODES,
     NODES,
+    TRANSPORTS,
     PROCESS_FAULTS,
     VEHICLE_MODELS,
     Fault,
@@ -96,6 +97,7 @@ CLI_OVERRIDES = {
     "mode": "scenario.mode",
     "duration": "scenario.duration_s",
     "seed": "scenario.seed",
+    "transport": "scenario.transport",
 }
 """`ops run` option -> the dotted scenario key it overrides."""
 
@@ -163,6 +165,7 @@ class Scenario:
             f"{s.name}: {s.description}",
             f"  vehicle     {plant}, base link {v.base_link}",
             f"  run         {s.mode}, {s.duration_s:g} s, seed {s.seed}"
+            + (f", transport {s.transport}" if s.transport != "zenoh" else "")
             + (f", command delay {s.command_delay_ticks} tick(s)" if s.command_delay_ticks else ""),
             f"  rates       tick {r.controller_hz:g} Hz, sensors {r.sensors_hz:g} Hz, "
             f"truth {r.truth_hz:g} Hz, "

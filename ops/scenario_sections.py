@@ -9,6 +9,8 @@ from bus.config import ConfigError, field
 
 VEHICLE_MODELS = ("eelume_2020", "eelume_2016", "eelume_2016_short")
 MODES = ("lockstep", "realtime")
+TRANSPORTS = ("zenoh", "inproc")
+"""``scenario.transport``: the rig's processes over Zenoh, or its nodes in one process (`ops.inproc`)."""
 NODES = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver", "recorder", "monitor")
 FAULT_KINDS = ("kill", "pause", "mocap_blackout", "thruster_failure", "joint_failure")
 PROCESS_FAULTS = ("kill", "pause")
@@ -31,6 +33,8 @@ class ScenarioSection:
         0, min=0, max=10, doc="lockstep only: the plant applies the command of tick k-d over step k -> k+1 "
         "(0: the thesis's loop; 1: one tick of computation delay, the plant's step beside the rest of the "
         "chain)")
+    transport: str = field("zenoh", choices=TRANSPORTS, doc="zenoh (one process per node) or inproc (the same "
+                           "nodes in one process, no bus; lockstep only; ops.inproc)")
     start_timeout_s: float = field(30.0, min=0.5, max=600.0, doc="wall time to wait for every node's token")
     stall_timeout_s: float = field(5.0, min=0.1, max=600.0, doc="wall time without clock progress = stalled")
 
@@ -41,6 +45,9 @@ class ScenarioSection:
             raise ConfigError("scenario.command_delay_ticks", "applies to lockstep only (in real time the "
                               f"delay is the wall clock's); got {self.command_delay_ticks} with mode = "
                               f"{self.mode!r}")
+        if self.transport == "inproc" and self.mode != "lockstep":
+            raise ConfigError("scenario.transport", f"'inproc' runs lockstep only, got mode = {self.mode!r} "
+                              "(a real-time run needs transport = 'zenoh')")
         if any(c in self.name for c in "/*?# "):
             raise ConfigError(
                 "scenario.name", f"must not contain '/', '*', '?', '#' or spaces: {self.name!r}"

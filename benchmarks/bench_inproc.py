@@ -1,0 +1,128 @@
+"""Real-time factor of the in-process lockstep transport (`ops.inproc`) against the Zenoh rig and against the
+bare plant + controller loop, interleaved in one run.
+
+Measured, each round in turn, on ``inspection_2020`` (2020 robot, ideal profile, adaptive GSTA with the EKF,
+100 Hz ticks) for ``--duration`` s of sim time:
+- the bare loop: ``Plant.step`` and ``controller.core.Controller.tick`` in a plain Python loop (the measured
+  state as the measurement, the driver's linear map, no nodes, no messages, no log): the compute floor;
+- the in-process transport: ``ops.launcher.run_scenario`` with ``scenario.transport = "inproc"`` (what ``ops
+  run --transport inproc`` does: the four nodes and the recorder in one process, run.mcap written);
+- the Zenoh rig: ``ops.launcher.run_scenario`` (five processes on Zenoh).
+Both transports' factor is sim time over the wall time between the recorder's log times of the first and the
+last clock tick (start-up and shutdown excluded, as benchmarks/bench_lockstep.py); the bare loop's is sim
+time over the loop's wall time. Medians over ``--rounds``. Bar: in-process >= 0.9 x the bare loop.
+
+Writes benchmarks/out/bench_inproc.json: {figure, baseline, ratio, bar, command, ...}.
+Reproduce: .venv/bin/python benchmarks/bench_inproc.py [--duration 20] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SCENARIO = "inspection_2020"
+BAR = 0.9
+
+
+def bare_rtf(duration_s: float) -> float:
+    """Plant.step + Controller.tick in a plain loop over the scenario's ticks: sim s per wall s."""
+    import vehicle
+    from bus.clock import period_s
+    from controller.allocation import thrust_to_command
+    from controller.config import ControllerConfig
+    from controller.core import Controller, Measurements
+    from controller.references import Schedule
+    from ops import scenario
+    from plant_emulator import Plant, PlantConfig
+    from plant_emulator.node import initial_state
+
+    sc = scenario.load(SCENARIO, {"scenario.duration_s": duration_s}).resolved()
+    veh = sc["vehicle"]
+    desc = vehicle.by_name(veh["model"], veh["base_link"])
+    plant = Plant(desc, PlantConfig.from_mapping(sc["plant"]))
+    plant.reset(**initial_state(sc, desc.n_joints), t=0.0)
+    ctrl = Controller(desc, ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]))
+    s = plant.state
+    ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]), None, 0.0)
+    hz = sc["rates"]["controller_hz"]
+    dt = period_s(hz)
+    ticks = round(duration_s * hz) + 1
+    t0 = time.perf_counter()
+    for k in range(ticks):
+        s = plant.state
+        out = ctrl.tick(k * dt, dt, Measurements(quaternion=s.quaternion, q=s.q, position=s.position))
+        plant.step(thrust_to_command(out.thrust, ctrl.f_max), out.joint_torque, dt)
+    return (ticks - 1) * dt / (time.perf_counter() - t0)
+
+
+def transport_rtf(duration_s: float, out_dir: Path, transport: str) -> float:
+    """One `run_scenario`; sim time over the wall time between the first and last clock tick's log time."""
+    from ops import launcher, scenario
+    from ops.recorder import read_messages
+
+    sc = scenario.load(SCENARIO, {"scenario.duration_s": duration_s, "scenario.transport": transport})
+    outcome, run_dir = launcher.run_scenario(sc, out_dir, progress=False)
+    if not outcome.ok:
+        raise SystemExit(f"{transport} run failed: {outcome.reason}")
+    clock = [m.log_ns for m in read_messages(run_dir / launcher.MCAP_NAME) if m.topic.endswith("clock")]
+    return (len(clock) - 1) / sc.rates.controller_hz / ((clock[-1] - clock[0]) * 1e-9)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="sim time of each run [s]")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh rig (bare loop vs in-process only)")
+    args = ap.parse_args(argv)
+    load = os.getloadavg()[0]
+    rows: dict[str, list[float]] = {"bare": [], "inproc": [], "zenoh": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.rounds):
+            rows["bare"].append(bare_rtf(args.duration))
+            rows["inproc"].append(transport_rtf(args.duration, Path(tmp), "inproc"))
+            if not args.no_zenoh:
+                rows["zenoh"].append(transport_rtf(args.duration, Path(tmp), "zenoh"))
+            print(f"round {i + 1}/{args.rounds}: " + ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rows.items() if v),
+                  flush=True)
+    med = {k: statistics.median(v) for k, v in rows.items() if v}
+    ratios = [a / b for a, b in zip(rows["inproc"], rows["bare"], strict=True)]  # same round: interleaved
+    ratio = statistics.median(ratios)
+    cmd = "python benchmarks/bench_inproc.py" + (f" --duration {args.duration:g}" if args.duration != 20 else "") \
+        + (f" --rounds {args.rounds}" if args.rounds != 3 else "") + (" --no-zenoh" if args.no_zenoh else "")
+    print(f"\n{SCENARIO}, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
+          f"(load average {load:.1f} at the start); real-time factor, median:\n")
+    print(f"| {'what':<58} | {'RTF':>7} | {'in-process / this':>17} |")
+    print(f"|{'-' * 60}|{'-' * 9}|{'-' * 19}|")
+    names = {"bare": "bare loop: Plant.step + Controller.tick (baseline)",
+             "inproc": "in-process transport (ops.inproc, with run.mcap)",
+             "zenoh": "Zenoh rig: five processes (ops run)"}
+    for k, v in med.items():
+        rel = ratio if k == "bare" else med["inproc"] / v
+        print(f"| {names[k]:<58} | {v:6.2f}x | {rel:17.2f} |")
+    verdict = "meets" if ratio >= BAR else "misses"
+    print(f"\nin-process / bare loop = {ratio:.3f} (median of the per-round ratios "
+          f"{', '.join(f'{r:.3f}' for r in ratios)}); bar {BAR:g}: {verdict}")
+    print(f"reproduce: {cmd}")
+    out = {"figure": med["inproc"], "baseline": med["bare"], "ratio": ratio, "bar": BAR, "command": cmd,
+           "unit": "real-time factor (sim s / wall s)", "scenario": SCENARIO, "duration_s": args.duration,
+           "rounds": rows, "ratios": ratios, "zenoh": med.get("zenoh"),
+           "inproc_over_zenoh": med["inproc"] / med["zenoh"] if "zenoh" in med else None, "load": load}
+    (ROOT / "benchmarks" / "out").mkdir(exist_ok=True)
+    (ROOT / "benchmarks" / "out" / "bench_inproc.json").write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
