@@ -1,6 +1,7 @@
-"""Closed loop offline (controller.offline.run_offline): the 2020 robot, ideal profile, each law of the
-inspection case with its thesis preset (Tables 6.1-6.4), holding the C-shape at a set-point for 60 s from a
-10 cm / 5 deg offset, with the EKF as the velocity estimator (the 2020 rig's).
+"""The closed loop (the rig's nodes on the in-process transport, ops.inproc): the 2020 robot, ideal profile
+(plant and mocap), each law of the inspection case with its thesis preset (Tables 6.1-6.4), holding the
+C-shape at a set-point for 60 s from a 10 cm / 5 deg offset, with the EKF as the velocity estimator (the 2020
+rig's).
 
 What the thesis does not print and these tests take from our reconstruction (controller/presets.py,
 docs/controllers.md): the starting point of the adaptive gains, k1(0) = alpha(0) = [20, 20, 20, 10, 20, 20,
@@ -8,7 +9,7 @@ docs/controllers.md): the starting point of the adaptive gains, k1(0) = alpha(0)
 |sigma| <= alpha_m = 0.05, and the offset was corrected only slowly); the EKF noise levels of noise-free
 sensors (the ideal profile): 0.5 mm, 0.2 mrad.
 The default rig scenario (ops/scenarios/inspection_2020_short.toml: Table 6.1, EKF, set-point change and
-the circle of joints 7-8) is run offline with its own settings past 30 s.
+the circle of joints 7-8) is run with its own settings past 30 s.
 """
 
 import math
@@ -16,12 +17,10 @@ import math
 import numpy as np
 import pytest
 
-import vehicle
-from controller.config import AllocationConfig, ControllerConfig
-from controller.offline import run_offline
-from controller.references import Schedule, shape_joints
+from controller.config import AllocationConfig
+from controller.references import shape_joints
 from controller.so3 import exp3, matrix_to_quat
-from plant_emulator import PlantConfig
+from ops import inproc
 
 C_SHAPE = shape_joints("c_shape", 8, math.radians(55.0))  # the 2020 inspection case's C-shape (Section 2.4.3)
 POS_D = np.array([0.0, 0.0, -1.0])
@@ -43,15 +42,18 @@ def _initial(q):
     }
 
 
+def hold(q, position=POS_D, **reference):
+    """A [reference] holding `position`, level, joints `q` [rad] (through the filter at omega 0.2)."""
+    return {"x_m": float(position[0]), "y_m": float(position[1]), "z_m": float(position[2]),
+            "q_deg": np.degrees(q).tolist(), **reference}
+
+
 def _run(law, preset, gains, duration=60.0, q=C_SHAPE, **cfg):
-    config = ControllerConfig.from_mapping(
-        {"law": law, "preset": preset, "gains": gains, "ekf": IDEAL_EKF, **cfg}
-    )
-    schedule = Schedule.constant(POS_D, np.zeros(3), q)
-    return run_offline(
-        vehicle.eelume_2020(), PlantConfig.profile("ideal"), config, schedule, duration,
-        control_hz=100, seed=0, initial=_initial(q),
-    )  # fmt: skip
+    return inproc.run({
+        "scenario": {"name": "closed_loop", "duration_s": duration, "seed": 0},
+        "plant": {"profile": "ideal"}, "mocap": {"profile": "ideal"},
+        "controller": {"law": law, "preset": preset, "gains": gains, "ekf": IDEAL_EKF, **cfg},
+        "reference": hold(q)}, initial=_initial(q))  # fmt: skip
 
 
 @pytest.mark.parametrize("law", list(CASES))
@@ -88,21 +90,16 @@ def test_without_coupling_compensation_the_joints_are_pushed_off():
 
 
 def test_default_scenario_tracks_within_a_centimetre_and_a_degree():
-    """ops/scenarios/inspection_2020_short.toml offline (run_offline, its plant/EKF/reference settings),
+    """ops/scenarios/inspection_2020_short.toml (the scenario itself on the in-process transport),
     extended to 45 s: from 30 s on < 1 cm and < 1 deg while joints 7-8 circle (measured: 0.19 cm, 0.64 deg);
     over the scenario's own 20 s RMSE < 0.5 cm / 0.5 deg (measured 0.14 cm, 0.14 deg; the rig measured
     1.4 cm RMSE, 4.5 cm max with the earlier starting gains). The adaptation does not run away on the
     moving head: the gains grow by < 5 % over the last 15 s."""
-    import tomllib
-    from pathlib import Path
+    from ops import scenario
 
-    sc = tomllib.loads((Path(__file__).resolve().parents[1] / "ops/scenarios/inspection_2020_short.toml")
-                       .read_text())  # fmt: skip
+    sc = scenario.load("inspection_2020_short").resolved()
     assert sc["controller"]["preset"] == "table_6_1" and sc["controller"]["observer"] == "ekf"
-    cfg = ControllerConfig.from_mapping(sc["controller"])
-    r = run_offline(vehicle.by_name(sc["vehicle"]["model"], sc["vehicle"]["base_link"]),
-                    PlantConfig.profile(sc["plant"]["profile"]), cfg, Schedule.from_mapping(sc["reference"]),
-                    45.0, control_hz=sc["rates"]["controller_hz"], seed=sc["scenario"]["seed"])  # fmt: skip
+    r = inproc.run("inspection_2020_short", {"scenario.duration_s": 45.0})
     pe, oe = r.position_error(), r.orientation_error_deg()
     own, late = r.t < sc["scenario"]["duration_s"], r.t >= 30.0
     assert pe[late].max() < 0.01 and oe[late].max() < 1.0

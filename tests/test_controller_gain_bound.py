@@ -93,32 +93,27 @@ def angle_deg(qa, qb):
 
 
 def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
-    """90 s of inspection_2020_lab offline (~8 s). Measured with this bound: max |command| 83.9 (the first
-    10 s; 74.5 from 10 s to 90 s), no tick at the limit; position error <= 0.90 cm after 10 s, <= 0.31 cm
-    after 30 s; attitude <= 2.35 deg after 10 s, <= 1.21 deg after 30 s. Unbounded, the same run has the roll
-    gain at 48.5 after 60 s and the thrusters at +-100 on 43% of the ticks (not asserted)."""
-    import vehicle
-    from controller.offline import run_offline
-    from controller.references import Schedule
-    from ops import scenario
-    from plant_emulator import PlantConfig
+    """90 s of inspection_2020_lab in lockstep on the in-process transport (the rig's nodes: lab plant, lab
+    mocap with its 20 ms latency, noise and dropouts, the plant's sensor noise). The bound holds roll and the
+    joints at their start gains; the thrusters stay off their limit, the errors stay small. Unbounded, the
+    same case had the roll gain at 48.5 after 60 s and the thrusters at +-100 on 43% of the ticks (measured
+    with perfect sensing; not asserted)."""
+    from ops import inproc, scenario
 
-    sc = scenario.load("inspection_2020_lab", {"scenario.mode": "lockstep"}).resolved()
-    np.testing.assert_array_equal(sc["controller"]["gains"]["k1_max"], LAB_BOUND)  # the scenario sets it
-    ctrl = sc["controller"]
-    veh = sc["vehicle"]
-    r = run_offline(vehicle.by_name(veh["model"], veh["base_link"]), PlantConfig.from_mapping(sc["plant"]),
-                    ControllerConfig.from_mapping(ctrl), Schedule.from_mapping(sc["reference"]), 90.0,
-                    control_hz=sc["rates"]["controller_hz"])
-    assert r.k1.shape == (9000, N)
+    sc = scenario.load("inspection_2020_lab", {"scenario.mode": "lockstep", "scenario.duration_s": 90.0})
+    np.testing.assert_array_equal(sc.resolved()["controller"]["gains"]["k1_max"], LAB_BOUND)  # it sets it
+    r = inproc.run(sc)
+    assert r.outcome.ok, r.outcome
+    n = len(r.t)
+    assert r.k1.shape == (n, N) and n == 9001
     assert np.all(r.k1 <= np.array(LAB_BOUND))
     held = [3, *range(6, N)]  # roll and joints: bound = start, no adaptation
-    np.testing.assert_array_equal(r.k1[:, held], np.broadcast_to(np.array(LAB_BOUND)[held], (9000, 9)))
+    np.testing.assert_array_equal(r.k1[:, held], np.broadcast_to(np.array(LAB_BOUND)[held], (n, 9)))
     assert np.any(r.k1[-1, :6] > r.k1[0, :6])  # the base did adapt
     cmd = np.abs(r.command)
-    assert cmd.max() < 92.0  # 83.9 measured
+    assert cmd.max() < 92.0
     late = r.t >= 30.0
-    assert cmd[r.t >= 10.0].max() < 85.0  # 74.5 measured
+    assert cmd[r.t >= 10.0].max() < 85.0
     pos_cm = 100.0 * np.linalg.norm(r.position - r.position_d, axis=1)
     att = angle_deg(r.quaternion, r.quaternion_d)
     assert pos_cm[r.t >= 10.0].max() < 1.5 and pos_cm[late].max() < 0.6

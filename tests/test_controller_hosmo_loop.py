@@ -1,5 +1,6 @@
 """The HOSMO (3.10)-(3.11) as the controller's observer (controller.core with observer = "hosmo"), closed
-offline around the plant of the vehicle the presets belong to: the Eelume 2016, base link 1, position-mode
+(the rig's nodes on the in-process transport, ops.inproc; ideal plant and mocap) around the plant of the
+vehicle the presets belong to: the Eelume 2016, base link 1, position-mode
 joints (their internal P-controller takes the reference angles, Section 2.3.1).
 
 Trajectory: the first set-point change of Figure 2.5 (x, y, psi at once; sizes those of
@@ -19,9 +20,7 @@ import vehicle
 from bus.config import ConfigError
 from controller.config import ControllerConfig
 from controller.core import Controller, Measurements, SetPoint
-from controller.offline import run_offline
-from controller.references import Schedule
-from plant_emulator import PlantConfig
+from ops import inproc
 
 STEP = {"times_s": [0.0, 1.0], "x_m": [0.0, 1.0], "y_m": [0.0, 0.5], "z_m": -1.0, "yaw_deg": [0.0, 20.0],
         "shape": "c_shape", "shape_angle_deg": 45.0, "omega_rad_s": 0.2}  # fmt: skip
@@ -29,9 +28,11 @@ DURATION = 40.0
 
 
 def _run(law, preset, observer):
-    cfg = ControllerConfig.from_mapping({"law": law, "preset": preset, "observer": observer})
-    return run_offline(vehicle.eelume_2016(), PlantConfig.profile("ideal"), cfg, Schedule.from_mapping(STEP),
-                       DURATION, control_hz=100, seed=0)  # fmt: skip
+    return inproc.run({
+        "scenario": {"name": "hosmo_loop", "duration_s": DURATION, "seed": 0},
+        "vehicle": {"model": "eelume_2016", "base_link": vehicle.eelume_2016().base_link},
+        "plant": {"profile": "ideal"}, "mocap": {"profile": "ideal"},
+        "controller": {"law": law, "preset": preset, "observer": observer}, "reference": STEP})
 
 
 def _rmse(a):

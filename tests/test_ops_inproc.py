@@ -90,7 +90,8 @@ def test_lab_profile_with_faults_records_the_zenoh_rigs_bytes(tmp_path):
     assert sum(p["valid"] for p in poses) > 200
     truth = [msgspec.json.decode(p) for p in i["plant/truth"]]
     desired = [msgspec.json.decode(p) for p in i["controller/desired"]]
-    assert all(t["thrust"][3] == 0.0 for t in truth if t["tick"] * 0.01 > 1.5 + 0.015)
+    after = np.abs([t["thrust"][3] for t in truth if t["tick"] >= 152])  # the lab thruster's lag decays
+    assert np.all(np.diff(after) <= 0.0) and after[-50:].max() < 1e-3
     assert max(abs(d["thrust"][3]) for d in desired if d["tick"] * 0.01 > 1.5) > 0.1  # it was asked for
     # wall-clock fields really are wall-clock: the controller's compute time differs between the runs
     tz = [msgspec.json.decode(p)["compute_ns"] for p in z["controller/telemetry"]]
