@@ -53,7 +53,8 @@ def bare_rtf(duration_s: float) -> float:
     desc = vehicle.by_name(veh["model"], veh["base_link"])
     plant = Plant(desc, PlantConfig.from_mapping(sc["plant"]))
     plant.reset(**initial_state(sc, desc.n_joints), t=0.0)
-    ctrl = Controller(desc, ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]))
+    ctrl = Controller(desc, ControllerConfig.from_mapping(sc["controller"]),
+                      Schedule.from_mapping(sc["reference"]))
     s = plant.state
     ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]), None, 0.0)
     hz = sc["rates"]["controller_hz"]
@@ -84,7 +85,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="sim time of each run [s]")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh rig (bare loop vs in-process only)")
+    ap.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh rig")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     rows: dict[str, list[float]] = {"bare": [], "inproc": [], "zenoh": []}
@@ -94,13 +95,14 @@ def main(argv=None) -> int:
             rows["inproc"].append(transport_rtf(args.duration, Path(tmp), "inproc"))
             if not args.no_zenoh:
                 rows["zenoh"].append(transport_rtf(args.duration, Path(tmp), "zenoh"))
-            print(f"round {i + 1}/{args.rounds}: " + ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rows.items() if v),
-                  flush=True)
+            done = ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rows.items() if v)
+            print(f"round {i + 1}/{args.rounds}: {done}", flush=True)
     med = {k: statistics.median(v) for k, v in rows.items() if v}
     ratios = [a / b for a, b in zip(rows["inproc"], rows["bare"], strict=True)]  # same round: interleaved
     ratio = statistics.median(ratios)
-    cmd = "python benchmarks/bench_inproc.py" + (f" --duration {args.duration:g}" if args.duration != 20 else "") \
-        + (f" --rounds {args.rounds}" if args.rounds != 3 else "") + (" --no-zenoh" if args.no_zenoh else "")
+    cmd = "python benchmarks/bench_inproc.py"
+    cmd += f" --duration {args.duration:g}" if args.duration != 20 else ""
+    cmd += (f" --rounds {args.rounds}" if args.rounds != 3 else "") + (" --no-zenoh" if args.no_zenoh else "")
     print(f"\n{SCENARIO}, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
           f"(load average {load:.1f} at the start); real-time factor, median:\n")
     print(f"| {'what':<58} | {'RTF':>7} | {'in-process / this':>17} |")

@@ -13,8 +13,8 @@ Baselines, same run, same machine:
 - the pipelined rig (``scenario.command_delay_ticks = 1``, one run): each command acts one tick later, so the
   plant's step runs beside the rest of the chain on the other core. A different loop (one tick of
   computation delay), not the bar's: it says what the sequential chain costs;
-- the offline loop (``controller.offline.run_offline``): the same plant and controller logic in one process,
-  no bus: the compute floor of the lockstep tick;
+- the in-process transport (``ops.inproc.run``, no log): the same nodes in one process, no bus: the compute
+  floor of the lockstep tick (benchmarks/bench_inproc.py sets it beside the bare plant + controller loop);
 - the bus alone (``python -m bus.demo`` with the rig's topology: plant -> mocap -> controller -> driver ->
   plant, 4 sequential hops, trivial on_ticks, a recorder-like subscriber): the transport floor.
 
@@ -52,21 +52,12 @@ BAR = 5.0
 CHAIN = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
 
 
-def offline_rtf(duration_s: float) -> float:
-    import vehicle
-    from controller.config import ControllerConfig
-    from controller.offline import run_offline
-    from controller.references import Schedule
-    from ops import scenario
-    from plant_emulator import PlantConfig
+def inproc_rtf(duration_s: float) -> float:
+    """The in-process transport's real-time factor over its ticks (ops.inproc.run: no log, no bus)."""
+    from ops import inproc
 
-    sc = scenario.load(SCENARIO, {"scenario.duration_s": duration_s}).resolved()
-    veh = sc["vehicle"]
-    t0 = time.perf_counter()
-    run_offline(vehicle.by_name(veh["model"], veh["base_link"]), PlantConfig.from_mapping(sc["plant"]),
-                ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]),
-                duration_s, control_hz=sc["rates"]["controller_hz"])
-    return duration_s / (time.perf_counter() - t0)
+    res = inproc.run(SCENARIO, {"scenario.duration_s": duration_s})
+    return duration_s / res.outcome.wall_time_s
 
 
 def demo_per_tick(ticks: int) -> float:
@@ -149,13 +140,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="sim time of each rig run [s]")
     ap.add_argument("--rounds", type=int, default=3, help="rig runs (the median one is reported)")
-    ap.add_argument("--offline-duration", type=float, default=20.0, help="sim time of the offline loop [s]")
+    ap.add_argument("--inproc-duration", type=float, default=20.0, help="sim time of the in-process run [s]")
     ap.add_argument("--demo-ticks", type=int, default=2000)
     ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     t0 = cpu_times()
-    off = offline_rtf(args.offline_duration)
+    off = inproc_rtf(args.inproc_duration)
     demo = demo_per_tick(args.demo_ticks)
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -179,7 +170,7 @@ def main(argv=None) -> int:
         f" --duration {args.duration:g}" if args.duration != 60.0 else "") + (
         f" --rounds {args.rounds}" if args.rounds != 3 else "")
     rows = [
-        f"| offline loop, one process, no bus (baseline) | {10.0 / off:.2f} | {off:.1f}x | "
+        f"| the same nodes in one process, no bus (`ops.inproc`, baseline) | {10.0 / off:.2f} | {off:.1f}x | "
         f"{r['rtf'] / off:.2f} |",
         f"| bus alone: `bus.demo`, rig topology (baseline) | {demo * 1e3:.2f} | {0.01 / demo:.1f}x | "
         f"{r['rtf'] / (0.01 / demo):.2f} |",
@@ -207,8 +198,8 @@ def main(argv=None) -> int:
         f"{', '.join(f'{x:.2f}x' for x in rtfs)}; the median run is shown), each measured between the "
         f"recorder's receipt of the first and the last clock tick; 2 cores shared with the rest of the "
         f"team's work (load average {load:.1f} at the start; {describe(steal)} of the VM's CPU time over the "
-        f"whole benchmark, /proc/stat). Baselines in the same run: the offline loop "
-        f"({args.offline_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
+        f"whole benchmark, /proc/stat). Baselines in the same run: the in-process "
+        f"transport ({args.inproc_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
         f"Reproduce: `{cmd}`.", "",
         "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",
         f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.2f}x, median; the whole `ops run` "

@@ -7,8 +7,7 @@ Pure logic (no Zenoh): references, surfaces, laws (controller.laws), HOSMO, pres
 - controller.allocation: `allocate`, `AllocationParams`, `thrust_to_command` — (2.2), Figure 4.4;
 - controller.config: `ControllerConfig` — the scenario's [controller] section;
 - controller.core: `Controller` — one tick: estimate (EKF or HOSMO) -> reference -> (SRMTP) -> law ->
-  allocation (-> HOSMO prediction with the delivered force);
-- controller.offline: `run_offline` — the closed loop around plant_emulator.Plant without Zenoh.
+  allocation (-> HOSMO prediction with the delivered force).
 
 controller.node wires `Controller` to the bus (`python -m controller`).
 """

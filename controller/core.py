@@ -1,8 +1,8 @@
 """One controller tick without Zenoh: estimator -> reference -> (SRMTP) -> law -> allocation.
 
 
-The node (controller/node.py) and the offline loop (controller/offline.py) both run this, so what is tested
-offline is what runs on the bus. Per tick the vehicle kinematics are evaluated once at the estimate: T(q)
+The node (controller/node.py) runs this on either transport (Zenoh, or in one process: ops.inproc, the loop
+the closed-loop tests run). Per tick the vehicle kinematics are evaluated once at the estimate: T(q)
 always, the end poses and end Jacobians only in SRMTP mode (each vehicle call is one Pinocchio pass).
 
 Reference: a controller.references.Schedule (run through its third-order filter, references.Reference), a
@@ -15,7 +15,7 @@ pitch and yaw of x_d for (7.29) (our reconstruction; the thesis sets them by han
 Ahead of the tick (`prepare`): the node calls ``prepare(t_next, dt_next)`` once its command is on the wire, to
 do the next tick's work that needs no measurement: the EKF's time update (2.6) by dt_next and the reference at
 t_next. `tick` then uses them when its (t, dt) match, so a lockstep run with prepare is the same run, bit for
-bit, as one without (tests/test_controller_offline.py); a longer dt (real time, after a skipped tick) predicts
+bit, as one without (tests/test_controller_loop.py); a longer dt (real time, after a skipped tick) predicts
 the remainder and re-samples the reference.
 """
 
@@ -272,7 +272,7 @@ class Controller:
         """One vehicle pass per tick (vehicle.kinematics.update: one Pinocchio call): link poses data.p /
         data.R, the link body Jacobians (Pinocchio's columns), and from them B(q) (14 x m) = sum over
         thrusters of J_link^T [d; s x d] (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two
-        end links' Jacobians in the thesis's columns (tests/test_controller_offline.py checks all against
+        end links' Jacobians in the thesis's columns (tests/test_controller_loop.py checks all against
         the vehicle functions). x is the estimator's (finite by construction; tracking_error checks it)."""
         m = self.model
         self._kin_update(m, self.data, self._x_to_pin(m, x))

@@ -1,7 +1,8 @@
 """The ``ops`` command (console script; also ``python -m ops``): what the operator touches (issue 5).
 
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
-            [--profile ideal|lab] [--mode lockstep|realtime] [--transport zenoh|inproc] [--duration S] [--seed N] [--out DIR]
+            [--profile ideal|lab] [--mode lockstep|realtime] [--transport zenoh|inproc] [--duration S]
+            [--seed N] [--out DIR]
             [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
     ops scenarios                 one line per scenario file
     ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)

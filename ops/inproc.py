@@ -11,14 +11,14 @@ side (``Runner._ingest`` / ``_release`` / ``_missing``), the same ``on_tick`` th
 Per tick k (docs/ARCHITECTURE.md "Lockstep protocol"), in the chain's order: the plant (its gate: driver
 command k-1-d, d = ``scenario.command_delay_ticks``), the mocap bridge (truth k, or k-1 when the latency is
 at least a tick), the controller (sensors k and mocap k on the ticks their rates schedule), the driver
-(desired k). A node whose rate divides the tick runs on its ticks only. Every node sees exactly what the Zenoh
-rig delivers to it, so the recorded payloads are byte-identical to a Zenoh run's of the same scenario and seed,
-except the fields measured on the wall clock (`WALL_CLOCK_FIELDS`) and ``ops/events`` (the launcher's events
-and the runners' perf counters; tests/test_ops_inproc.py compares two real MCAP files).
+(desired k). A node whose rate divides the tick runs on its ticks only. Every node sees exactly what the
+Zenoh rig delivers to it, so the recorded payloads are byte-identical to a Zenoh run's of the same scenario
+and seed, except the fields measured on the wall clock (`WALL_CLOCK_FIELDS`) and ``ops/events`` (the
+launcher's events and the runners' perf counters; tests/test_ops_inproc.py compares two real MCAP files).
 
 Faults (``[[faults.events]]``): mocap blackout, thruster and joint failure are applied by the nodes from the
-scenario, as in the Zenoh rig; every fault is announced on ``ops/events`` (kind ``fault``) at the first tick at
-or after its time, as the launcher does. ``kill`` of a rig node or the recorder ends the run there, failed,
+scenario, as in the Zenoh rig; every fault is announced on ``ops/events`` (kind ``fault``) at the first tick
+at or after its time, as the launcher does. ``kill`` of a rig node or the recorder ends the run there, failed,
 naming the node as the supervisor does (exit code -9 in status.json). ``pause`` stops the chain for
 ``duration_s`` of wall time; a pause of a rig node longer than ``bus.lockstep_timeout_s`` fails the run as a
 stall reported by the node that waits on it (what the Zenoh rig's nodes do); pausing the recorder or the
@@ -128,7 +128,7 @@ class _Put:
 
 
 class _Outlet(Outlet):
-    """`bus.lifecycle.Outlet` (headers, type check, codec) putting on a `_Wire`; the tap keeps the messages."""
+    """`bus.lifecycle.Outlet` (headers, type check, codec) putting on a `_Wire`; the tap sees the messages."""
 
     def __init__(self, wire: _Wire, run_id: str, source: str, suffixes=(), check: str = "always"):
         self.wire = wire
@@ -153,7 +153,7 @@ class _Outlet(Outlet):
 
 
 class _Runner(Runner):
-    """A `bus.node.Runner` on the wire: the same delivery and tick logic, its gates met by the chain's order."""
+    """A `bus.node.Runner` on the wire: the same delivery and tick logic; the chain's order meets gates."""
 
     def attach(self, wire: _Wire) -> None:
         self.inbox = _Inbox()
@@ -162,7 +162,7 @@ class _Runner(Runner):
 
     def step(self, k: int) -> None:
         """Tick k of this node (``Runner.loop``'s body in lockstep): deliver what was put, check the gates
-        (in-process they are met by the order of the chain; one that is not is a Stall), on_tick, after_tick."""
+        (in-process the chain's order meets them; one it does not is a Stall), on_tick, after_tick."""
         tick = self.clock.next()
         if tick != k:
             raise RuntimeError(f"{self.name}: clock at tick {tick}, the chain at {k}")
@@ -245,7 +245,7 @@ def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | No
 
     out = Outcome()
     faults = sorted(faults, key=lambda f: f.at_s)
-    lock_timeout = timeout_s if timeout_s is not None else rig.runners["plant_emulator"].bus.lockstep_timeout_s
+    lock_timeout = rig.runners["plant_emulator"].bus.lockstep_timeout_s if timeout_s is None else timeout_s
     order = list(rig.runners.values())
     every = [r.clock.every for r in order]
     _event(rig, "arm", "thruster_driver")  # before start: every runner holds it until its tick 0
@@ -331,10 +331,10 @@ def finish(rig: Rig, result: Loop) -> dict[str, dict]:
 
 def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool = True, out=None,
                    rerun: str = "off", rerun_target: str = ""):
-    """`ops.launcher.run_scenario` for ``transport = "inproc"``: `run_dir` holds the resolved scenario already;
-    this writes ``run.mcap``, ``logs/inproc.log`` (each node's report line) and ``status.json`` (the launcher's
-    `Outcome`). With `rerun` other than "off", the finished log is sent to Rerun as ``ops replay`` does (an
-    in-process run has no live bus to attach to). Returns the outcome."""
+    """`ops.launcher.run_scenario` for ``transport = "inproc"``: `run_dir` holds the resolved scenario
+    already; this writes ``run.mcap``, ``logs/inproc.log`` (each node's report line) and ``status.json`` (the
+    launcher's `Outcome`). With `rerun` other than "off", the finished log is sent to Rerun as ``ops replay``
+    does (an in-process run has no live bus to attach to). Returns the outcome."""
     from ops.launcher import MCAP_NAME
     from ops.progress import Progress, quaternion_angle
     from ops.recorder import McapLog
@@ -496,7 +496,8 @@ def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: s
     """Run a scenario (a `ops.scenario.Scenario`, a name or file, or a scenario mapping; `overrides` as
     ``{"section.key": value}``) in this process and return its `Result`. With `out_dir`, the run directory
     of ``ops run`` is written under it (resolved scenario, run.mcap, status.json); without, nothing is
-    written. `initial`: the plant's start (``Plant.reset`` keywords) instead of the reference's first set-point.
+    written. `initial`: the plant's start (``Plant.reset`` keywords) instead of the reference's first
+    set-point.
     A scenario that is not valid raises `bus.config.ConfigError` naming the key; a failed run returns with
     ``outcome.ok`` False and its reason."""
     from bus.config import ConfigError

@@ -33,8 +33,8 @@ class ScenarioSection:
         0, min=0, max=10, doc="lockstep only: the plant applies the command of tick k-d over step k -> k+1 "
         "(0: the thesis's loop; 1: one tick of computation delay, the plant's step beside the rest of the "
         "chain)")
-    transport: str = field("zenoh", choices=TRANSPORTS, doc="zenoh (one process per node) or inproc (the same "
-                           "nodes in one process, no bus; lockstep only; ops.inproc)")
+    transport: str = field("zenoh", choices=TRANSPORTS, doc="zenoh (one process per node) or inproc (the "
+                           "same nodes in one process, no bus; lockstep only; ops.inproc)")
     start_timeout_s: float = field(30.0, min=0.5, max=600.0, doc="wall time to wait for every node's token")
     stall_timeout_s: float = field(5.0, min=0.1, max=600.0, doc="wall time without clock progress = stalled")
 

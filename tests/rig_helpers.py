@@ -30,6 +30,7 @@ import numpy as np
 from bus.messages import TOPICS
 from ops import launcher
 from ops import scenario as scenarios
+from ops.inproc import WALL_CLOCK_FIELDS  # noqa: F401 - the fields two lockstep runs may differ in
 from ops.recorder import LoggedMessage, read_messages, read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,9 +43,6 @@ RATE_OF = {"clock": "controller_hz", "plant/truth": "truth_hz", "robot/sensors":
            "mocap/pose": "mocap_hz", "controller/desired": "controller_hz",
            "controller/telemetry": "controller_hz", "driver/command": "controller_hz"}
 """Topic -> the ``[rates]`` field that sets its rate."""
-WALL_CLOCK_FIELDS = {"controller/telemetry": ("compute_ns", "deadline_misses")}
-"""Fields measured on the wall clock even in lockstep (a tick's compute time and what it is compared with):
-the only bytes two lockstep runs with one seed may differ in (ops/events carry the runners' perf counters)."""
 
 
 

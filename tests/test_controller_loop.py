@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import vehicle
-from controller.config import ControllerConfig
 from bus.config import ConfigError
+from controller.config import ControllerConfig
 from controller.core import Controller, Measurements, SetPoint
 from controller.references import Schedule, shape_joints
 from ops import inproc
@@ -122,7 +122,8 @@ def test_prepare_ahead_of_the_tick_is_the_same_run():
             ctrl.reset(np.concatenate([p.position, s.quaternion, s.q]), None, t)
         meas = Measurements(quaternion=np.asarray(s.quaternion), q=np.asarray(s.q),
                             position=np.asarray(p.position) if p.valid else None,
-                            position_age_s=max(0.0, (round(t * 1e9) - p.sample_ns) * 1e-9) if p.valid else 0.0)
+                            position_age_s=max(0.0, (round(t * 1e9) - p.sample_ns) * 1e-9) if p.valid
+                            else 0.0)
         out = ctrl.tick(t, dt, meas)
         tau.append(out.tau)
         x_hat.append(out.x_hat)
@@ -146,7 +147,7 @@ def test_command_delay_applies_each_command_d_ticks_later():
 
 
 def test_tick_times_are_the_rigs_at_300_hz():
-    """The loop's ticks are at k * bus.clock.period_s(hz), whole nanoseconds: at 300 Hz that is not k / 300."""
+    """The loop's ticks are at k * bus.clock.period_s(hz), whole nanoseconds: at 300 Hz not k / 300."""
     from bus.clock import period_s
 
     rates = {f"{k}_hz": 300.0 for k in ("controller", "sensors", "truth", "mocap")}

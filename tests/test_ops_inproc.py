@@ -116,8 +116,13 @@ def test_rates_that_divide_the_tick_and_a_command_delay(tmp_path):
     assert len(i["robot/sensors"]) == len(i["mocap/pose"]) == 101 and len(i["clock"]) == 201
     for suffix in DATA_TOPICS:
         assert comparable(suffix, z[suffix]) == comparable(suffix, i[suffix]), f"{suffix} differs"
-    truth = [msgspec.json.decode(p) for p in i["plant/truth"]]
-    assert all(t["thrust"] == [0.0] * 12 for t in truth[:2]) and any(truth[2]["thrust"])  # delayed by one
+    import vehicle
+
+    f_max = np.array([th.max_thrust_n for th in vehicle.eelume_2020().thrusters])
+    thrust = np.array([msgspec.json.decode(p)["thrust"] for p in i["plant/truth"]])
+    command = np.array([msgspec.json.decode(p)["thruster_command"] for p in i["driver/command"]])
+    assert np.abs(command).max() > 0.1 and np.all(thrust[:2] == 0.0)  # truth k+2 has command k's thrust
+    np.testing.assert_allclose(thrust[2:], command[:-2] / 100.0 * f_max, atol=1e-9)
 
 
 def _short(**over):
@@ -144,7 +149,8 @@ def test_a_short_pause_changes_nothing_and_a_long_one_is_a_stall():
     stalled = inproc.run(_short(bus={"lockstep_timeout_s": 0.1}, faults={"events": [
         {"kind": "pause", "node": "controller", "at_s": 0.5, "duration_s": 0.3}]}))
     o = stalled.outcome
-    assert not o.ok and o.failed_node == "thruster_driver" and "stall" in o.reason and "controller" in o.reason
+    assert not o.ok and o.failed_node == "thruster_driver"
+    assert "stall" in o.reason and "controller" in o.reason
     assert o.ticks == 49 and o.exit_code == 1
     stalls = [e for e in stalled.messages["ops/events"] if e.kind == "stall"]
     assert [e.node for e in stalls] == ["thruster_driver"]

@@ -2,9 +2,10 @@
 controller, thruster driver, recorder) on real Zenoh, 30 s of sim time of the 2020 C-shape (55 deg, Section
 2.4.3) with the adaptive GSTA (Table 6.1) in the ideal profile, stopped cleanly; the MCAP log holds every
 topic at its rate with no sequence gap, the loop closes tick by tick (desired k -> command k -> thrust of
-step k), the tracking meets the offline closed-loop test's bounds after the transient, and the trajectory is
-the offline loop's (controller.offline.run_offline: the same logic without the bus). Then determinism in the
-lab profile: two runs with one seed record the same bytes, another seed gives other mocap noise.
+step k), the tracking meets the closed-loop test's bounds after the transient, and every recorded payload is
+the in-process transport's (ops.inproc: the same nodes in one process, no bus), wall-clock fields aside.
+Then determinism in the lab profile: two runs with one seed record the same bytes, another seed gives other
+mocap noise.
 
 The reference: the C-shape at (0, 0, -1 m), then a 0.2 m surge and a 5 deg yaw set-point change at 5 s
 through the third-order filter (ops/scenarios/inspection_2020_short.toml without its joint circle). The
@@ -13,6 +14,8 @@ settings); the bounds asserted are tests/test_controller_closed_loop.py's.
 """
 
 from __future__ import annotations
+
+import json
 
 import msgspec
 import numpy as np
@@ -120,25 +123,28 @@ def test_tracking_within_the_offline_bounds_after_the_transient(run):
     assert quaternion_angle_deg(qd[0], qd[-1]) == pytest.approx(5.0, abs=0.3)
 
 
-def test_the_rig_reproduces_the_offline_loop(run):
-    """Same plant, same controller logic, no bus: the lockstep rig's trajectory is the offline loop's."""
-    from controller.config import ControllerConfig
-    from controller.offline import run_offline
-    from controller.references import Schedule
-    from plant_emulator import PlantConfig
+_INPROC: dict = {}
 
-    sc = run.resolved
-    off = run_offline(vehicle.eelume_2020(base_link=5), PlantConfig.from_mapping(sc["plant"]),
-                      ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]),
-                      DURATION_S, control_hz=100.0)
-    truth = run.log.decoded("plant/truth")[: len(off.t)]
-    assert len(truth) == len(off.t)
-    p = np.array([m.position for m in truth])
-    quat = np.array([m.quaternion for m in truth])
-    q = np.array([m.q for m in truth])
-    assert np.linalg.norm(p - off.position, axis=1).max() < 1e-3
-    assert quaternion_angle_deg(quat, off.quaternion).max() < 0.05
-    assert np.degrees(np.abs(q - off.q)).max() < 0.05
+
+def inproc_payloads(resolved: dict, suffix: str) -> list:
+    """The payloads of `suffix` of the same scenario on the in-process transport (ops.inproc.run, once per
+    scenario), encoded as they were put, wall-clock fields removed as in `without_wall_clock`."""
+    from bus.codec import encode
+    from ops import inproc
+
+    key = json.dumps(resolved, sort_keys=True)
+    if key not in _INPROC:
+        _INPROC[key] = inproc.run(resolved)
+    res = _INPROC[key]
+    assert res.outcome.ok, res.outcome
+    return strip_wall_clock(suffix, [encode(m) for m in res.messages[suffix]])
+
+
+def test_the_rig_records_the_in_process_runs_bytes(run):
+    """Same scenario, same nodes, no bus: every data topic of the Zenoh rig's log holds the in-process
+    transport's bytes (tests/test_ops_inproc.py checks the lab profile with faults)."""
+    for suffix in set(TOPICS) - {"ops/events"}:
+        assert without_wall_clock(run.log, suffix) == inproc_payloads(run.resolved, suffix), suffix
 
 
 # --- determinism (lab profile) ----------------------------------------------------------------------------
@@ -156,11 +162,15 @@ def lab_run(tmp_path, seed):
 
 def without_wall_clock(log, suffix):
     """The payloads of `suffix`; for topics with wall-clock fields, decoded with those fields removed."""
+    return strip_wall_clock(suffix, log.payloads(suffix))
+
+
+def strip_wall_clock(suffix, payloads):
     fields = WALL_CLOCK_FIELDS.get(suffix)
     if not fields:
-        return log.payloads(suffix)
+        return payloads
     out = []
-    for data in log.payloads(suffix):
+    for data in payloads:
         d = msgspec.json.decode(data)
         for f in fields:
             d.pop(f)
@@ -223,24 +233,15 @@ def test_delayed_loop_applies_each_command_one_tick_later(delayed_run):
     np.testing.assert_allclose(torque[2:], cmd_torque[:-2], atol=1e-9)
 
 
-def test_delayed_rig_reproduces_the_delayed_offline_loop(delayed_run):
-    from controller.config import ControllerConfig
-    from controller.offline import run_offline
-    from controller.references import Schedule
-    from plant_emulator import PlantConfig
+def test_delayed_rig_records_the_delayed_in_process_runs_bytes(delayed_run):
+    from ops import inproc
 
     sc = delayed_run.resolved
-    args = (vehicle.eelume_2020(base_link=5), PlantConfig.from_mapping(sc["plant"]),
-            ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"]),
-            DELAY_DURATION_S)  # fmt: skip
-    off = run_offline(*args, control_hz=100.0, command_delay_ticks=1)
-    undelayed = run_offline(*args, control_hz=100.0)
-    truth = delayed_run.log.decoded("plant/truth")[: len(off.t)]
-    p = np.array([m.position for m in truth])
-    q = np.array([m.q for m in truth])
-    assert np.linalg.norm(p - off.position, axis=1).max() < 1e-4
-    assert np.degrees(np.abs(q - off.q)).max() < 0.01
-    # and the delay is visible: the undelayed loop's joints differ by more than that
+    for suffix in ("plant/truth", "controller/desired", "driver/command", "controller/telemetry"):
+        assert without_wall_clock(delayed_run.log, suffix) == inproc_payloads(sc, suffix), suffix
+    # and the delay is visible: the undelayed loop's joints differ by more than 0.05 deg
+    undelayed = inproc.run({**sc, "scenario": {**sc["scenario"], "command_delay_ticks": 0}})
+    q = np.array([m.q for m in delayed_run.log.decoded("plant/truth")])
     assert np.degrees(np.abs(q - undelayed.q)).max() > 0.05
 
 

@@ -1,6 +1,6 @@
 """The one interface every control law implements (thesis Ch. 3-7), and what a law is given each tick.
 
-Usage (the controller node, `controller.offline` and the tests all go through this)::
+Usage (the controller node and the tests all go through this)::
 
     from controller import laws
     law = laws.make("gsta_adaptive", "table_6_1")            # a preset key, a Preset, a params dataclass,
