@@ -230,11 +230,12 @@ def _fault_text(fault: Any) -> str:
 
 @dataclasses.dataclass
 class Loop:
-    """How `loop` ended: an `ops.launcher.Outcome`, the last tick run, the wall time of the ticks."""
+    """How `loop` ended: an `ops.launcher.Outcome`, the last tick run, the wall and CPU time of the ticks."""
 
     outcome: Any
     tick: int
     wall_s: float
+    cpu_s: float = 0.0
 
 
 def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | None = None) -> Loop:
@@ -258,7 +259,7 @@ def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | No
     gc.collect()
     gc.freeze()
     k = -1
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     current = ""
     try:
         for k in range(rig.ticks):
@@ -270,7 +271,7 @@ def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | No
                     out.reason = (f"{fault.node} killed by SIGKILL (fault at {fault.at_s:g} s; in-process "
                                   f"the run ends at tick {k})")
                     out.exit_codes = {fault.node: -9}
-                    return Loop(out, k - 1, time.perf_counter() - t0)
+                    break
                 if fault.kind == "pause":
                     if fault.node in rig.runners and fault.duration_s > lock_timeout:
                         waiter, suffix = DOWNSTREAM[fault.node]
@@ -280,16 +281,20 @@ def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | No
                         rig.runners[waiter].event("stall", text, k)
                         out.reason = f"{waiter} reported stall: {text}"
                         out.exit_codes = {waiter: 3}  # bus.node.EXIT_STALL
-                        return Loop(out, k - 1, time.perf_counter() - t0)
+                        break
                     if fault.node in (*rig.runners, "recorder", "monitor"):
                         time.sleep(fault.duration_s)
+            if out.reason:  # a kill or a stall above
+                k -= 1
+                break
             for r, n in zip(order, every, strict=True):
                 if k % n == 0:
                     current = r.name
                     r.step(k)
             if progress is not None:
                 progress(k)
-        out.ok, out.reason = True, "completed"
+        else:
+            out.ok, out.reason = True, "completed"
     except KeyboardInterrupt:
         out.interrupted = True
         out.reason = f"interrupted by the operator (Ctrl-C) at sim time {max(k, 0) * rig.period_s:.2f} s"
@@ -309,9 +314,9 @@ def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | No
         out.exit_codes = {current: 1}
         k -= 1
     finally:
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         gc.unfreeze()
-    return Loop(out, k, wall)
+    return Loop(out, k, wall, cpu)
 
 
 def finish(rig: Rig, result: Loop) -> dict[str, dict]:

@@ -3,7 +3,7 @@ plumbing, checked against the plant, the vehicle and the driver's map.
 
 The measurement noise of these runs is the rig's own: the plant node's sensor noise (orientation q (x)
 Exp(dtheta), joint angles; ``plant.sensor_noise_*``) and the mocap model's (``mocap.noise_*``), seeded from
-``scenario.seed``; the former offline loop's separate noise model is gone with it."""
+``scenario.seed`` (there is no separate noise model of the loop)."""
 
 import math
 

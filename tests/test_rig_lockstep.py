@@ -106,7 +106,7 @@ def test_the_loop_closes_tick_by_tick(run):
     np.testing.assert_allclose(torque[1:], cmd_torque[:-1], atol=1e-9)
 
 
-def test_tracking_within_the_offline_bounds_after_the_transient(run):
+def test_tracking_within_the_closed_loop_bounds_after_the_transient(run):
     t, e_pos, e_ori = tracking_errors(run.log)
     late = t >= TRANSIENT_S
     assert late.sum() == round((DURATION_S - TRANSIENT_S) * 100) + 1
