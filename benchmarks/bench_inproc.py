@@ -13,7 +13,7 @@ last clock tick (start-up and shutdown excluded, as benchmarks/bench_lockstep.py
 time over the loop's wall time. Medians over ``--rounds``. Bar: in-process >= 0.9 x the bare loop.
 
 Writes benchmarks/out/bench_inproc.json: {figure, baseline, ratio, bar, command, ...}.
-Reproduce: .venv/bin/python benchmarks/bench_inproc.py [--duration 20] [--rounds 3]
+Reproduce: .venv/bin/python benchmarks/bench_inproc.py [--duration 10] [--rounds 3] [--no-zenoh]
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ SCENARIO = "inspection_2020"
 BAR = 0.9
 
 
-def bare_rtf(duration_s: float) -> float:
-    """Plant.step + Controller.tick in a plain loop over the scenario's ticks: sim s per wall s."""
+def bare_rtf(duration_s: float) -> tuple[float, float]:
+    """Plant.step + Controller.tick in a plain loop over the scenario's ticks: (sim s per wall s, CPU s per
+    tick)."""
     import vehicle
     from bus.clock import period_s
     from controller.allocation import thrust_to_command
@@ -60,12 +61,23 @@ def bare_rtf(duration_s: float) -> float:
     hz = sc["rates"]["controller_hz"]
     dt = period_s(hz)
     ticks = round(duration_s * hz) + 1
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(ticks):
         s = plant.state
         out = ctrl.tick(k * dt, dt, Measurements(quaternion=s.quaternion, q=s.q, position=s.position))
         plant.step(thrust_to_command(out.thrust, ctrl.f_max), out.joint_torque, dt)
-    return (ticks - 1) * dt / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return (ticks - 1) * dt / wall, cpu / ticks
+
+
+def study_rtf(duration_s: float) -> tuple[float, float]:
+    """ops.inproc.run (the study loop: the nodes in this process, no log): (RTF over its ticks, CPU s per
+    tick)."""
+    from ops import inproc
+
+    res = inproc.run(SCENARIO, {"scenario.duration_s": duration_s})
+    ticks = len(res.t)
+    return (ticks - 1) * 0.01 / res.outcome.wall_time_s, res.cpu_s / ticks
 
 
 def transport_rtf(duration_s: float, out_dir: Path, transport: str) -> float:
@@ -76,50 +88,71 @@ def transport_rtf(duration_s: float, out_dir: Path, transport: str) -> float:
     sc = scenario.load(SCENARIO, {"scenario.duration_s": duration_s, "scenario.transport": transport})
     outcome, run_dir = launcher.run_scenario(sc, out_dir, progress=False)
     if not outcome.ok:
-        raise SystemExit(f"{transport} run failed: {outcome.reason}")
+        if transport == "inproc":
+            raise SystemExit(f"{transport} run failed: {outcome.reason}")
+        print(f"  the {transport} run failed ({outcome.reason}): left out", flush=True)
+        return float("nan")
     clock = [m.log_ns for m in read_messages(run_dir / launcher.MCAP_NAME) if m.topic.endswith("clock")]
     return (len(clock) - 1) / sc.rates.controller_hz / ((clock[-1] - clock[0]) * 1e-9)
 
 
+NAMES = {
+    "bare": "bare loop: Plant.step + Controller.tick (baseline)",
+    "study": "in-process, no log (ops.inproc.run, the study loop)",
+    "inproc": "in-process transport (ops run --transport inproc, run.mcap)",
+    "zenoh": "Zenoh rig: five processes (ops run)",
+}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="sim time of each run [s]")
+    ap.add_argument("--duration", type=float, default=10.0, help="sim time of each run [s]")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--no-zenoh", action="store_true", help="skip the Zenoh rig")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
-    rows: dict[str, list[float]] = {"bare": [], "inproc": [], "zenoh": []}
+    rows: dict[str, list[float]] = {k: [] for k in NAMES}
+    cpu: dict[str, list[float]] = {"bare": [], "study": []}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.rounds):
-            rows["bare"].append(bare_rtf(args.duration))
+            rtf, c = bare_rtf(args.duration)
+            rows["bare"].append(rtf)
+            cpu["bare"].append(c)
+            rtf, c = study_rtf(args.duration)
+            rows["study"].append(rtf)
+            cpu["study"].append(c)
             rows["inproc"].append(transport_rtf(args.duration, Path(tmp), "inproc"))
             if not args.no_zenoh:
                 rows["zenoh"].append(transport_rtf(args.duration, Path(tmp), "zenoh"))
             done = ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rows.items() if v)
             print(f"round {i + 1}/{args.rounds}: {done}", flush=True)
-    med = {k: statistics.median(v) for k, v in rows.items() if v}
+    med = {k: statistics.median(x for x in v if x == x) for k, v in rows.items() if any(x == x for x in v)}
     ratios = [a / b for a, b in zip(rows["inproc"], rows["bare"], strict=True)]  # same round: interleaved
+    study_ratios = [a / b for a, b in zip(rows["study"], rows["bare"], strict=True)]
+    cpu_ratios = [b / a for a, b in zip(cpu["study"], cpu["bare"], strict=True)]
     ratio = statistics.median(ratios)
     cmd = "python benchmarks/bench_inproc.py"
-    cmd += f" --duration {args.duration:g}" if args.duration != 20 else ""
+    cmd += f" --duration {args.duration:g}" if args.duration != 10 else ""
     cmd += (f" --rounds {args.rounds}" if args.rounds != 3 else "") + (" --no-zenoh" if args.no_zenoh else "")
     print(f"\n{SCENARIO}, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
           f"(load average {load:.1f} at the start); real-time factor, median:\n")
-    print(f"| {'what':<58} | {'RTF':>7} | {'in-process / this':>17} |")
-    print(f"|{'-' * 60}|{'-' * 9}|{'-' * 19}|")
-    names = {"bare": "bare loop: Plant.step + Controller.tick (baseline)",
-             "inproc": "in-process transport (ops.inproc, with run.mcap)",
-             "zenoh": "Zenoh rig: five processes (ops run)"}
+    print(f"| {'what':<62} | {'RTF':>7} | {'in-process / this':>17} |")
+    print(f"|{'-' * 64}|{'-' * 9}|{'-' * 19}|")
     for k, v in med.items():
-        rel = ratio if k == "bare" else med["inproc"] / v
-        print(f"| {names[k]:<58} | {v:6.2f}x | {rel:17.2f} |")
+        print(f"| {NAMES[k]:<62} | {v:6.2f}x | {med['inproc'] / v:17.2f} |")
+    cpu_med = {k: statistics.median(v) * 1e6 for k, v in cpu.items()}
     verdict = "meets" if ratio >= BAR else "misses"
-    print(f"\nin-process / bare loop = {ratio:.3f} (median of the per-round ratios "
+    print(f"\nin-process transport / bare loop = {ratio:.3f} (per-round ratios "
           f"{', '.join(f'{r:.3f}' for r in ratios)}); bar {BAR:g}: {verdict}")
+    print(f"in-process without the log / bare loop = {statistics.median(study_ratios):.3f} (wall), "
+          f"{statistics.median(cpu_ratios):.3f} (CPU time: {cpu_med['bare']:.0f} vs "
+          f"{cpu_med['study']:.0f} us per tick)")
     print(f"reproduce: {cmd}")
     out = {"figure": med["inproc"], "baseline": med["bare"], "ratio": ratio, "bar": BAR, "command": cmd,
            "unit": "real-time factor (sim s / wall s)", "scenario": SCENARIO, "duration_s": args.duration,
-           "rounds": rows, "ratios": ratios, "zenoh": med.get("zenoh"),
+           "rounds": rows, "ratios": ratios, "study_ratio": statistics.median(study_ratios),
+           "study_cpu_ratio": statistics.median(cpu_ratios), "cpu_us_per_tick": cpu_med,
+           "zenoh": med.get("zenoh"),
            "inproc_over_zenoh": med["inproc"] / med["zenoh"] if "zenoh" in med else None, "load": load}
     (ROOT / "benchmarks" / "out").mkdir(exist_ok=True)
     (ROOT / "benchmarks" / "out" / "bench_inproc.json").write_text(json.dumps(out, indent=2) + "\n")

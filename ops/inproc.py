@@ -450,6 +450,8 @@ class Result:
     thrust: np.ndarray
     joint_torque: np.ndarray
     command: np.ndarray
+    cpu_s: float = 0.0
+    """CPU time of the ticks (this process) [s]; their wall time is ``outcome.wall_time_s``."""
 
     def position_error(self) -> np.ndarray:
         """|eta_1 - eta_1,d| per tick [m]."""
@@ -545,7 +547,9 @@ def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: s
     if run_dir is not None:
         status = {**dataclasses.asdict(outcome), "exit_code": outcome.exit_code}
         (run_dir / "status.json").write_text(json.dumps(status, indent=2) + "\n")
-    return _result(outcome, tap, reports, run_dir, rig.period_s)
+    res = _result(outcome, tap, reports, run_dir, rig.period_s)
+    res.cpu_s = result.cpu_s
+    return res
 
 
 def _result(outcome, tap: dict, reports: dict, run_dir, period_s: float) -> Result:
