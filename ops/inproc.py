@@ -238,10 +238,11 @@ class Loop:
     cpu_s: float = 0.0
 
 
-def loop(rig: Rig, faults=(), progress=None, on_tick=None, timeout_s: float | None = None) -> Loop:
-    """Run the rig from tick 0 to its end (or a fault, an error, Ctrl-C). Publishes what the launcher would
-    (arm before tick 0, start, fault announcements, disarm and the monitor's stop at the end) and, per node,
-    the runner's shutdown perf counters; `progress(k)` is called every tick if given."""
+def loop(rig: Rig, faults=(), progress=None, timeout_s: float | None = None) -> Loop:
+    """Run the rig from tick 0 to its end (or a fault, an error, Ctrl-C), publishing what the launcher would
+    before and during the run (arm before tick 0, start, the fault announcements; `finish` does the end's).
+    `faults`: ``ops.scenario.Fault`` events; `progress(k)` is called after every tick if given; `timeout_s`:
+    the pause that counts as a stall (default ``bus.lockstep_timeout_s``)."""
     from ops.launcher import Outcome
 
     out = Outcome()

@@ -216,3 +216,21 @@ def test_ops_run_transport_inproc(tmp_path):
                        text=True, cwd=ROOT, timeout=120)
     assert p.returncode == 2 and "scenario.transport" in p.stderr
     assert not (tmp_path / "rt").exists()
+
+
+def test_the_study_api_arrays_are_the_recorded_messages(tmp_path):
+    """ops.inproc.run with out_dir: the run directory of `ops run`, and its arrays and messages are the MCAP's
+    payloads (the messages as they were put, encoded once)."""
+    from bus.codec import encode
+
+    res = inproc.run(_short(), out_dir=tmp_path)
+    assert res.outcome.ok and res.run_dir.parent == tmp_path
+    assert json.loads((res.run_dir / "status.json").read_text())["ok"]
+    assert (res.run_dir / "scenario.json").is_file()
+    recorded = by_suffix(res.run_dir / launcher.MCAP_NAME)
+    for suffix in DATA_TOPICS:
+        assert [encode(m) for m in res.messages[suffix]] == recorded[suffix], suffix
+    truth = [msgspec.json.decode(p) for p in recorded["plant/truth"]]
+    assert res.position.tolist() == [t["position"] for t in truth] and len(res.t) == 101
+    commands = [msgspec.json.decode(p)["thruster_command"] for p in recorded["driver/command"]]
+    assert res.command.tolist() == commands
