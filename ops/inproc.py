@@ -335,6 +335,17 @@ def finish(rig: Rig, result: Loop) -> dict[str, dict]:
     return lines
 
 
+def recorder(run_dir: Path, run_id: str, resolved: Mapping[str, Any]):
+    """The run's `ops.recorder.McapLog` at ``run_dir/run.mcap``, with the metadata the recorder process
+    writes (``recorder.run``: pid and the scenario's name, mode, seed, duration, command delay)."""
+    from ops.launcher import MCAP_NAME
+    from ops.recorder import McapLog
+
+    run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # as ops.recorder.main
+    meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
+    return McapLog(Path(run_dir) / MCAP_NAME, run_id, metadata={"pid": str(os.getpid()), **meta})
+
+
 def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool = True, out=None,
                    rerun: str = "off", rerun_target: str = ""):
     """`ops.launcher.run_scenario` for ``transport = "inproc"``: `run_dir` holds the resolved scenario
@@ -343,16 +354,13 @@ def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool 
     does (an in-process run has no live bus to attach to). Returns the outcome."""
     from ops.launcher import MCAP_NAME
     from ops.progress import Progress, quaternion_angle
-    from ops.recorder import McapLog
 
     t_start = time.monotonic()
     out = out or sys.stderr
     run_dir = Path(run_dir)
     (run_dir / "logs").mkdir(parents=True, exist_ok=True)
     resolved = scenario.resolved()
-    run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # as ops.recorder.main
-    meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
-    log = McapLog(run_dir / MCAP_NAME, run_id, metadata={"pid": str(os.getpid()), **meta})
+    log = recorder(run_dir, run_id, resolved)
     bar = Progress(scenario.scenario.duration_s)
     bar.started_wall = time.monotonic()
     tty = getattr(out, "isatty", lambda: False)()
@@ -509,7 +517,7 @@ def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: s
     A scenario that is not valid raises `bus.config.ConfigError` naming the key; a failed run returns with
     ``outcome.ok`` False and its reason."""
     from bus.config import ConfigError
-    from ops.launcher import MCAP_NAME, new_run_id
+    from ops.launcher import new_run_id
 
     sc = _scenario(scenario, overrides)
     if sc.unchecked:
@@ -521,11 +529,9 @@ def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: s
     resolved = sc.resolved()
     run_dir = log = None
     if out_dir is not None:
-        from ops.recorder import McapLog
-
         run_dir = Path(out_dir) / run_id
         sc.write(run_dir)
-        log = McapLog(run_dir / MCAP_NAME, run_id, metadata={"pid": str(os.getpid())})
+        log = recorder(run_dir, run_id, resolved)
     tap: dict[str, list] = {}
 
     def keep(suffix: str, msg) -> None:
