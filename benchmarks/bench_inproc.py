@@ -9,7 +9,7 @@ Measured, each round in turn, on ``inspection_2020`` (2020 robot, ideal profile,
 - the in-process transport with the recorder: the same, with ``ops.recorder.McapLog`` writing run.mcap (what
   ``ops run --transport inproc`` runs);
 - the Zenoh rig: ``ops.launcher.run_scenario`` (five processes on Zenoh; its factor is sim time over the wall
-  time between the recorder's log times of the first and the last clock tick, as benchmarks/bench_lockstep.py).
+  time between the recorder's log times of the first and the last clock tick, as bench_lockstep.py).
 The in-process loops and the bare loop are measured over their ticks, in wall time (real-time factor) and in
 this process's CPU time per tick. The bar (in-process >= 0.9 x the bare loop) is judged on CPU time: on a
 shared 2-core host the wall-time factor of a one-process loop measures its share of the CPU as much as its
