@@ -6,6 +6,10 @@
     ops scenarios                 one line per scenario file
     ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)
     ops analyze RUN... [--thesis TABLE]      (ops.analysis)
+    ops campaign NAME|FILE [--workers N] [--executor local|dask] [--scheduler ADDRESS] [--out DIR]
+                 [--storage auto|shared|bytes]   a matrix of runs and its table (ops.campaign)
+    ops campaigns                 one line per shipped campaign
+    ops analyze CAMPAIGN_DIR [--reanalyze]   campaign.csv and campaign.md (ops.campaign_report)
     ops monitor RUN_ID [--rerun ...]         attach Rerun to a live run (ops.monitor)
     ops replay FILE.mcap [--rerun ...]       send a finished log to Rerun (ops.monitor)
 
@@ -142,9 +146,34 @@ def _sink(values: list[str] | None) -> dict[str, Any]:
 
 
 def cmd_analyze(rest: list[str]) -> int:
-    from ops import analysis
+    from ops import analysis, campaign_report
 
+    if rest and campaign_report.is_campaign_dir(rest[0]):
+        return int(campaign_report.main(rest) or 0)
     return int(analysis.main(rest) or 0)
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from ops import campaign
+
+    c = campaign.load(args.campaign)  # every run's scenario validated before the first starts
+    directory = Path(args.out) / c.name
+    result = campaign.run_campaign(c, directory, workers=args.workers, executor=args.executor,
+                                   scheduler=args.scheduler, storage=args.storage)
+    for run_id, reason in result.failed:
+        print(f"ops campaign: run {run_id} failed: {reason}", file=sys.stderr)
+    print(directory)
+    return result.exit_code
+
+
+def cmd_campaigns(args: argparse.Namespace) -> int:
+    from ops import campaign
+
+    rows = campaign.list_campaigns()
+    width = max((len(r[0]) for r in rows), default=10)
+    for name, info, description in rows:
+        print(f"{name:<{width}}  {info}  {description}")
+    return 0
 
 
 def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
@@ -214,6 +243,17 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenarios", help="list the scenarios")
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
+    c = sub.add_parser("campaign", help="run a campaign: a matrix of runs and its table (docs/campaigns.md)")
+    c.add_argument("campaign", help="campaign name or file (see `ops campaigns`)")
+    c.add_argument("--workers", type=int, default=1, metavar="N", help="runs at once (default 1)")
+    c.add_argument("--executor", choices=("local", "dask"), default="local")
+    c.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: a LocalCluster)")
+    c.add_argument("--storage", choices=("auto", "shared", "bytes"), default="auto",
+                   help="how run directories come back from Dask workers (default: shared on a "
+                        "LocalCluster, bytes with --scheduler)")
+    c.add_argument("--out", default="campaigns", metavar="DIR",
+                   help="parent of the campaign directory DIR/NAME (default: campaigns)")
+    sub.add_parser("campaigns", help="list the shipped campaigns")
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
     m.add_argument("run_id", help="run id (looked up under --runs) or run directory")
     m.add_argument("--runs", default="runs", metavar="DIR", help="where `ops run` put it (default: runs)")
@@ -242,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
             "check": cmd_check,
             "monitor": cmd_monitor,
             "replay": cmd_replay,
+            "campaign": cmd_campaign,
+            "campaigns": cmd_campaigns,
         }[args.command](args)
     except ConfigError as exc:
         print(f"ops {args.command}: {exc}", file=sys.stderr)

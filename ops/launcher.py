@@ -499,15 +499,19 @@ def run_scenario(
     rerun_target: str = "",
     progress: bool = True,
     out=None,
+    run_id: str | None = None,
 ) -> tuple[Outcome, Path]:
     """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
-    processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
+    processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory). `run_id`
+    (a valid key chunk; default `new_run_id`) names the run and its directory (``ops campaign`` passes one
+    made from the resolved scenario's hash)."""
     import shutil
 
     from bus.config import to_mapping
     from bus.session import BusConfig, env_for, launcher_configs
 
-    run_id = new_run_id(scenario.name)
+    if run_id is None:
+        run_id = new_run_id(scenario.name)
     run_dir = Path(out_dir) / run_id
     resolved = scenario.write(run_dir)
     if scenario.path is not None and Path(scenario.path).suffix == ".toml":

@@ -96,6 +96,7 @@ CLI_OVERRIDES = {
     "mode": "scenario.mode",
     "duration": "scenario.duration_s",
     "seed": "scenario.seed",
+    "transport": "scenario.transport",
 }
 """`ops run` option -> the dotted scenario key it overrides."""
 
