@@ -592,16 +592,17 @@ def _set_aside(run_dir: Path, directory: Path) -> None:
     run_dir.rename(attempts / f"{run_dir.name}.{n}")
 
 
-def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: str = "local",
+def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: Any = "local",
                  scheduler: str | None = None, storage: str = "auto", out=None) -> CampaignResult:
     """Run the runs of `c` not yet completed in `directory`, then write the campaign's table and report
     (``ops.campaign_report.analyze_campaign``). See the module docstring."""
-    if executor not in EXECUTORS:
+    if isinstance(executor, str) and executor not in EXECUTORS:
         raise ConfigError("--executor", f"must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     if storage not in STORAGES:
         raise ConfigError("--storage", f"must be one of {', '.join(STORAGES)}, got {storage!r}")
     if storage == "auto":
         storage = "bytes" if executor == "dask" and scheduler else "shared"
+    name = executor if isinstance(executor, str) else getattr(executor, "name", "custom")
     out = out or sys.stderr
     directory = Path(directory)
     _prepare_dir(c, directory)
@@ -618,7 +619,7 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: st
         pending.append(r)
     realtime = [r for r in pending if r.mode == "realtime"]
     print(f"campaign {c.name}: {len(c.runs)} runs ({result.skipped} already completed, {len(pending)} to run, "
-          f"{sum(r.duration_s for r in pending):g} s of sim time), executor {executor}, storage {storage}; "
+          f"{sum(r.duration_s for r in pending):g} s of sim time), executor {name}, storage {storage}; "
           f"directory {directory}", file=out)
     if realtime:
         print(f"campaign {c.name}: {len(realtime)} real-time run(s): they measure the machine, so they run one "
@@ -627,7 +628,9 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: st
     ex = None
     running: dict[str, RunSpec] = {}
     try:
-        if pending:
+        if pending and not isinstance(executor, str):
+            ex = executor  # an object with capacity, submit, poll, interrupt, close (tests; other executors)
+        elif pending:
             ex = (LocalExecutor(workers) if executor == "local"
                   else DaskExecutor(workers, scheduler, storage))
         queue = list(pending)

@@ -44,7 +44,8 @@ def _num(x: Any) -> bool:
 def _leaves(prefix: str, obj: Any, out: dict[str, float]) -> None:
     if isinstance(obj, Mapping):
         for k, v in obj.items():
-            _leaves(f"{prefix}_{k}" if prefix else str(k), v, out)
+            k = str(k).replace("/", "_")  # input ages are keyed by topic (mocap/pose)
+            _leaves(f"{prefix}_{k}" if prefix else k, v, out)
     elif _num(obj):
         out[prefix] = obj
     elif obj is None and prefix:
