@@ -86,10 +86,21 @@ class RunSpec:
     def info(self, c: Campaign) -> dict[str, Any]:
         """What the run directory records about its place in the campaign (``campaign_run.json``): enough
         for ``ops analyze CAMPAIGN_DIR`` to rebuild the table from the run directories alone."""
-        return {"campaign": c.name, "thesis": list(c.thesis), "where": c.where, "keys": list(c.keys),
-                "index": self.index, "run_id": self.run_id, "digest": self.digest,
-                "values": self.values, "seed": self.seed, "scenario": self.scenario, "label": self.label,
-                "mode": self.mode, "duration_s": self.duration_s}
+        return {
+            "campaign": c.name,
+            "thesis": list(c.thesis),
+            "where": c.where,
+            "keys": list(c.keys),
+            "index": self.index,
+            "run_id": self.run_id,
+            "digest": self.digest,
+            "values": self.values,
+            "seed": self.seed,
+            "scenario": self.scenario,
+            "label": self.label,
+            "mode": self.mode,
+            "duration_s": self.duration_s,
+        }
 
 
 @dataclass(frozen=True)
@@ -181,23 +192,29 @@ def parse(raw: Mapping[str, Any], path: Path | None = None) -> Campaign:
             raise ConfigError(f"campaign.{key}", "unknown key" + hint)
     name = c.get("name", "")
     if not isinstance(name, str) or not name or any(ch in name for ch in "/*?# "):
-        raise ConfigError("campaign.name", f"must be a non-empty name without '/', '*', '?', '#', spaces: {name!r}")
+        raise ConfigError(
+            "campaign.name", f"must be a non-empty name without '/', '*', '?', '#', spaces: {name!r}"
+        )
     for key in ("description", "scenario"):
         if not isinstance(c.get(key, ""), str):
             raise ConfigError(f"campaign.{key}", f"must be a string, got {c[key]!r}")
     duration = c.get("duration_s")
-    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float))
-                                 or not 0 < duration < 1e5):
+    if duration is not None and (
+        isinstance(duration, bool) or not isinstance(duration, (int, float)) or not 0 < duration < 1e5
+    ):
         raise ConfigError("campaign.duration_s", f"must be a number of seconds > 0, got {duration!r}")
     seeds = c.get("seeds")
-    if (not isinstance(seeds, list) or not seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+    ):
         raise ConfigError("campaign.seeds", f"must be a non-empty list of integers >= 0, got {seeds!r}")
     if len(set(seeds)) != len(seeds):
         raise ConfigError("campaign.seeds", f"repeats a seed: {seeds}")
     thesis = c.get("thesis", [])
     if not isinstance(thesis, list) or not all(isinstance(t, str) for t in thesis):
-        raise ConfigError("campaign.thesis", f"must be a list of table numbers such as \"6.5\", got {thesis!r}")
+        raise ConfigError("campaign.thesis", f'must be a list of table numbers such as "6.5", got {thesis!r}')
     for i, ref in enumerate(thesis):
         try:
             thesis_tables.parse_ref(ref)
@@ -235,7 +252,9 @@ def parse(raw: Mapping[str, Any], path: Path | None = None) -> Campaign:
                 continue
             _check_key(str(key), f"campaign.runs[{i}]")
             if isinstance(value, list) and not str(key).startswith("faults."):
-                raise ConfigError(f"campaign.runs[{i}].{key}", "one value per run entry (lists go in [matrix])")
+                raise ConfigError(
+                    f"campaign.runs[{i}].{key}", "one value per run entry (lists go in [matrix])"
+                )
             values[str(key)] = value
         entries.append((values, [e["seed"]] if "seed" in e else list(seeds)))
     default_scenario = c.get("scenario") or scen.DEFAULT_SCENARIO
@@ -258,19 +277,38 @@ def parse(raw: Mapping[str, Any], path: Path | None = None) -> Campaign:
                 why = "; ".join(f"[{k}] {v}" for k, v in sc.unchecked.items())
                 raise ConfigError(f"run {index} ({spec_label})", f"sections not validated here: {why}")
             resolved = json.loads(json.dumps(sc.resolved(), default=scen._json_default))
-            spec = RunSpec(index, dict(values), seed, scenario_name, resolved, digest(resolved),
-                           sc.scenario.mode, sc.scenario.duration_s)
+            spec = RunSpec(
+                index,
+                dict(values),
+                seed,
+                scenario_name,
+                resolved,
+                digest(resolved),
+                sc.scenario.mode,
+                sc.scenario.duration_s,
+            )
             if spec.digest in seen:
-                raise ConfigError(f"run {index} ({spec_label})",
-                                  f"resolves to the same scenario as run {seen[spec.digest].index} "
-                                  f"({seen[spec.digest].label})")
+                raise ConfigError(
+                    f"run {index} ({spec_label})",
+                    f"resolves to the same scenario as run {seen[spec.digest].index} "
+                    f"({seen[spec.digest].label})",
+                )
             seen[spec.digest] = spec
             runs.append(spec)
     keys = tuple(dict.fromkeys(k for values, _ in entries for k in values))
-    return Campaign(name=name, description=str(c.get("description", "")), scenario=default_scenario,
-                    duration_s=float(duration) if duration is not None else None, seeds=tuple(seeds),
-                    thesis=tuple(thesis), where={k: dict(v) for k, v in where.items()},
-                    matrix={k: list(v) for k, v in matrix.items()}, runs=tuple(runs), path=path, keys=keys)
+    return Campaign(
+        name=name,
+        description=str(c.get("description", "")),
+        scenario=default_scenario,
+        duration_s=float(duration) if duration is not None else None,
+        seeds=tuple(seeds),
+        thesis=tuple(thesis),
+        where={k: dict(v) for k, v in where.items()},
+        matrix={k: list(v) for k, v in matrix.items()},
+        runs=tuple(runs),
+        path=path,
+        keys=keys,
+    )
 
 
 def load(name_or_path: str | Path) -> Campaign:
@@ -315,8 +353,15 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
     run_dir = base / run_id
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / RUN_INFO).write_text(json.dumps(job.get("info", {}), indent=2) + "\n")
-    result: dict[str, Any] = {"run_id": run_id, "status": "failed", "reason": "", "sim_s": 0.0,
-                              "wall_s": 0.0, "host": socket.gethostname(), "started": time.time()}
+    result: dict[str, Any] = {
+        "run_id": run_id,
+        "status": "failed",
+        "reason": "",
+        "sim_s": 0.0,
+        "wall_s": 0.0,
+        "host": socket.gethostname(),
+        "started": time.time(),
+    }
     t0 = time.monotonic()
     try:
         sc = scen.validate(job["resolved"])
@@ -350,8 +395,11 @@ def unpack(tar_bytes: bytes, runs_dir: Path, run_id: str) -> None:
     if target.exists():
         shutil.rmtree(target)
     with tarfile.open(fileobj=io.BytesIO(tar_bytes), mode="r:gz") as tar:
-        members = [m for m in tar.getmembers()
-                   if (m.name == run_id or m.name.startswith(run_id + "/")) and (m.isfile() or m.isdir())]
+        members = [
+            m
+            for m in tar.getmembers()
+            if (m.name == run_id or m.name.startswith(run_id + "/")) and (m.isfile() or m.isdir())
+        ]
         tar.extractall(runs_dir, members=members, filter="data")
 
 
@@ -386,9 +434,15 @@ class LocalExecutor:
         log = open(run_dir / JOB_LOG, "wb")  # noqa: SIM115 - closed in poll
         from ops.launcher import _die_with_parent
 
-        proc = subprocess.Popen([sys.executable, "-m", "ops.campaign", "--job", "-"], stdin=subprocess.PIPE,
-                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                                preexec_fn=_die_with_parent, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "ops.campaign", "--job", "-"],
+            stdin=subprocess.PIPE,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
         assert proc.stdin is not None
         proc.stdin.write(json.dumps(job).encode())
         proc.stdin.close()
@@ -405,9 +459,13 @@ class LocalExecutor:
             result = read_result(Path(job["runs_dir"]) / run_id)
             if result is None:
                 how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
-                result = {"run_id": run_id, "status": "failed", "sim_s": 0.0,
-                          "reason": f"the job process {how} before recording a result "
-                                    f"(log: {RUNS}/{run_id}/{JOB_LOG})"}
+                result = {
+                    "run_id": run_id,
+                    "status": "failed",
+                    "sim_s": 0.0,
+                    "reason": f"the job process {how} before recording a result "
+                    f"(log: {RUNS}/{run_id}/{JOB_LOG})",
+                }
             done.append((job, result))
         return done
 
@@ -439,17 +497,23 @@ class DaskExecutor:
         try:
             from distributed import Client, LocalCluster
         except ImportError as exc:
-            raise ConfigError("--executor", "dask needs the [cluster] extra: pip install 'aiauv-rig[cluster]' "
-                              f"({exc})") from None
+            raise ConfigError(
+                "--executor", f"dask needs the [cluster] extra: pip install 'aiauv-rig[cluster]' ({exc})"
+            ) from None
         import logging
 
         self.cluster = None
         if scheduler:
             self.client = Client(scheduler, timeout="30s")
         else:
-            self.cluster = LocalCluster(n_workers=max(1, int(workers)), threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None,
-                                        silence_logs=logging.ERROR)
+            self.cluster = LocalCluster(
+                n_workers=max(1, int(workers)),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
             self.client = Client(self.cluster)
         info = self.client.scheduler_info()
         self.capacity = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
@@ -469,8 +533,12 @@ class DaskExecutor:
             try:
                 result = fut.result()
             except Exception as exc:  # noqa: BLE001 - a lost worker is one failed run
-                result = {"run_id": run_id, "status": "failed", "sim_s": 0.0,
-                          "reason": f"the Dask job failed: {type(exc).__name__}: {exc}"}
+                result = {
+                    "run_id": run_id,
+                    "status": "failed",
+                    "sim_s": 0.0,
+                    "reason": f"the Dask job failed: {type(exc).__name__}: {exc}",
+                }
             tar = result.pop("tar", None)
             if tar is not None:
                 unpack(tar, Path(job["runs_dir"]), run_id)
@@ -523,9 +591,11 @@ class CampaignProgress:
         wall = time.monotonic() - self.t0
         rate = self.sim_done / wall if wall > 0 and self.sim_done > 0 else 0.0
         eta = f"ETA {_hms(self.pending_sim_s / rate)}" if rate > 0 else "ETA --"
-        return (f"campaign: {self.skipped + self.done}/{self.total} done ({self.skipped} before), "
-                f"{self.running} running, {self.failed} failed; {rate:.2f} sim s/wall s; {eta}; "
-                f"wall {_hms(wall)}")
+        return (
+            f"campaign: {self.skipped + self.done}/{self.total} done ({self.skipped} before), "
+            f"{self.running} running, {self.failed} failed; {rate:.2f} sim s/wall s; {eta}; "
+            f"wall {_hms(wall)}"
+        )
 
     def note(self, text: str) -> None:
         """A line of its own (a run started or ended), then the status line."""
@@ -565,6 +635,8 @@ class CampaignResult:
     failed: list[tuple[str, str]] = field(default_factory=list)
     interrupted: bool = False
     ran: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+    """Wall time of the runs (the report after them excluded)."""
 
     @property
     def exit_code(self) -> int:
@@ -576,9 +648,17 @@ def _prepare_dir(c: Campaign, directory: Path) -> None:
     (directory / RUNS).mkdir(exist_ok=True)
     if c.path is not None:
         shutil.copyfile(c.path, directory / "campaign.toml")
-    plan = {"name": c.name, "description": c.description, "scenario": c.scenario, "thesis": list(c.thesis),
-            "where": c.where, "keys": list(c.keys), "matrix": c.matrix, "seeds": list(c.seeds),
-            "runs": [r.info(c) for r in c.runs]}
+    plan = {
+        "name": c.name,
+        "description": c.description,
+        "scenario": c.scenario,
+        "thesis": list(c.thesis),
+        "where": c.where,
+        "keys": list(c.keys),
+        "matrix": c.matrix,
+        "seeds": list(c.seeds),
+        "runs": [r.info(c) for r in c.runs],
+    }
     (directory / PLAN).write_text(json.dumps(plan, indent=2) + "\n")
 
 
@@ -592,8 +672,17 @@ def _set_aside(run_dir: Path, directory: Path) -> None:
     run_dir.rename(attempts / f"{run_dir.name}.{n}")
 
 
-def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: Any = "local",
-                 scheduler: str | None = None, storage: str = "auto", out=None) -> CampaignResult:
+def run_campaign(
+    c: Campaign,
+    directory: Path,
+    *,
+    workers: int = 1,
+    executor: Any = "local",
+    scheduler: str | None = None,
+    storage: str = "auto",
+    out=None,
+    report: bool = True,
+) -> CampaignResult:
     """Run the runs of `c` not yet completed in `directory`, then write the campaign's table and report
     (``ops.campaign_report.analyze_campaign``). See the module docstring."""
     if isinstance(executor, str) and executor not in EXECUTORS:
@@ -618,12 +707,18 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
             _set_aside(rd, directory)
         pending.append(r)
     realtime = [r for r in pending if r.mode == "realtime"]
-    print(f"campaign {c.name}: {len(c.runs)} runs ({result.skipped} already completed, {len(pending)} to run, "
-          f"{sum(r.duration_s for r in pending):g} s of sim time), executor {name}, storage {storage}; "
-          f"directory {directory}", file=out)
+    print(
+        f"campaign {c.name}: {len(c.runs)} runs ({result.skipped} already completed, {len(pending)} to run, "
+        f"{sum(r.duration_s for r in pending):g} s of sim time), executor {name}, storage {storage}; "
+        f"directory {directory}",
+        file=out,
+    )
     if realtime:
-        print(f"campaign {c.name}: {len(realtime)} real-time run(s): they measure the machine, so they run one "
-              f"at a time with nothing beside them", file=out)
+        print(
+            f"campaign {c.name}: {len(realtime)} real-time run(s): they measure the machine, so they run one "
+            f"at a time with nothing beside them",
+            file=out,
+        )
     progress = CampaignProgress(len(c.runs), result.skipped, sum(r.duration_s for r in pending), out)
     ex = None
     running: dict[str, RunSpec] = {}
@@ -631,8 +726,7 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
         if pending and not isinstance(executor, str):
             ex = executor  # an object with capacity, submit, poll, interrupt, close (tests; other executors)
         elif pending:
-            ex = (LocalExecutor(workers) if executor == "local"
-                  else DaskExecutor(workers, scheduler, storage))
+            ex = LocalExecutor(workers) if executor == "local" else DaskExecutor(workers, scheduler, storage)
         queue = list(pending)
         while queue or running:
             for job, res in ex.poll() if ex else []:
@@ -643,7 +737,9 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
                     progress.done += 1
                     progress.sim_done += float(res.get("sim_s") or 0.0)
                     result.completed += 1
-                    progress.note(f"  done    {spec.run_id}  {spec.label}  ({res.get('wall_s', 0):.1f} s wall)")
+                    progress.note(
+                        f"  done    {spec.run_id}  {spec.label}  ({res.get('wall_s', 0):.1f} s wall)"
+                    )
                 else:
                     progress.failed += 1
                     result.failed.append((spec.run_id, str(res.get("reason", ""))))
@@ -659,8 +755,13 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
                         break
                     nxt = lock
                 queue.remove(nxt)
-                job = {"run_id": nxt.run_id, "resolved": nxt.resolved, "info": nxt.info(c),
-                       "runs_dir": str(runs_dir), "storage": storage}
+                job = {
+                    "run_id": nxt.run_id,
+                    "resolved": nxt.resolved,
+                    "info": nxt.info(c),
+                    "runs_dir": str(runs_dir),
+                    "storage": storage,
+                }
                 ex.submit(job)
                 running[nxt.run_id] = nxt
                 progress.running += 1
@@ -670,8 +771,11 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
             time.sleep(0.2)
     except KeyboardInterrupt:
         result.interrupted = True
-        print(f"\ncampaign {c.name}: interrupted: stopping {len(running)} running run(s); finished runs "
-              f"are kept", file=out)
+        print(
+            f"\ncampaign {c.name}: interrupted: stopping {len(running)} running run(s); finished runs "
+            f"are kept",
+            file=out,
+        )
         if ex is not None:
             old = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
@@ -686,13 +790,19 @@ def run_campaign(c: Campaign, directory: Path, *, workers: int = 1, executor: An
         if ex is not None:
             ex.close()
     progress.finish()
+    result.wall_s = time.monotonic() - progress.t0
+    if not report:
+        return result
     from ops import campaign_report
 
     try:
         campaign_report.analyze_campaign(directory, out=out)
     except Exception as exc:  # noqa: BLE001 - the runs are on disk; `ops analyze DIR` can redo this
-        print(f"campaign {c.name}: the campaign report failed: {type(exc).__name__}: {exc} "
-              f"(redo: ops analyze {directory})", file=out)
+        print(
+            f"campaign {c.name}: the campaign report failed: {type(exc).__name__}: {exc} "
+            f"(redo: ops analyze {directory})",
+            file=out,
+        )
     return result
 
 

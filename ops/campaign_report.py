@@ -31,8 +31,15 @@ import numpy as np
 
 from ops import thesis_tables as tt
 
-MAIN = ("position_rmse", "orientation_rmse", "joints_rmse", "thrust_rms", "thrust_rate_rms",
-        "joint_torque_rms", "joint_torque_rate_rms")
+MAIN = (
+    "position_rmse",
+    "orientation_rmse",
+    "joints_rmse",
+    "thrust_rms",
+    "thrust_rate_rms",
+    "joint_torque_rms",
+    "joint_torque_rate_rms",
+)
 """The metrics of the summary table and the sweep plots (the thesis's Tables 6.5/6.6 columns)."""
 FIXED = ("run_id", "index", "seed", "status", "reason", "sim_s", "wall_s")
 
@@ -98,7 +105,10 @@ def collect(directory: Path, reanalyze: bool = False) -> tuple[dict[str, Any], l
         if ri is None:
             continue
         info = info or ri
-        res = _read_json(rd / RESULT) or {"status": "missing", "reason": "no result.json (a job that never ended)"}
+        res = _read_json(rd / RESULT) or {
+            "status": "missing",
+            "reason": "no result.json (a job that never ended)",
+        }
         status = res.get("status", "missing")
         if reanalyze and status == "completed":
             from ops import analysis
@@ -107,10 +117,17 @@ def collect(directory: Path, reanalyze: bool = False) -> tuple[dict[str, Any], l
         metrics = _read_json(rd / "metrics.json") if status == "completed" else None
         if status == "completed" and metrics is None:
             status, res = "failed", {**res, "reason": "completed but metrics.json is missing or damaged"}
-        row: dict[str, Any] = {"run_id": rd.name, "index": ri.get("index", 0), "seed": ri.get("seed"),
-                               "status": status, "reason": res.get("reason", ""),
-                               "sim_s": res.get("sim_s", math.nan), "wall_s": res.get("wall_s", math.nan),
-                               "values": dict(ri.get("values", {})), "label": ri.get("label", rd.name)}
+        row: dict[str, Any] = {
+            "run_id": rd.name,
+            "index": ri.get("index", 0),
+            "seed": ri.get("seed"),
+            "status": status,
+            "reason": res.get("reason", ""),
+            "sim_s": res.get("sim_s", math.nan),
+            "wall_s": res.get("wall_s", math.nan),
+            "values": dict(ri.get("values", {})),
+            "label": ri.get("label", rd.name),
+        }
         if metrics:
             row["law"] = metrics.get("run", {}).get("law", "")
             row["observer"] = metrics.get("run", {}).get("observer", "")
@@ -118,12 +135,14 @@ def collect(directory: Path, reanalyze: bool = False) -> tuple[dict[str, Any], l
         rows.append(row)
     rows.sort(key=lambda r: (r["index"], r["run_id"]))
     plan = _read_json(directory / "campaign.json") or {}
-    info = {"name": plan.get("name", info.get("campaign", directory.name)),
-            "description": plan.get("description", ""),
-            "thesis": plan.get("thesis", info.get("thesis", [])),
-            "where": plan.get("where", info.get("where", {})),
-            "keys": plan.get("keys", info.get("keys", [])),
-            "planned": len(plan.get("runs", [])) or None}
+    info = {
+        "name": plan.get("name", info.get("campaign", directory.name)),
+        "description": plan.get("description", ""),
+        "thesis": plan.get("thesis", info.get("thesis", [])),
+        "where": plan.get("where", info.get("where", {})),
+        "keys": plan.get("keys", info.get("keys", [])),
+        "planned": len(plan.get("runs", [])) or None,
+    }
     return info, rows
 
 
@@ -143,16 +162,28 @@ def _cell(v: Any) -> str:
 
 
 def write_csv(rows: Sequence[Mapping[str, Any]], keys: Sequence[str], path: Path) -> Path:
-    metric_cols = sorted({k for r in rows for k in r.get("metrics", {})},
-                         key=lambda k: (k not in MAIN, MAIN.index(k) if k in MAIN else 0, k))
+    metric_cols = sorted(
+        {k for r in rows for k in r.get("metrics", {})},
+        key=lambda k: (k not in MAIN, MAIN.index(k) if k in MAIN else 0, k),
+    )
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["run_id", "index", *keys, "seed", "status", "reason", "sim_s", "wall_s", *metric_cols])
         for r in rows:
             m = r.get("metrics", {})
-            w.writerow([r["run_id"], r["index"], *(_cell(r["values"].get(k)) for k in keys), r["seed"],
-                        r["status"], r["reason"], _cell(r["sim_s"]), _cell(r["wall_s"]),
-                        *(_cell(m.get(k, math.nan)) for k in metric_cols)])
+            w.writerow(
+                [
+                    r["run_id"],
+                    r["index"],
+                    *(_cell(r["values"].get(k)) for k in keys),
+                    r["seed"],
+                    r["status"],
+                    r["reason"],
+                    _cell(r["sim_s"]),
+                    _cell(r["wall_s"]),
+                    *(_cell(m.get(k, math.nan)) for k in metric_cols),
+                ]
+            )
     return path
 
 
@@ -163,8 +194,13 @@ def _stats(x: Sequence[float]) -> dict[str, float]:
     a = np.asarray([v for v in x if v is not None and math.isfinite(v)], float)
     if not a.size:
         return {"n": 0, "mean": math.nan, "std": math.nan, "min": math.nan, "max": math.nan}
-    return {"n": int(a.size), "mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
-            "min": float(a.min()), "max": float(a.max())}
+    return {
+        "n": int(a.size),
+        "mean": float(a.mean()),
+        "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+        "min": float(a.min()),
+        "max": float(a.max()),
+    }
 
 
 def _g(x: float, digits: int = 4) -> str:
@@ -190,8 +226,11 @@ def configs(rows: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> list[tupl
             continue
         k = json.dumps({key: r["values"].get(key) for key in keys}, sort_keys=True, default=str)
         groups.setdefault(k, []).append(dict(r))
-    varying = [key for key in keys if len({json.dumps(g[0]["values"].get(key), default=str)
-                                           for g in groups.values()}) > 1]
+    varying = [
+        key
+        for key in keys
+        if len({json.dumps(g[0]["values"].get(key), default=str) for g in groups.values()}) > 1
+    ]
     out = []
     for g in groups.values():
         alg = tt.algorithm_of(g[0].get("law") or "?")
@@ -205,10 +244,17 @@ def table_quantities(table: tt.ThesisTable, case: int) -> list[tuple[str, str, s
     if table.kind == "inputs":
         return [(f"{g}_rms", f"{g} RMS [{tt.UNITS[g]}]", g, "rms", case) for g in table.groups]
     if table.tasks:
-        return [(f"task{i + 1}_{g}_{s}", f"task {i + 1} {g} {s.upper()} [{tt.UNITS[g]}]", g, s, i)
-                for i in range(len(table.cases)) for g in table.groups for s in tt.TRACKING]
-    return [(f"{g}_{s}", f"{g} {s.upper()} [{tt.UNITS[g]}]", g, s, case) for g in table.groups
-            for s in tt.TRACKING]
+        return [
+            (f"task{i + 1}_{g}_{s}", f"task {i + 1} {g} {s.upper()} [{tt.UNITS[g]}]", g, s, i)
+            for i in range(len(table.cases))
+            for g in table.groups
+            for s in tt.TRACKING
+        ]
+    return [
+        (f"{g}_{s}", f"{g} {s.upper()} [{tt.UNITS[g]}]", g, s, case)
+        for g in table.groups
+        for s in tt.TRACKING
+    ]
 
 
 def _matches(row: Mapping[str, Any], filt: Mapping[str, Any]) -> bool:
@@ -248,8 +294,14 @@ def plot_bars(title: str, quantities, groups, theirs, path: Path) -> str:
         means = [_stats([r["metrics"].get(col) for r in g])["mean"] for _, g in groups]
         stds = [_stats([r["metrics"].get(col) for r in g])["std"] for _, g in groups]
         ax.bar(x - 0.2, means, 0.4, yerr=stds, capsize=3, label="ours (mean ± std)")
-        ax.bar(x + 0.2, [theirs.get((name, col), math.nan) for name, _ in groups], 0.4, label="thesis",
-               hatch="//", alpha=0.7)
+        ax.bar(
+            x + 0.2,
+            [theirs.get((name, col), math.nan) for name, _ in groups],
+            0.4,
+            label="thesis",
+            hatch="//",
+            alpha=0.7,
+        )
         ax.set_xticks(x, [name for name, _ in groups], rotation=20, fontsize=7)
         ax.set_title(label, fontsize=8)
     for ax in list(axes.flat)[n:]:
@@ -270,8 +322,10 @@ def plot_boxes(title: str, columns: Sequence[tuple[str, str]], groups, path: Pat
     rws = math.ceil(n / cols)
     fig, axes = plt.subplots(rws, cols, figsize=(4.2 * cols, 3.0 * rws), squeeze=False)
     for ax, (col, label) in zip(axes.flat, columns, strict=False):
-        data = [[v for v in (r["metrics"].get(col) for r in g) if v is not None and math.isfinite(v)]
-                for _, g in groups]
+        data = [
+            [v for v in (r["metrics"].get(col) for r in g) if v is not None and math.isfinite(v)]
+            for _, g in groups
+        ]
         ax.boxplot([d or [math.nan] for d in data])
         for i, d in enumerate(data):
             ax.plot(np.full(len(d), i + 1.0), d, ".", ms=3, alpha=0.6)
@@ -286,8 +340,9 @@ def plot_boxes(title: str, columns: Sequence[tuple[str, str]], groups, path: Pat
     return path.name
 
 
-def plot_sweep(keys: Sequence[str], rows: Sequence[Mapping[str, Any]], metrics: Sequence[str],
-               path: Path) -> str:
+def plot_sweep(
+    keys: Sequence[str], rows: Sequence[Mapping[str, Any]], metrics: Sequence[str], path: Path
+) -> str:
     """The metrics over a sweep: one swept key -> mean ± std over seeds against the value; two -> a map of
     the mean per metric (values as labels: gains may be vectors)."""
     plt = _plt()
@@ -296,19 +351,31 @@ def plot_sweep(keys: Sequence[str], rows: Sequence[Mapping[str, Any]], metrics: 
     axis = [list(dict.fromkeys(json.dumps(r["values"].get(k)) for r in done)) for k in keys]
     for ax, col in zip(axes.flat, metrics, strict=True):
         if len(keys) == 1:
-            st = [_stats([r["metrics"].get(col) for r in done if json.dumps(r["values"].get(keys[0])) == v])
-                  for v in axis[0]]
-            ax.errorbar(np.arange(len(axis[0])), [s["mean"] for s in st], yerr=[s["std"] for s in st],
-                        marker="o", capsize=3)
+            st = [
+                _stats([r["metrics"].get(col) for r in done if json.dumps(r["values"].get(keys[0])) == v])
+                for v in axis[0]
+            ]
+            ax.errorbar(
+                np.arange(len(axis[0])),
+                [s["mean"] for s in st],
+                yerr=[s["std"] for s in st],
+                marker="o",
+                capsize=3,
+            )
             ax.set_xticks(np.arange(len(axis[0])), axis[0], rotation=30, fontsize=6)
             ax.set_xlabel(keys[0], fontsize=7)
         else:
             grid = np.full((len(axis[0]), len(axis[1])), np.nan)
             for i, a in enumerate(axis[0]):
                 for j, b in enumerate(axis[1]):
-                    grid[i, j] = _stats([r["metrics"].get(col) for r in done
-                                         if json.dumps(r["values"].get(keys[0])) == a
-                                         and json.dumps(r["values"].get(keys[1])) == b])["mean"]
+                    grid[i, j] = _stats(
+                        [
+                            r["metrics"].get(col)
+                            for r in done
+                            if json.dumps(r["values"].get(keys[0])) == a
+                            and json.dumps(r["values"].get(keys[1])) == b
+                        ]
+                    )["mean"]
             im = ax.imshow(grid, origin="lower", aspect="auto")
             fig.colorbar(im, ax=ax)
             ax.set_yticks(np.arange(len(axis[0])), axis[0], fontsize=6)
@@ -336,27 +403,48 @@ def thesis_section(ref: str, filt: Mapping[str, Any], rows, keys, plots: Path, t
         out += ["Runs: " + ", ".join(f"{k} = {v}" for k, v in filt.items()), ""]
     if not groups:
         return out + ["No completed run for this table.", ""]
-    theirs = {(name, col): table.value(tt.algorithm_of(g[0].get("law") or "?"), grp, stat, c)
-              for name, g in groups for col, _, grp, stat, c in qs}
-    out += ["| law | quantity | ours: mean ± std (min–max) | n | thesis | ours / thesis |",
-            "|---|---|---|---|---|---|"]
+    theirs = {
+        (name, col): table.value(tt.algorithm_of(g[0].get("law") or "?"), grp, stat, c)
+        for name, g in groups
+        for col, _, grp, stat, c in qs
+    }
+    out += [
+        "| law | quantity | ours: mean ± std (min–max) | n | thesis | ours / thesis |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, g in groups:
         for col, label, *_ in qs:
             s = _stats([r["metrics"].get(col) for r in g])
             th = theirs[(name, col)]
             ratio = s["mean"] / th if th and math.isfinite(s["mean"]) else math.nan
-            out.append(f"| {name} | {label} | {_fmt_stats(s)} | {s['n']} | {_g(th) if th is not None else '–'}"
-                       f" | {_g(ratio, 3)} |")
-    out += ["", "Ranking of the laws (best first):", "",
-            "| quantity | ours | thesis | same order |", "|---|---|---|---|"]
+            out.append(
+                f"| {name} | {label} | {_fmt_stats(s)} | {s['n']} | {_g(th) if th is not None else '–'}"
+                f" | {_g(ratio, 3)} |"
+            )
+    out += [
+        "",
+        "Ranking of the laws (best first):",
+        "",
+        "| quantity | ours | thesis | same order |",
+        "|---|---|---|---|",
+    ]
     for col, label, *_ in qs:
         ours = _rank([(n, _stats([r["metrics"].get(col) for r in g])["mean"]) for n, g in groups])
         thesis = _rank([(n, theirs[(n, col)]) for n, _ in groups])
         out.append(f"| {label} | {ours} | {thesis} | {'yes' if ours == thesis else 'no'} |")
-    bars = plot_bars(f"Table {table.number}: ours (mean ± std over seeds) and the thesis's", qs, groups,
-                     theirs, plots / f"table_{tag}_bars.png")
-    boxes = plot_boxes(f"Table {table.number}: over seeds", [(c, lab) for c, lab, *_ in qs], groups,
-                       plots / f"table_{tag}_boxes.png")
+    bars = plot_bars(
+        f"Table {table.number}: ours (mean ± std over seeds) and the thesis's",
+        qs,
+        groups,
+        theirs,
+        plots / f"table_{tag}_bars.png",
+    )
+    boxes = plot_boxes(
+        f"Table {table.number}: over seeds",
+        [(c, lab) for c, lab, *_ in qs],
+        groups,
+        plots / f"table_{tag}_boxes.png",
+    )
     return out + ["", f"![bars](plots/{bars})", "", f"![boxes](plots/{boxes})", ""]
 
 
@@ -369,9 +457,13 @@ def write_markdown(info, rows, keys, directory: Path) -> Path:
     out = [f"# Campaign {info['name']}", ""]
     if info.get("description"):
         out += [info["description"], ""]
-    out += [f"{len(done)} completed, {len(failed)} failed or unfinished"
-            + (f", of {planned} planned" if planned else "") + f" runs ({sum(r['sim_s'] or 0 for r in done):g} "
-            f"s of sim time). Every run: `campaign.csv`; metrics in SI units and radians.", ""]
+    out += [
+        f"{len(done)} completed, {len(failed)} failed or unfinished"
+        + (f", of {planned} planned" if planned else "")
+        + f" runs ({sum(r['sim_s'] or 0 for r in done):g} "
+        f"s of sim time). Every run: `campaign.csv`; metrics in SI units and radians.",
+        "",
+    ]
     if failed:
         out += ["| run | values | status | reason |", "|---|---|---|---|"]
         out += [f"| {r['run_id']} | {r['label']} | {r['status']} | {r['reason']} |" for r in failed]
@@ -379,15 +471,22 @@ def write_markdown(info, rows, keys, directory: Path) -> Path:
     groups = configs(rows, keys)
     if groups:
         present = [m for m in MAIN if any(m in r["metrics"] for r in done)]
-        out += ["## Summary over seeds", "", "| configuration | n | " + " | ".join(present) + " |",
-                "|---|---|" + "---|" * len(present)]
+        out += [
+            "## Summary over seeds",
+            "",
+            "| configuration | n | " + " | ".join(present) + " |",
+            "|---|---|" + "---|" * len(present),
+        ]
         for name, g in groups:
             cells = [_fmt_stats(_stats([r["metrics"].get(m) for r in g])) for m in present]
             out.append(f"| {name} | {len(g)} | " + " | ".join(cells) + " |")
         box = plot_boxes("over seeds", [(m, m) for m in present], groups, plots / "summary_boxes.png")
         out += ["", f"![summary](plots/{box})", ""]
-        swept = [k for k in keys if "." in k and k != "scenario" and
-                 len({json.dumps(r["values"].get(k)) for r in done}) > 1]
+        swept = [
+            k
+            for k in keys
+            if "." in k and k != "scenario" and len({json.dumps(r["values"].get(k)) for r in done}) > 1
+        ]
         if 1 <= len(swept) <= 2:
             png = plot_sweep(swept, rows, [m for m in present[:4]], plots / "sweep.png")
             out += [f"## Sweep over {', '.join(swept)}", "", f"![sweep](plots/{png})", ""]
@@ -415,14 +514,20 @@ def is_campaign_dir(path: str | Path) -> bool:
     from ops.campaign import PLAN, RUNS
 
     p = Path(path)
-    return p.is_dir() and (p / RUNS).is_dir() and ((p / PLAN).is_file() or any((p / RUNS).glob("*/campaign_run.json")))
+    return (
+        p.is_dir()
+        and (p / RUNS).is_dir()
+        and ((p / PLAN).is_file() or any((p / RUNS).glob("*/campaign_run.json")))
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     """``ops analyze CAMPAIGN_DIR [--reanalyze]``."""
     p = argparse.ArgumentParser(prog="ops analyze", description="A campaign's table and report.")
     p.add_argument("directory", help="a campaign directory (the last line of `ops campaign`)")
-    p.add_argument("--reanalyze", action="store_true", help="recompute every run's metrics.json from its MCAP")
+    p.add_argument(
+        "--reanalyze", action="store_true", help="recompute every run's metrics.json from its MCAP"
+    )
     args = p.parse_args(argv)
     try:
         analyze_campaign(args.directory, reanalyze=args.reanalyze, out=sys.stderr)

@@ -15,8 +15,14 @@ from bus.config import ConfigError
 from ops import campaign, campaign_report, cli, thesis_tables
 
 TINY = {
-    "campaign": {"name": "tiny", "description": "two laws, two seeds", "scenario": "inspection_2020_short",
-                 "duration_s": 1.0, "seeds": [1, 2], "thesis": ["6.5"]},
+    "campaign": {
+        "name": "tiny",
+        "description": "two laws, two seeds",
+        "scenario": "inspection_2020_short",
+        "duration_s": 1.0,
+        "seeds": [1, 2],
+        "thesis": ["6.5"],
+    },
     "matrix": {"controller": ["gsta_adaptive", "pid"]},
 }
 
@@ -30,8 +36,15 @@ def _with(**campaign_keys):
 def test_every_shipped_campaign_validates_and_covers_its_tables():
     files = sorted(campaign.CAMPAIGN_DIR.glob("*.toml"))
     names = {f.stem for f in files}
-    for group in ("thesis_5_2_5_5", "thesis_5_7_5_10", "thesis_6_5_6_6", "thesis_6_7_6_8", "thesis_7_6_7_7",
-                  "thesis_7_12_7_13", "seeds"):
+    for group in (
+        "thesis_5_2_5_5",
+        "thesis_5_7_5_10",
+        "thesis_6_5_6_6",
+        "thesis_6_7_6_8",
+        "thesis_7_6_7_7",
+        "thesis_7_12_7_13",
+        "seeds",
+    ):
         assert group in names
     for f in files:
         c = campaign.load(f)  # raises on any run's bad key
@@ -43,16 +56,26 @@ def test_every_shipped_campaign_validates_and_covers_its_tables():
         for ref in c.thesis:
             table, _ = thesis_tables.parse_ref(ref)
             filt = c.where.get(ref, {})
-            laws = {r.resolved["controller"]["law"] for r in c.runs
-                    if all(r.values.get(k) == v for k, v in filt.items())}
-            assert laws and {thesis_tables.algorithm_of(law) for law in laws} <= set(table.algorithms), (f, ref)
+            laws = {
+                r.resolved["controller"]["law"]
+                for r in c.runs
+                if all(r.values.get(k) == v for k, v in filt.items())
+            }
+            assert laws and {thesis_tables.algorithm_of(law) for law in laws} <= set(table.algorithms), (
+                f,
+                ref,
+            )
     seeds = campaign.load("seeds")
     assert len(seeds.runs) == 20 and len({r.seed for r in seeds.runs}) == 20
     assert {r.resolved["plant"]["profile"] for r in seeds.runs} == {"lab"}
     assert {r.resolved["controller"]["law"] for r in seeds.runs} == {"gsta_adaptive"}
     five = campaign.load("thesis_5_7_5_10")
     assert {r.resolved["plant"]["profile"] for r in five.runs} == {"lab"}
-    assert {r.resolved["controller"]["preset"][:9] for r in five.runs} == {"table_3_2", "table_4_2", "table_5_6"}
+    assert {r.resolved["controller"]["preset"][:9] for r in five.runs} == {
+        "table_3_2",
+        "table_4_2",
+        "table_5_6",
+    }
 
 
 def test_the_product_times_seeds_plus_extra_entries():
@@ -60,8 +83,14 @@ def test_the_product_times_seeds_plus_extra_entries():
     c = campaign.parse(raw)
     assert len(c.runs) == 2 * 2 + 1 + 2
     assert [(r.values["controller"], r.seed) for r in c.runs] == [
-        ("gsta_adaptive", 1), ("gsta_adaptive", 2), ("pid", 1), ("pid", 2), ("sta_adaptive", 7),
-        ("gsta", 1), ("gsta", 2)]
+        ("gsta_adaptive", 1),
+        ("gsta_adaptive", 2),
+        ("pid", 1),
+        ("pid", 2),
+        ("sta_adaptive", 7),
+        ("gsta", 1),
+        ("gsta", 2),
+    ]
     pid = c.runs[2].resolved
     assert pid["controller"]["law"] == "pid" and pid["controller"]["preset"] == "table_6_4"  # preset_for
     assert pid["scenario"]["duration_s"] == 1.0 and pid["scenario"]["seed"] == 1
@@ -93,11 +122,21 @@ def test_run_identity_is_the_resolved_scenario():
         ({**TINY, "matrix": {"contoller": ["pid"]}}, "matrix.contoller", "not an `ops run` override"),
         ({**TINY, "matrix": {"controller": "pid"}}, "matrix.controller", "non-empty list"),
         # a bad value in one run: the run is named, then the scenario key
-        ({**TINY, "matrix": {"mode": ["lockstep", "realtim"]}}, "run 3 (mode=realtim seed=1)", "scenario.mode"),
-        ({**TINY, "matrix": {"controller.budget_s": [0.001, -1.0]}}, "run 3 (controller.budget_s=-1.0 seed=1)",
-         "controller.budget_s"),
-        ({**TINY, "matrix": {"preset": ["table_6_1", "table_6_4"]}}, "run 3 (preset=table_6_4 seed=1)",
-         "controller.preset"),
+        (
+            {**TINY, "matrix": {"mode": ["lockstep", "realtim"]}},
+            "run 3 (mode=realtim seed=1)",
+            "scenario.mode",
+        ),
+        (
+            {**TINY, "matrix": {"controller.budget_s": [0.001, -1.0]}},
+            "run 3 (controller.budget_s=-1.0 seed=1)",
+            "controller.budget_s",
+        ),
+        (
+            {**TINY, "matrix": {"preset": ["table_6_1", "table_6_4"]}},
+            "run 3 (preset=table_6_4 seed=1)",
+            "controller.preset",
+        ),
         (_with(runs=[{"controller": "pid"}]), "run 5 (controller=pid seed=1)", "same scenario as run 3"),
         (_with(runs=[{"controller": ["pid"]}]), "campaign.runs[0].controller", "one value"),
     ],
@@ -130,13 +169,21 @@ def test_campaigns_command_lists_the_shipped_ones(capsys):
 
 
 def test_flat_metrics_names_the_columns_of_the_thesis_tables():
-    m = {"tracking": {"position": {"rmse": 0.1, "max": 0.2, "samples": 3, "unit": "m"},
-                      "tasks": [{"position": {"rmse": 1.0, "max": 2.0, "unit": "m"}}]},
-         "inputs": {"thrust": {"rms": 3.0, "max": 4.0, "unit": "N"}, "thrust_rate": {"rms": None}},
-         "timing": {"compute_ms": {"p99": 0.5}, "input_age_ms": {"mocap/pose": {"p50": 1.0}}},
-         "integrity": {"matched_samples": 3, "topics": {"clock": {"messages": 3}}, "events": [],
-                       "mocap": {"valid_fraction": 0.9}},
-         "run": {"period_s": 0.01, "duration_s": 1.0, "law": "pid"}}
+    m = {
+        "tracking": {
+            "position": {"rmse": 0.1, "max": 0.2, "samples": 3, "unit": "m"},
+            "tasks": [{"position": {"rmse": 1.0, "max": 2.0, "unit": "m"}}],
+        },
+        "inputs": {"thrust": {"rms": 3.0, "max": 4.0, "unit": "N"}, "thrust_rate": {"rms": None}},
+        "timing": {"compute_ms": {"p99": 0.5}, "input_age_ms": {"mocap/pose": {"p50": 1.0}}},
+        "integrity": {
+            "matched_samples": 3,
+            "topics": {"clock": {"messages": 3}},
+            "events": [],
+            "mocap": {"valid_fraction": 0.9},
+        },
+        "run": {"period_s": 0.01, "duration_s": 1.0, "law": "pid"},
+    }
     flat = campaign_report.flat_metrics(m)
     assert flat["position_rmse"] == 0.1 and flat["task1_position_max"] == 2.0 and flat["thrust_rms"] == 3.0
     assert flat["compute_ms_p99"] == 0.5 and flat["input_age_ms_mocap_pose_p50"] == 1.0
@@ -190,7 +237,7 @@ def test_real_time_runs_go_one_at_a_time_with_nothing_beside_them(tmp_path, caps
     err = capsys.readouterr().err
     assert "4 real-time run(s)" in err and "one at a time" in err
     concurrency, rt_alone = 0, True
-    for kind, _, mode, n in ex.log:
+    for _, _, mode, n in ex.log:
         concurrency = max(concurrency, n)
         rt_alone &= mode != "realtime" or n == 1
     assert concurrency == 3 and rt_alone

@@ -51,8 +51,9 @@ recorded failed with this reason. Not the campaign's doing; a restart redoes suc
 
 def _completed(runs: Path) -> dict[str, float]:
     """run id -> mtime of metrics.json of every completed run directory."""
-    return {rd.name: (rd / "metrics.json").stat().st_mtime_ns for rd in runs.glob("*")
-            if campaign.is_complete(rd)}
+    return {
+        rd.name: (rd / "metrics.json").stat().st_mtime_ns for rd in runs.glob("*") if campaign.is_complete(rd)
+    }
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +70,13 @@ def local(tmp_path_factory):
         time.sleep(0.1)
     p.send_signal(signal.SIGINT)
     first_out, first_err = p.communicate(timeout=90)
-    first = {"rc": p.returncode, "out": first_out, "err": first_err, "completed": _completed(runs),
-             "left": sorted(rd.name for rd in runs.glob("*") if not campaign.is_complete(rd))}
+    first = {
+        "rc": p.returncode,
+        "out": first_out,
+        "err": first_err,
+        "completed": _completed(runs),
+        "left": sorted(rd.name for rd in runs.glob("*") if not campaign.is_complete(rd)),
+    }
     second = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=300)
     final = second
     if RACE in second.stderr:  # see RACE: a restart redoes the run, as it would for a user
@@ -117,7 +123,11 @@ def test_a_failing_run_is_recorded_failed_and_the_others_complete(local):
     assert "controller" in failed[0]["reason"] and failed[0]["controller.gains.k1_0"] == "-1.0"
     assert f"run {failed[0]['run_id']} failed: " in second.stderr
     assert {(r["controller"], r["seed"]) for r in rows.values() if r["status"] == "completed"} == {
-        ("gsta_adaptive", "1"), ("gsta_adaptive", "2"), ("pid", "1"), ("pid", "2")}
+        ("gsta_adaptive", "1"),
+        ("gsta_adaptive", "2"),
+        ("pid", "1"),
+        ("pid", "2"),
+    }
     md = (directory / "campaign.md").read_text()
     assert "4 completed, 1 failed" in md and "## Table 6.5" in md and "## Table 6.6" in md
     for png in ("summary_boxes.png", "table_6_5_0_bars.png", "table_6_6_1_boxes.png"):
@@ -154,12 +164,22 @@ def test_dask_local_cluster_gives_the_same_numbers(local, tmp_path):
     err = io.StringIO()
     res = campaign.run_campaign(c, tmp_path / "tiny", workers=2, executor="dask", storage="bytes", out=err)
     if res.failed and all(RACE in reason for _, reason in res.failed):  # see RACE: restart, as a user would
-        res = campaign.run_campaign(c, tmp_path / "tiny", workers=2, executor="dask", storage="bytes", out=err)
+        res = campaign.run_campaign(
+            c, tmp_path / "tiny", workers=2, executor="dask", storage="bytes", out=err
+        )
     assert res.exit_code == 0 and res.completed + res.skipped == 4, err.getvalue()
     assert "executor dask, storage bytes" in err.getvalue()
     ours, theirs = _rows(tmp_path / "tiny"), _rows(local["dir"])
     assert set(ours) <= set(theirs)  # the same resolved scenarios: the same run ids
     for run_id, row in ours.items():
-        assert row["status"] == "completed" and (tmp_path / "tiny" / campaign.RUNS / run_id / "run.mcap").is_file()
-        for key in campaign_report.MAIN + ("position_max", "orientation_max", "joints_max", "matched_samples"):
+        assert (
+            row["status"] == "completed"
+            and (tmp_path / "tiny" / campaign.RUNS / run_id / "run.mcap").is_file()
+        )
+        for key in campaign_report.MAIN + (
+            "position_max",
+            "orientation_max",
+            "joints_max",
+            "matched_samples",
+        ):
             assert row[key] == theirs[run_id][key], (run_id, key)
