@@ -60,6 +60,9 @@ SPECIAL = ("scenario",)
 NOT_IN_MATRIX = {"seed": "campaign.seeds", "duration": "campaign.duration_s"}
 EXECUTORS = ("local", "dask")
 STORAGES = ("auto", "shared", "bytes")
+INCOMPLETE = "incomplete log"
+"""A run reported completed by the launcher whose MCAP lacks clock ticks: recorded failed (redone on a
+restart), since its metrics would describe part of the run."""
 
 
 @dataclass(frozen=True)
@@ -368,8 +371,15 @@ def run_job(job: Mapping[str, Any]) -> dict[str, Any]:
         outcome, run_dir = launcher.run_scenario(sc, base, progress=False, run_id=run_id)
         result.update(sim_s=outcome.sim_time_s, reason=outcome.reason)
         if outcome.ok:
-            analysis.analyze(run_dir, report=False)
-            result["status"] = "completed"
+            metrics = analysis.analyze(run_dir, report=False)
+            recorded = metrics["integrity"]["topics"].get("clock", {}).get("messages", 0)
+            if recorded < outcome.ticks:  # a completed run whose log lost ticks is no data point
+                result["reason"] = (
+                    f"{INCOMPLETE}: {launcher.MCAP_NAME} has {recorded} clock ticks of the {outcome.ticks} "
+                    f"the run made (the recorder fell behind)"
+                )
+            else:
+                result["status"] = "completed"
         else:
             result["status"] = "interrupted" if outcome.interrupted else "failed"
             if outcome.failed_node:
@@ -418,6 +428,16 @@ def is_complete(run_dir: Path) -> bool:
 # ------------------------------------------------------------------------------------------ executors
 
 
+def _job_preexec() -> None:
+    """In a local job's child, before exec: die with the campaign (ops.launcher._die_with_parent) and take
+    SIGINT by default even if the campaign was started with it ignored (a shell's background job), so the
+    Ctrl-C that `LocalExecutor.interrupt` forwards stops the run cleanly."""
+    from ops.launcher import _die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    _die_with_parent()
+
+
 class LocalExecutor:
     """Jobs as child processes (``python -m ops.campaign --job -``, the job on stdin), each in its own
     session (Ctrl-C is forwarded by `interrupt`, once), output in ``RUN/job.log``."""
@@ -432,15 +452,13 @@ class LocalExecutor:
         run_dir = Path(job["runs_dir"]) / job["run_id"]
         run_dir.mkdir(parents=True, exist_ok=True)
         log = open(run_dir / JOB_LOG, "wb")  # noqa: SIM115 - closed in poll
-        from ops.launcher import _die_with_parent
-
         proc = subprocess.Popen(
             [sys.executable, "-m", "ops.campaign", "--job", "-"],
             stdin=subprocess.PIPE,
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=_job_preexec,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         assert proc.stdin is not None

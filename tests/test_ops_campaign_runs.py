@@ -43,10 +43,16 @@ seed = 1
 """
 
 
-RACE = "exited early (code 0)"
-"""The launcher's end-of-run race on a loaded host (load average 16 on 2 cores seen): a rig node's clean exit
-at the end is seen before the last clock messages (ops.launcher.Supervisor's 0.1 s grace); the run is
-recorded failed with this reason. Not the campaign's doing; a restart redoes such a run."""
+RACES = ("exited early (code 0)", campaign.INCOMPLETE)
+"""What a loaded host (load average 12-16 on 2 cores seen) does to the rig at a run's end, not the
+campaign's doing: a node's clean exit seen before the last clock messages (ops.launcher.Supervisor's 0.1 s
+grace), or a recorder that fell behind and lost the last ticks (the campaign records that run failed). A
+restart redoes such a run, as it would for a user."""
+
+
+def _raced(reasons) -> bool:
+    reasons = list(reasons)
+    return bool(reasons) and all(any(r in reason for r in RACES) for reason in reasons)
 
 
 def _completed(runs: Path) -> dict[str, float]:
@@ -64,7 +70,9 @@ def local(tmp_path_factory):
     out = d / "out"
     argv = [sys.executable, "-m", "ops", "campaign", str(f), "--workers", "2", "--out", str(out)]
     runs = out / "tiny" / campaign.RUNS
-    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    # SIGINT as from a terminal's Ctrl-C, whatever this test process inherited (a background job ignores it)
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     end = time.monotonic() + 150
     while not _completed(runs) and time.monotonic() < end and p.poll() is None:
         time.sleep(0.1)
@@ -79,7 +87,7 @@ def local(tmp_path_factory):
     }
     second = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=300)
     final = second
-    if RACE in second.stderr:  # see RACE: a restart redoes the run, as it would for a user
+    if any(r in second.stderr for r in RACES):  # see RACES
         final = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=300)
     return {"dir": out / "tiny", "first": first, "second": second, "final": final}
 
@@ -163,7 +171,7 @@ def test_dask_local_cluster_gives_the_same_numbers(local, tmp_path):
     assert len(c.runs) == 4
     err = io.StringIO()
     res = campaign.run_campaign(c, tmp_path / "tiny", workers=2, executor="dask", storage="bytes", out=err)
-    if res.failed and all(RACE in reason for _, reason in res.failed):  # see RACE: restart, as a user would
+    if _raced(reason for _, reason in res.failed):  # see RACES
         res = campaign.run_campaign(
             c, tmp_path / "tiny", workers=2, executor="dask", storage="bytes", out=err
         )
