@@ -6,10 +6,11 @@ the run, analysis; before the campaigns and after them). Per-run overhead and ri
 runs of different lengths (wall = overhead + sim / factor); with the 2-worker speed-up they give an estimate
 (not a measurement) of the wall time of every shipped campaign.
 
-The single run's factor is the in-process transport's once that transport exists (issue 9, part 1: add
-``transport = "inproc"``); here it is the Zenoh rig's, the only transport on this branch.
+``--transport inproc`` runs every job (single and campaign) on the in-process lockstep transport
+(``scenario.transport``, issue 9 part 1) where that transport exists; the default is the Zenoh rig.
 
-Reproduce: .venv/bin/python benchmarks/bench_campaign.py [--runs 4] [--duration 5] [--no-dask]
+Reproduce: .venv/bin/python benchmarks/bench_campaign.py [--runs 4] [--duration 5] [--transport zenoh|inproc]
+[--no-dask] [--doc]
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from hoststeal import cpu_times, steal_share  # noqa: E402
 
 from ops import campaign  # noqa: E402
 
+TRANSPORT = "zenoh"
+
 
 def _campaign(runs: int, duration: float, name: str) -> campaign.Campaign:
     seeds = list(range(1, (runs + 1) // 2 + 1))
@@ -43,6 +46,8 @@ def _campaign(runs: int, duration: float, name: str) -> campaign.Campaign:
         },
         "matrix": {"controller": ["gsta_adaptive", "pid"]},
     }
+    if TRANSPORT != "zenoh":
+        raw["matrix"]["transport"] = [TRANSPORT]
     c = campaign.parse(raw)
     return dataclasses.replace(c, runs=c.runs[:runs])
 
@@ -79,8 +84,11 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=4)
     p.add_argument("--duration", type=float, default=5.0)
     p.add_argument("--no-dask", action="store_true")
+    p.add_argument("--transport", default="zenoh", help="scenario.transport of every job (default zenoh)")
     p.add_argument("--doc", action="store_true", help="also write the output into docs/campaigns.md")
     args = p.parse_args()
+    global TRANSPORT
+    TRANSPORT = args.transport
     lines: list[str] = []
 
     def emit(text: str = "") -> None:
@@ -111,7 +119,8 @@ def main() -> int:
     a = s_short[1] - b * s_short[0]
     speedup = dict(rows)["local, 2 workers"] / dict(rows)["local, 1 worker"]
     emit(
-        f"bench_campaign: {args.runs} runs x {args.duration:g} s of inspection_2020_short (Zenoh rig), "
+        f"bench_campaign: {args.runs} runs x {args.duration:g} s of inspection_2020_short "
+        f"({TRANSPORT} transport), "
         f"{time.monotonic() - t_load:.0f} s of wall in all; host steal "
         + (f"{100 * steal:.1f} %" if steal is not None else "n/a")
     )

@@ -264,3 +264,93 @@ def _toml(raw) -> str:
     text = "\n".join(out) + "\n"
     tomllib.loads(text)
     return text
+
+
+def _fake_run(
+    runs: Path,
+    run_id: str,
+    values: dict,
+    seed: int,
+    law: str,
+    pos: float,
+    thrust: float,
+    status: str = "completed",
+) -> None:
+    """A run directory as a job leaves it (campaign_run.json, result.json, metrics.json), numbers chosen."""
+    rd = runs / run_id
+    rd.mkdir(parents=True)
+    info = {
+        "campaign": "fake",
+        "thesis": ["6.5", "6.6"],
+        "where": {},
+        "keys": list(values),
+        "index": seed,
+        "values": values,
+        "seed": seed,
+        "label": run_id,
+    }
+    (rd / campaign.RUN_INFO).write_text(json.dumps(info))
+    (rd / campaign.RESULT).write_text(
+        json.dumps(
+            {
+                "status": status,
+                "reason": "why" if status != "completed" else "completed",
+                "sim_s": 10.0,
+                "wall_s": 5.0,
+            }
+        )
+    )
+    group = {"rmse": pos, "max": 2 * pos, "unit": "m"}
+    m = {
+        "run": {"law": law, "observer": "ekf", "period_s": 0.01, "duration_s": 10.0},
+        "tracking": {"position": group, "orientation": group, "joints": group},
+        "inputs": {
+            "thrust": {"rms": thrust, "max": 1.0},
+            "thrust_rate": {"rms": 1.0},
+            "joint_torque": {"rms": 1.0},
+            "joint_torque_rate": {"rms": 1.0},
+        },
+    }
+    if status == "completed":
+        (rd / "metrics.json").write_text(json.dumps(m))
+
+
+def test_the_report_puts_mean_std_ratio_and_ranking_beside_the_thesis(tmp_path):
+    runs = tmp_path / campaign.RUNS
+    # AGSTA: position RMSE 0.0012 and 0.0016 over two seeds (mean 0.0014 = 2 x the thesis's 0.0007);
+    # PID: 0.001 (half the thesis's 0.002): ours ranks PID first, the thesis AGSTA
+    _fake_run(runs, "a1", {"controller": "gsta_adaptive"}, 1, "gsta_adaptive", 0.0012, 2.0)
+    _fake_run(runs, "a2", {"controller": "gsta_adaptive"}, 2, "gsta_adaptive", 0.0016, 2.0)
+    _fake_run(runs, "p1", {"controller": "pid"}, 1, "pid", 0.001, 1.0)
+    _fake_run(runs, "p2", {"controller": "pid"}, 2, "pid", 0.0, 0.0, status="failed")
+    md = campaign_report.analyze_campaign(tmp_path).read_text()
+    assert "3 completed, 1 failed" in md and "| p2 | p2 | failed | why |" in md
+    assert "| AGSTA | position RMSE [m] | 0.0014 ± 0.00028 (0.0012–0.0016) | 2 | 0.0007 | 2 |" in md
+    assert "| PID | position RMSE [m] | 0.001 | 1 | 0.002 | 0.5 |" in md
+    assert "| position RMSE [m] | PID < AGSTA | AGSTA < PID | no |" in md
+    assert "| thrust RMS [N] | PID < AGSTA | PID < AGSTA | yes |" in md
+    rows = list(__import__("csv").DictReader(open(tmp_path / "campaign.csv")))
+    assert [r["run_id"] for r in rows] == ["a1", "p1", "a2", "p2"]
+    assert {r["run_id"]: r["status"] for r in rows}["p2"] == "failed"
+    assert float({r["run_id"]: r for r in rows}["a2"]["position_rmse"]) == 0.0016
+
+
+def test_a_sweep_over_a_dotted_key_is_shown_over_the_grid(tmp_path):
+    runs = tmp_path / campaign.RUNS
+    for i, k in enumerate((1.0, 3.0, 5.0)):
+        for seed in (1, 2):
+            _fake_run(
+                runs,
+                f"k{i}s{seed}",
+                {"controller.gains.k1_0": k},
+                seed,
+                "gsta_adaptive",
+                0.001 * k + 0.0001 * seed,
+                1.0,
+            )
+    md = campaign_report.analyze_campaign(tmp_path).read_text()
+    assert (
+        "## Sweep over controller.gains.k1_0" in md
+        and (tmp_path / "plots" / "sweep.png").stat().st_size > 1000
+    )
+    assert "| AGSTA (controller.gains.k1_0=5.0) | 2 | 0.00515 ± 7.1e-05 (0.0051–0.0052)" in md
