@@ -301,15 +301,25 @@ class Supervisor:
                     return out
                 dead = self.dead_child(started=True)
                 if dead and self.procs[dead[0]].returncode == 0:
-                    time.sleep(0.1)  # a clean exit at the end may be ahead of the last clock messages
-                    reason = self._pump(link)
-                    dead = self.dead_child(started=True)
+                    # a clean exit at the end may be ahead of the last clock messages, by seconds on a loaded
+                    # host (load 16 on 2 cores: 3 s of sim behind): pump until the clock reaches the end
+                    wait_end = time.monotonic() + self.stall_timeout_s
+                    while dead and self.procs[dead[0]].returncode == 0 and time.monotonic() < wait_end:
+                        time.sleep(0.05)
+                        reason = self._pump(link)
+                        dead = self.dead_child(started=True)
                 if dead:
                     out.failed_node, out.reason = dead
                     return out
                 self._apply_faults(link)
                 rig = [s for s in self.specs if s.exits_at_end]
                 if rig and all(self.procs[s.name].poll() == 0 for s in rig):
+                    # let the recorder (which follows the same stream) catch up before it is stopped
+                    wait_end = time.monotonic() + self.stall_timeout_s
+                    while (self.progress.sim_s < self.duration_s - 1.5 * self.period_s
+                           and time.monotonic() < wait_end):
+                        time.sleep(0.05)
+                        self._pump(link)
                     out.ok = True
                     out.reason = "completed"
                     failed = False
