@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import io
+import os
 import statistics
 import sys
 import tempfile
@@ -32,6 +33,8 @@ from hoststeal import cpu_times, steal_share  # noqa: E402
 from ops import campaign  # noqa: E402
 
 TRANSPORT = "zenoh"
+FAILURES: list[str] = []
+"""Failed runs (single or in a campaign) of this invocation, reported under the table."""
 
 
 def _campaign(runs: int, duration: float, name: str) -> campaign.Campaign:
@@ -67,15 +70,17 @@ def single(duration: float, tmp: Path) -> tuple[float, float]:
     )
     wall = time.monotonic() - t0
     if res["status"] != "completed":
-        raise SystemExit(f"single run failed: {res['reason']}")
+        FAILURES.append(res["reason"])
+        if len(FAILURES) > 6:
+            raise SystemExit(f"single runs keep failing: {FAILURES}")
+        return single(duration, tmp)  # a loaded host's lossy end of run: measure again (reported)
     return res["sim_s"], wall
 
 
 def run(c: campaign.Campaign, tmp: Path, **kw) -> float:
     err = io.StringIO()
     res = campaign.run_campaign(c, tmp / f"{c.name}-{time.time_ns()}", out=err, report=False, **kw)
-    if res.failed:
-        print(f"  (failed runs: {res.failed})", file=sys.stderr)
+    FAILURES.extend(reason for _, reason in res.failed)
     return sum(r.duration_s for r in c.runs if r.run_id not in dict(res.failed)) / res.wall_s
 
 
@@ -98,6 +103,7 @@ def main() -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
     steal0 = cpu_times()
+    load0 = os.getloadavg()[0]
     t_load = time.monotonic()
     rows = []
     s_short = single(2.0, tmp)
@@ -123,6 +129,7 @@ def main() -> int:
         f"({TRANSPORT} transport), "
         f"{time.monotonic() - t_load:.0f} s of wall in all; host steal "
         + (f"{100 * steal:.1f} %" if steal is not None else "n/a")
+        + f"; load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (2 cores)"
     )
     emit()
     emit("| executor | campaign sim s / wall s | single run (same invocation) | campaign / single |")
@@ -136,6 +143,10 @@ def main() -> int:
         f"2-worker speed-up "
         f"{speedup:.2f}"
     )
+    if FAILURES:
+        emit()
+        emit(f"{len(FAILURES)} run(s) failed and are left out of the figures (single runs were redone): "
+             + "; ".join(sorted(set(FAILURES))))
     emit()
     emit("| campaign | runs | sim s | estimated wall, 1 worker | estimated wall, 2 workers |")
     emit("|---|---|---|---|---|")
