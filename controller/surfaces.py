@@ -199,7 +199,8 @@ def tracking_error(
                                                                                              omega_d, 3))
     if qdot_d is not None:
         zeta_d[6:] = check_vector("qdot_d", qdot_d, nq)
-    return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo)
+    p_d = p_d / math.sqrt(float(p_d @ p_d))
+    return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo, p_d)
 
 
 def _tracking_error(x, zeta, p1_d, p_d, q_d, v_d, w_d, qd_d, zeta_r, zeta_r_dot, hosmo) -> TrackingError:
@@ -219,17 +220,23 @@ def _tracking_error(x, zeta, p1_d, p_d, q_d, v_d, w_d, qd_d, zeta_r, zeta_r_dot,
         zeta_d[3:6] = R.T @ (quat_to_matrix(p_d) @ w_d)
     if qd_d is not None:
         zeta_d[6:] = qd_d
-    return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo)
+    return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo, p_d)
 
 
 def tracking_error_euler(x, zeta, position_d, euler_d, q_d, velocity_d=None, omega_d=None, qdot_d=None,
                          hosmo: HosmoTerms | None = None) -> TrackingError:
-    """TrackingError with the Euler-angle error (2.12), eta2 - eta2_d wrapped to (-pi, pi] (PID (5.1))."""
+    """TrackingError with the Euler-angle error (2.12), eta2 - eta2_d wrapped to [-pi, pi) (what the PID
+    (5.1)/(5.4) computes itself from err.x and err.quaternion_d, see euler_error)."""
     err = tracking_error(x, zeta, position_d, quaternion_from_euler(np.asarray(euler_d, dtype=float)), q_d,
                          velocity_d, omega_d, qdot_d, hosmo=hosmo)
-    d = euler_from_quaternion(err.x[3:7] / np.linalg.norm(err.x[3:7])) - np.asarray(euler_d, dtype=float)
-    err.xi_tilde[3:6] = (d + math.pi) % (2 * math.pi) - math.pi
+    err.xi_tilde[3:6] = euler_error(err.x[3:7] / np.linalg.norm(err.x[3:7]), err.quaternion_d)
     return err
+
+
+def euler_error(p: np.ndarray, p_d: np.ndarray) -> np.ndarray:
+    """eta2 - eta2_d of (2.12) [rad]: the zyx Euler angles of p minus those of p_d, each wrapped to [-pi, pi)."""
+    d = euler_from_quaternion(p) - euler_from_quaternion(p_d)
+    return (d + math.pi) % (2 * math.pi) - math.pi
 
 
 # --------------------------------------------------------------------------------------------- T(p_tilde)

@@ -302,3 +302,27 @@ def test_feedback_linearisation_on_the_vehicle_model():
     np.testing.assert_allclose(acc, zr_dot - 2.0 * (zeta - zr), atol=1e-8)
     vm = laws.VehicleModel(model, data)
     np.testing.assert_allclose(vm.restoring(x), vehicle.bias(model, data, x, np.zeros(N)), atol=1e-12)
+
+
+def test_pid_5_1_acts_on_the_euler_angle_error_2_12():
+    """(5.1)/(5.4): xi_tilde_e = [eta1 - eta1_d, eta2 - eta2_d, q - q_d] (2.12), the Euler-angle error, not the
+    quaternion error eps_tilde of (2.9) (about half the angle). A 40 deg yaw, 10 deg pitch, -15 deg roll error
+    from the same tracking_error the controller builds: tau's moment is -k_p times the angles in radians."""
+    import math
+
+    from controller import surfaces
+
+    ang, ang_d = np.radians([5.0, 10.0, 170.0]), np.radians([20.0, 0.0, -150.0])  # yaw error wraps to -40
+    x = np.r_[0.1, 0.0, 0.0, surfaces.quaternion_from_euler(ang), np.zeros(8)]
+    err = surfaces.tracking_error(x, np.zeros(N), np.zeros(3), surfaces.quaternion_from_euler(ang_d),
+                                  np.zeros(8))
+    law = laws.make("pid", {"kp": 2.0, "kd": 0.0, "ki": 0.0, "body_frame_position": False})
+    out = law.update(0.0, 0.01, err)
+    want = np.radians([-15.0, 10.0, -40.0])
+    np.testing.assert_allclose(out.sigma[3:6], want, atol=1e-12)
+    np.testing.assert_allclose(out.tau[3:6], -2.0 * want, atol=1e-12)
+    assert abs(err.xi_tilde[5]) < 0.6 * math.radians(40.0)  # the quaternion error the SMC surfaces use: ~half
+    np.testing.assert_allclose(out.tau[0], -0.2)
+    same = surfaces.tracking_error_euler(x, np.zeros(N), np.zeros(3), ang_d, np.zeros(8))
+    np.testing.assert_allclose(same.xi_tilde[3:6], want, atol=1e-12)
+    np.testing.assert_allclose(law.update(0.01, 0.01, same).tau[3:6], -2.0 * want - 0.0, atol=1e-12)

@@ -79,7 +79,8 @@ class TrackingError(NamedTuple):
     rotation: (3, 3) R_B^I(p) of the base (body -> inertial), or None (identity);
     zeta_r, zeta_r_dot: (n,) SRMTP reference velocity (7.6) and its derivative (None: differentiated);
     x: (7 + n - 6,) configuration [eta1, p, q] for the model terms, or None;
-    hosmo: HosmoTerms for the "hosmo" surface, or None.
+    hosmo: HosmoTerms for the "hosmo" surface, or None;
+    quaternion_d: (4,) desired base quaternion p_d [x, y, z, w], or None (the PID's Euler error (2.12)).
     """
 
     xi_tilde: np.ndarray
@@ -91,6 +92,7 @@ class TrackingError(NamedTuple):
     zeta_r_dot: np.ndarray | None = None
     x: np.ndarray | None = None
     hosmo: HosmoTerms | None = None
+    quaternion_d: np.ndarray | None = None
 
 
 class LawOutput(NamedTuple):

@@ -1,7 +1,11 @@
 """PID control laws: (5.1)/(5.4) on the tracking error, or (7.30) on the reference velocity.
 
-surface "none" (5.1):  tau = -k_p xi_tilde - k_d (zeta - zeta_d) - k_i int xi_tilde dt
-    With the HOSMO (5.4), pass zeta = J_e^-1 x2_hat in err (controller.hosmo.Hosmo.zeta_estimate).
+surface "none" (5.1):  tau = -k_p xi_tilde_e - k_d (zeta - zeta_d) - k_i int xi_tilde_e dt
+    xi_tilde_e is the Euler-angle error (2.12), as (5.1) and (5.4) define it and as Chapters 5 and 6 (Table 6.4)
+    use it: the orientation block is eta2 - eta2_d (zyx, each wrapped to [-pi, pi)), computed here from
+    err.x and err.quaternion_d, not the quaternion error eps_tilde of (2.9) (about half the angle) that the
+    sliding-mode surfaces use. A TrackingError without x or quaternion_d is taken as given (its xi_tilde is
+    the error to act on). With the HOSMO (5.4), pass zeta = J_e^-1 x2_hat in err (controller.core does).
     body_frame_position (default on) expresses the position error in the base frame, R^T (eta1 - eta1_d),
     so that the base force points the right way at any heading; off gives (5.1) literally.
 surface "srmtp" / "virtual" (7.30):  tau = -k_p sigma + k_d zeta_r_dot - k_i int sigma dt,
@@ -16,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.laws.base import Law, LawOutput, gain_vector
+from controller.surfaces import euler_error
 
 Gain = float | tuple[float, ...]
 
@@ -51,6 +56,8 @@ class Pid(Law):
     def _update(self, dt, err, sigma, zeta_r) -> LawOutput:
         if self.surface == "none":
             e = err.xi_tilde.copy()
+            if err.x is not None and err.quaternion_d is not None:  # (2.12): eta2 - eta2_d
+                e[3:6] = euler_error(err.x[3:7], err.quaternion_d)
             if self.params.body_frame_position and err.rotation is not None:
                 e[0:3] = err.rotation.T @ e[0:3]
             zt = err.zeta if err.zeta_d is None else err.zeta - err.zeta_d
