@@ -11,8 +11,14 @@ Definitions, stated once (docs/analysis.md repeats them):
 - **RMS** of tau_thr (``controller/desired`` ``thrust``, N) and tau_q (``joint_torque``, Nm) likewise over all
   samples and components; tau_dot by finite differences between consecutive samples over their stamp interval
   (the tick period in lockstep).
-- SRMTP task errors (chapter 7) come from the controller's ``task_error`` (the log carries no task reference):
-  a 6-vector per task is read as [position (3); orientation (3)].
+- SRMTP task errors (Chapter 7, Tables 7.6/7.12) are computed from truth: the front end (front tip of link 9)
+  and back end (back tip of link 1) from the logged link poses of ``plant/truth`` and the plant's link
+  lengths, against the task set-points the controller derives from its reference configuration (``position_d``,
+  ``quaternion_d``, ``q_d``) with its own model (``vehicle.end_poses``); position truth minus set-point
+  (inertial), orientation as the tracking errors (zyx Euler differences, wrapped). Task set (2.13) front and
+  back pose, or (7.29) centre-link pose and front/back pitch and yaw, from the run's resolved scenario
+  (``scenario.json`` beside the MCAP). The controller's own estimated ``task_error`` (EKF state, log3 error)
+  is kept as ``tracking.tasks_estimated``; without a scenario it is all there is (``tasks_source``).
 
 Reading copes with a log whose writer was killed (no summary, a torn last chunk): records are read in order
 with the non-seeking `mcap.stream_reader.StreamReader`; reading stops at the first damaged record, and the
@@ -282,9 +288,90 @@ def _task_groups(telemetry: list[dict]) -> list[dict]:
     return tasks
 
 
-def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how: str = "auto") -> dict:
+def task_setup(log: RunLog, scenario: dict | None = None) -> dict | None:
+    """What the truth task errors need, from `scenario` (a resolved scenario mapping) or else the run's
+    ``scenario.json`` beside the MCAP: {"tasks", "model", "base_link", "plant_model"}; None when neither
+    exists or the run did not use SRMTP (``controller.reference`` != "srmtp")."""
+    if scenario is None:
+        path = Path(log.path).parent / "scenario.json"
+        if not path.is_file():
+            return None
+        try:
+            scenario = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path}: not a readable scenario ({exc})") from None
+    ctrl, veh = scenario.get("controller", {}), scenario.get("vehicle", {})
+    if ctrl.get("reference") != "srmtp":
+        return None
+    model = veh.get("model", "eelume_2020")
+    return {"tasks": ctrl.get("tasks", "front_back_pose"), "model": model,
+            "base_link": int(veh.get("base_link", 5)), "plant_model": veh.get("plant_model") or model}
+
+
+def _rotations(quaternions: np.ndarray) -> np.ndarray:
+    """(N, 4) [x, y, z, w] -> (N, 3, 3) body -> inertial."""
+    return Rotation.from_quat(np.asarray(quaternions, dtype=float)).as_matrix()
+
+
+def _euler_of(R: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) -> (N, 3) zyx Euler angles [phi, theta, psi] (the same convention as euler_zyx)."""
+    return euler_zyx(Rotation.from_matrix(R).as_quat())
+
+
+def truth_task_errors(truth: list[dict], telemetry: list[dict], setup: dict) -> list[dict[str, np.ndarray]]:
+    """Per task, the (N, k) error arrays {"position", "orientation"} of the matched samples, from truth.
+
+    Truth: link 9's centre + R_9 [l_9/2, 0, 0] (front end), link 1's centre - R_1 [l_1/2, 0, 0] (back end),
+    link 5 (centre link), from ``link_position``/``link_quaternion`` and the *plant's* link lengths. Set-points:
+    the same points of the reference configuration [position_d, quaternion_d, q_d] in the *controller's*
+    model (its base link), as controller.core derives the task set-points (vehicle.end_poses); the poses
+    relative to the base are computed once per q_d. Tasks "front_back_pose" (2.13): [front pose, back pose];
+    "centre_pitch_yaw" (7.29): [centre pose, front pitch/yaw, back pitch/yaw] (orientation = [theta, psi])."""
+    import vehicle
+
+    if not truth:
+        return []
+    plant = vehicle.by_name(setup["plant_model"], setup["base_link"])
+    model = vehicle.build(vehicle.by_name(setup["model"], setup["base_link"]))
+    data = vehicle.Data(model)
+    lf, lb = plant.links[-1].length_m / 2, plant.links[0].length_m / 2
+    lp = np.asarray([m["link_position"] for m in truth], dtype=float)  # (N, 9, 3)
+    lq = np.asarray([m["link_quaternion"] for m in truth], dtype=float)
+    R9, R1, R5 = _rotations(lq[:, -1]), _rotations(lq[:, 0]), _rotations(lq[:, 4])
+    actual = {"front": (lp[:, -1] + lf * R9[:, :, 0], R9), "back": (lp[:, 0] - lb * R1[:, :, 0], R1),
+              "centre": (lp[:, 4], R5)}
+    q_d = _stack(telemetry, "q_d")
+    cache: dict[bytes, tuple] = {}
+    rel = []
+    for qd in q_d:  # the ends and the centre link relative to the base, once per joint reference
+        key = qd.tobytes()
+        if key not in cache:
+            (pf, Rf), (pb, Rb) = vehicle.end_poses(model, data, vehicle.configuration(q=qd))
+            p, R = vehicle.link_poses(model, data, vehicle.configuration(q=qd))
+            cache[key] = (pf, Rf, pb, Rb, p[4], R[4])
+        rel.append(cache[key])
+    Rd = _rotations(_stack(telemetry, "quaternion_d"))
+    pd = _stack(telemetry, "position_d")
+    desired = {}
+    for name, (ip, iR) in (("front", (0, 1)), ("back", (2, 3)), ("centre", (4, 5))):
+        p_rel = np.asarray([r[ip] for r in rel])
+        R_rel = np.asarray([r[iR] for r in rel])
+        desired[name] = (pd + np.einsum("nij,nj->ni", Rd, p_rel), Rd @ R_rel)
+
+    def pose(name):
+        (p, R), (p_d, R_d) = actual[name], desired[name]
+        return {"position": p - p_d, "orientation": wrap(_euler_of(R) - _euler_of(R_d))}
+
+    if setup["tasks"] == "centre_pitch_yaw":
+        return [pose("centre")] + [{"orientation": pose(e)["orientation"][:, 1:]} for e in ("front", "back")]
+    return [pose("front"), pose("back")]
+
+
+def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how: str = "auto",
+                    scenario: dict | None = None) -> dict:
     """Every figure of a run (see the module docstring for the definitions). `window` = (start, end) in
-    seconds from the run's first stamp restricts the samples used for tracking and inputs."""
+    seconds from the run's first stamp restricts the samples used for tracking and inputs. `scenario`: the
+    run's resolved scenario (default: ``scenario.json`` beside the MCAP), for the truth task errors."""
     t0 = start_ns(log)
     tel_all = log.get(TELEMETRY)
     truth, tel, used = match(_in_window(log.get(TRUTH), t0, window), _in_window(tel_all, t0, window), how)
@@ -295,8 +382,16 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
                 "orientation": _group(errors["orientation"], "rad", True),
                 "joints": _group(errors["joints"], "rad", True)}
     tasks = _task_groups(tel)
-    if tasks:
+    setup = task_setup(log, scenario)
+    if setup is not None and truth:
+        tracking["tasks"] = [{g: _group(e, "m") if g == "position" else _group(e, "rad", True)
+                              for g, e in task.items()} for task in truth_task_errors(truth, tel, setup)]
+        tracking["tasks_source"] = "truth"
+        if tasks:
+            tracking["tasks_estimated"] = tasks
+    elif tasks:
         tracking["tasks"] = tasks
+        tracking["tasks_source"] = "controller estimate"
     integrity = _integrity(log)
     integrity.update(matched_samples=n_matched, unusable_samples=n_matched - len(truth), match=used)
     first = tel_all[0] if tel_all else {}
