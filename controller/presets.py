@@ -11,8 +11,7 @@ Vectors are written as in the thesis: v(a, b) = [a e_6, b e_8] (6 base + 8 joint
 
 What the thesis does not print, and what we chose (docs/controllers.md): alpha_m for Tables 3.1/3.2 (0.005,
 from Section 3.3.2); the initial adaptive gains (0, except Tables 6.1/6.2: [20, 20, 20, 10, 20, 20, 3 e8],
-see there); K_p, K_q of (6.43) (0.5, the same 0.5 1/s rate the orientation block sgn(eta_tilde) I3 gives
-on eps_tilde ~ angle/2; 5 for Tables 6.1/6.2, see there).
+see there); K_p, K_q of (6.43): SURFACE_6_43, one reconstructed surface for every Chapter 6 preset on it.
 """
 
 from __future__ import annotations
@@ -124,45 +123,49 @@ for _tab, _sec, _src in (("5_1", "5.2", "simulation"), ("5_6", "5.3.1", "experim
 
 # ---- Chapter 6: adaptive GSTA, virtual-reference surface (6.43)
 
+# (6.43), reconstructed, one surface for every Chapter 6 law on it: Sections 6.3.1 and 6.4 ("For both the STA
+# with adaptive gains and the GSTA, we used the sliding surface defined in (6.43)") compare the adaptive GSTA,
+# the STA and the GSTA on the same surface. Lambda = diag(K_p R_I^B(p), sgn(eta_tilde) I3, K_q): the
+# orientation block as printed (K_o = 1, no gain); K_p and K_q are positive definite but not printed anywhere:
+# ours, K_p = K_q = I, the identity the printed orientation block has. (Measured, inspection_2020_short, ops
+# run, 20 s: with 1 the position RMSE ranks AGSTA < GSTA < STA as Table 6.5 does, with 0.5 in the same order
+# but 1.1-1.35x larger; the earlier K_p = K_q = K_o = 5 for Tables 6.1/6.2 alone put the STA ahead of the GSTA.)
+SURFACE_6_43 = {"surface_kp": 1.0, "surface_kq": 1.0, "surface_ko": 1.0}
+
 _add(Preset("section_6_2_2", "gsta_adaptive",
             GstaAdaptiveParams(eps=None, beta=80.0, lam=v(0.1, 10.0), gamma1=1.0, omega1=2.0, omega2=2.0,
                                gamma2=(4e-10,) * 3 + (8e-9,) * 3 + (4e-10,) * 8,
-                               alpha_m=v(5e-3, 5e-6), surface="virtual"),
+                               alpha_m=v(5e-3, 5e-6), surface="virtual", **SURFACE_6_43),
             "Section 6.2.2", "6.2.2", "eelume_2016", "transport then inspection", "simulation",
             notes="eps = omega2/(2 omega1) sqrt(gamma2/gamma1) (Theorem 6.1)"))
-_add(Preset("section_6_2_2_gsta", "gsta", GstaParams(k1=5.0, k2=0.02, beta=80.0, surface="virtual"),
+_add(Preset("section_6_2_2_gsta", "gsta", GstaParams(k1=5.0, k2=0.02, beta=80.0, surface="virtual",
+                                                    **SURFACE_6_43),
             "Section 6.2.2", "6.2.2", "eelume_2016", "transport then inspection", "simulation",
             notes="the constant-gain GSTA compared with the adaptive GSTA"))
 
 _INSP = ("6.3", "eelume_2020", "inspection", "simulation and experiment")
-# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md):
-# - K_p = K_q = K_o = 5 in (6.43): the adaptation stops once |sigma| <= alpha_m = 0.05, i.e. at a position
-#   error alpha_m / K_p (1 cm) and an attitude error ~2 alpha_m / K_o (~1.1 deg);
-# - the starting gains k1(0) = alpha(0) = [20 (x, y, z), 10 (roll), 20 (pitch, yaw), 3 (joints)]: large
-#   enough that the base errors stay inside that dead band from the start (the adaptation only adds where it
-#   must), small enough not to chatter. The centre link's roll (the C-shape's twist: small inertia, no
-#   added mass) and the joints are the fast modes: roll >= 15 or joints >= 5 (GSTA), and the monotone
-#   (6.51)/(3.28) gains grow without end on the inspection case's moving head (measured: joints 5 ->
-#   roll gain 10 -> 44 in 120 s, thrust at the 60 N limit). Measured offline, 2020, ideal, EKF, the
-#   inspection_2020_short settings: RMSE 0.14 cm / 0.14 deg over its 20 s (the previous start [2 e6, e8],
-#   Table 6.3's k1: 2.4 cm / 1.4 deg), < 0.22 cm / 0.7 deg from 30 s to 120 s, no gain moved. Not solved by
-#   any start: the lab profile (thruster lag), where the roll gain keeps growing (docs/controllers.md).
-#   The thesis does not print its own starting gains.
-_ADAPT6 = {"surface_kp": 5.0, "surface_kq": 5.0, "surface_ko": 5.0}
+# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md): the starting gains
+# k1(0) = alpha(0) = [20 (x, y, z), 10 (roll), 20 (pitch, yaw), 3 (joints)]: large enough that the base errors
+# stay small from the start (the adaptation only adds where it must), small enough not to chatter. The centre
+# link's roll (the C-shape's twist: small inertia, no added mass) and the joints are the fast modes: roll >= 15
+# or joints >= 5 (GSTA), and the monotone (6.51)/(3.28) gains grow without end on the inspection case's moving
+# head (measured with the earlier K = 5 surface: joints 5 -> roll gain 10 -> 44 in 120 s, thrust at the 60 N
+# limit). Not solved by any start: the lab profile (thruster lag), where the roll gain keeps growing
+# (docs/controllers.md). The thesis does not print its own starting gains.
 _START6 = (20.0, 20.0, 20.0, 10.0, 20.0, 20.0) + (3.0,) * 8  # x, y, z, roll, pitch, yaw, q1..q8
-_NOTE6 = ("K_p, K_q, K_o and the starting gains [20, 20, 20, 10, 20, 20, 3 e8] are our reconstruction "
-          "(controller/presets.py comment, docs/controllers.md)")
+_NOTE6 = ("K_p = K_q = 1 of (6.43) and the starting gains [20, 20, 20, 10, 20, 20, 3 e8] are our "
+          "reconstruction (controller/presets.py comment, docs/controllers.md)")
 _add(Preset("table_6_1", "gsta_adaptive",
             GstaAdaptiveParams(eps=1e-5, lam=0.1, gamma1=1.0, omega1=v(1.0, 0.01), beta=v(5.0, 1.0),
-                               alpha_m=0.05, surface="virtual", k1_0=_START6, **_ADAPT6),
+                               alpha_m=0.05, surface="virtual", k1_0=_START6, **SURFACE_6_43),
             "Table 6.1", *_INSP, notes=_NOTE6))
 _add(Preset("table_6_2", "sta_adaptive",
             StaParams(eps=1e-5, lam=0.1, gamma1=1.0, omega1=v(1.0, 0.01), alpha_m=0.05, surface="virtual",
-                      alpha0=_START6, **_ADAPT6),
+                      alpha0=_START6, **SURFACE_6_43),
             "Table 6.2", *_INSP, notes=_NOTE6))
 _add(Preset("table_6_3", "gsta",
-            GstaParams(k1=v(2.0, 1.0), k2=v(0.004, 0.002), beta=v(80.0, 15.0), surface="virtual"),
-            "Table 6.3", *_INSP))
+            GstaParams(k1=v(2.0, 1.0), k2=v(0.004, 0.002), beta=v(80.0, 15.0), surface="virtual",
+                       **SURFACE_6_43), "Table 6.3", *_INSP, notes="K_p = K_q = 1 of (6.43): our reconstruction"))
 _add(Preset("table_6_4", "pid", PidParams(kp=v(250.0, 20.0), kd=v(80.0, 5.0), ki=v(5.0, 1.0), surface="none"),
             "Table 6.4", *_INSP, notes="PID (5.1)"))
 

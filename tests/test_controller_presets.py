@@ -177,3 +177,27 @@ def test_unknown_preset_suggests_close_names():
     with pytest.raises(ValueError, match=r"unknown 'table_6_l' \(did you mean \['table_6_"):
         presets.get("table_6_l")
     assert {p.name for p in presets.for_law("smc")} == {"section_7_4_2_smc"}
+
+
+def test_chapter_6_laws_share_one_surface_6_43():
+    """Sections 6.3.1/6.4 compare the adaptive GSTA, the STA and the GSTA on the same (6.43): Lambda =
+    diag(K_p R_I^B, sgn(eta_tilde) I3, K_q), no gain on the orientation block. The same tracking error gives
+    the same sigma under every Chapter 6 preset (Tables 6.1, 6.2, 6.3 and Section 6.2.2's two)."""
+    from controller import surfaces
+
+    names = ("table_6_1", "table_6_2", "table_6_3", "section_6_2_2", "section_6_2_2_gsta")
+    x = np.r_[0.1, -0.05, -0.9, surfaces.quaternion_from_euler([0.2, -0.1, 2.9]), np.linspace(-0.3, 0.4, 8)]
+    err = surfaces.tracking_error(x, np.linspace(-0.2, 0.2, 14), np.zeros(3),
+                                  surfaces.quaternion_from_euler([0.0, 0.0, -3.0]), np.zeros(8))
+    assert err.eta_tilde < 0  # the sgn(eta_tilde) branch of (6.43) is exercised too
+    sigmas = []
+    for name in names:
+        p = presets.get(name)
+        assert p.params.surface == "virtual"
+        law = laws.make(p.law, p)
+        np.testing.assert_array_equal(law.ko, 1.0)  # sgn(eta_tilde) I3 as printed: no K_o
+        sigmas.append(surfaces.surface("virtual", err, law.kp, law.kq, law.ko)[0])
+    for name, s in zip(names[1:], sigmas[1:], strict=True):
+        np.testing.assert_array_equal(s, sigmas[0], err_msg=name)
+    zr = err.zeta - sigmas[0]
+    np.testing.assert_allclose(zr[3:6], -(-1.0) * err.xi_tilde[3:6])  # zeta_d = 0: zeta_r = -sgn(eta) eps
