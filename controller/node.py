@@ -186,7 +186,7 @@ def build(scenario: dict) -> tuple[ControllerNode, dict]:
     tick_hz = float(rates.get("controller_hz", 100.0))
     cfg = ControllerConfig.from_mapping(scenario.get("controller", {}))
     veh = scenario.get("vehicle", {})
-    desc = vehicle.by_name(veh.get("model", "eelume_2020"), veh.get("base_link"))
+    desc = vehicle.description.from_section(veh)
     schedule = Schedule.from_mapping(scenario.get("reference", {}))
     mode = scenario.get("scenario", {}).get("mode", "lockstep")
     lockstep = mode == "lockstep"

@@ -242,7 +242,7 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
     rates = scenario.get("rates", {})
     tick_hz = float(rates.get("controller_hz", 100.0))
     veh = scenario.get("vehicle", {})
-    desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+    desc = vehicle.description.from_section(veh, plant=True)
     section = dict(scenario.get("plant", {}))
     cfg = PlantConfig.from_mapping(section)
     plant = Plant(desc, cfg)

@@ -132,3 +132,26 @@ def test_without_a_scenario_the_estimate_is_reported_as_such(tmp_path):
     (tmp_path / "scenario.json").write_text("{not json")
     with pytest.raises(ValueError, match="scenario.json"):
         an.compute_metrics(an.read_mcap(tmp_path / "run.mcap"))
+
+
+def test_rig_run_truth_task_errors_agree_with_the_controller_given_the_true_state(tmp_path):
+    """`ops run task_priority_2020` (lockstep, 6 s, a roll and x step at 0.5 s) with the controller on the true
+    state: its task errors (R^T (p_d - p), log3) and ours from the logged link poses (inertial, Euler) are two
+    paths to the same position RMSE (the RMSE over all components does not depend on the frame)."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2020", "--observer", "truth-velocity",
+                        "--duration", "6", "--set", "reference.times_s=[0.0, 0.5]",
+                        "--set", "reference.x_m=[0.0, 0.2]", "--set", "reference.roll_deg=[0.0, 8.0]",
+                        "--set", "reference.omega_rad_s=1.0", "--out", str(tmp_path / "runs"), "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = next((tmp_path / "runs").iterdir())
+    tr = json.loads((run_dir / "metrics.json").read_text())["tracking"]
+    assert tr["tasks_source"] == "truth" and len(tr["tasks"]) == len(tr["tasks_estimated"]) == 2
+    for ours, est in zip(tr["tasks"], tr["tasks_estimated"], strict=True):
+        assert ours["position"]["rmse"] > 0.02  # the step moved the ends by centimetres
+        assert ours["position"]["rmse"] == pytest.approx(est["position"]["rmse"], rel=1e-9)
+        assert ours["orientation"]["rmse"] == pytest.approx(est["orientation"]["rmse"], rel=0.1)  # Euler vs log3

@@ -97,7 +97,7 @@ def build(scenario: dict) -> tuple[DriverNode, dict]:
     section.setdefault("rate_hz", tick_hz)
     cfg = DriverConfig.from_mapping(section)
     veh = scenario.get("vehicle", {})
-    desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+    desc = vehicle.description.from_section(veh, plant=True)
     mode = scenario.get("scenario", {}).get("mode", "lockstep")
     lockstep = mode == "lockstep"
     f_max = np.array([th.max_thrust_n for th in desc.thrusters])
