@@ -61,6 +61,9 @@ class VehicleSection:
     max_thrust_n: float = field(0.0, min=0.0, max=1000.0,
                                 doc="every thruster's limit [N] (0 = the model's: 60 N 2020, 50 N 2016); "
                                     "Section 7.4: 100 N")
+    joint_torque_limit_nm: float = field(0.0, min=0.0, max=1000.0,
+                                         doc="every joint's torque limit [Nm] (0 = the model's: 16 Nm; the "
+                                             "thesis gives none for 2016)")
 
     @property
     def plant(self) -> str:

@@ -93,10 +93,13 @@ def angle_deg(qa, qb):
 
 
 def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
-    """90 s of inspection_2020_lab offline (~8 s). Measured with this bound: max |command| 83.9 (the first
-    10 s; 74.5 from 10 s to 90 s), no tick at the limit; position error <= 0.90 cm after 10 s, <= 0.31 cm
-    after 30 s; attitude <= 2.35 deg after 10 s, <= 1.21 deg after 30 s. Unbounded, the same run has the roll
-    gain at 48.5 after 60 s and the thrusters at +-100 on 43% of the ticks (not asserted)."""
+    """90 s of inspection_2020_lab offline (~8 s). Measured with this bound and the Chapter 6 surface (6.43)
+    K_p = K_q = 1 (presets.SURFACE_6_43): max |command| 84.2 (also after 10 s; 75.7 after 30 s, 67.1 after
+    60 s), no tick at the limit; the slightly heavy robot sinks inside the adaptation's dead band
+    (alpha_m / K_p = 5 cm): position error <= 6.0 cm after 10 s, <= 1.53 cm after 30 s, <= 0.24 cm after
+    60 s; attitude <= 9.6 deg after 10 s, <= 3.6 deg after 30 s, <= 2.3 deg after 60 s. (With the earlier
+    K = 5 surface: 0.90 / 0.31 cm, 2.35 / 1.21 deg after 10 / 30 s.) Unbounded, the roll gain runs away and the
+    thrusters saturate (not asserted)."""
     import vehicle
     from controller.offline import run_offline
     from controller.references import Schedule
@@ -116,10 +119,10 @@ def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
     np.testing.assert_array_equal(r.k1[:, held], np.broadcast_to(np.array(LAB_BOUND)[held], (9000, 9)))
     assert np.any(r.k1[-1, :6] > r.k1[0, :6])  # the base did adapt
     cmd = np.abs(r.command)
-    assert cmd.max() < 92.0  # 83.9 measured
-    late = r.t >= 30.0
-    assert cmd[r.t >= 10.0].max() < 85.0  # 74.5 measured
+    assert cmd.max() < 92.0  # 84.2 measured
+    late, later = r.t >= 30.0, r.t >= 60.0
+    assert cmd[late].max() < 85.0  # 75.7 measured
     pos_cm = 100.0 * np.linalg.norm(r.position - r.position_d, axis=1)
     att = angle_deg(r.quaternion, r.quaternion_d)
-    assert pos_cm[r.t >= 10.0].max() < 1.5 and pos_cm[late].max() < 0.6
-    assert att[r.t >= 10.0].max() < 3.5 and att[late].max() < 2.0
+    assert pos_cm[r.t >= 10.0].max() < 8.0 and pos_cm[late].max() < 2.5 and pos_cm[later].max() < 0.5
+    assert att[r.t >= 10.0].max() < 12.0 and att[late].max() < 5.0 and att[later].max() < 3.5

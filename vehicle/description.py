@@ -234,16 +234,21 @@ def by_name(name: str, base_link: int | None = None) -> Description:
     return DESCRIPTIONS[name]() if base_link is None else DESCRIPTIONS[name](base_link)
 
 
-def with_options(desc: Description, joint_mode: str = "", max_thrust_n: float = 0.0) -> Description:
+def with_options(desc: Description, joint_mode: str = "", max_thrust_n: float = 0.0,
+                 joint_torque_limit_nm: float = 0.0) -> Description:
     """`desc` with a scenario's [vehicle] options: joint_mode 'torque' | 'position' ('' keeps the
-    description's), max_thrust_n [N] > 0 the limit of every thruster (0 keeps the description's), e.g. the
-    2016 robot of Section 7.4: torque-driven joints and thrusters limited at 100 N."""
+    description's), max_thrust_n [N] > 0 the limit of every thruster, joint_torque_limit_nm [Nm] > 0 that of
+    every joint (0 keeps the description's), e.g. the 2016 robot of Section 7.4: torque-driven joints and
+    thrusters limited at 100 N."""
     if joint_mode not in ("", "torque", "position"):
         raise ValueError(f"joint_mode: must be '', 'torque' or 'position', got {joint_mode!r}")
-    if not (math.isfinite(max_thrust_n) and max_thrust_n >= 0.0):
-        raise ValueError(f"max_thrust_n: expected >= 0 N (0 keeps the description's), got {max_thrust_n!r}")
+    for name, value in (("max_thrust_n", max_thrust_n), ("joint_torque_limit_nm", joint_torque_limit_nm)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{name}: expected >= 0 (0 keeps the description's), got {value!r}")
     if joint_mode:
         desc = replace(desc, joint_mode=joint_mode)
+    if joint_torque_limit_nm > 0.0:
+        desc = replace(desc, joint_torque_limit_nm=float(joint_torque_limit_nm))
     if max_thrust_n > 0.0:
         desc = replace(desc, thrusters=tuple(replace(th, max_thrust_n=float(max_thrust_n))
                                              for th in desc.thrusters))
@@ -253,9 +258,10 @@ def with_options(desc: Description, joint_mode: str = "", max_thrust_n: float = 
 def from_section(section, plant: bool = False) -> Description:
     """The Description a scenario's [vehicle] mapping names (ops.scenario_sections.VehicleSection): `model`
     (the controller's) or, with plant=True, `plant_model` ('' = model), at `base_link`, with the options
-    `joint_mode` and `max_thrust_n` (with_options) applied to both."""
+    `joint_mode`, `max_thrust_n` and `joint_torque_limit_nm` (with_options) applied to both."""
     section = section or {}
     name = (section.get("plant_model") if plant else "") or section.get("model", "eelume_2020")
     desc = by_name(name, section.get("base_link"))
-    return with_options(desc, section.get("joint_mode", ""), float(section.get("max_thrust_n", 0.0)))
+    return with_options(desc, section.get("joint_mode", ""), float(section.get("max_thrust_n", 0.0)),
+                        float(section.get("joint_torque_limit_nm", 0.0)))
 
