@@ -53,3 +53,32 @@ def test_bad_options_are_refused_by_name():
         scenario.load("task_priority_2016", {"vehicle.joint_mode": "servo"}).resolved()
     with pytest.raises(ConfigError, match="vehicle.max_thrust_n"):
         scenario.load("task_priority_2016", {"vehicle.max_thrust_n": -5.0}).resolved()
+
+
+def test_rig_run_applies_the_laws_joint_torques_and_the_100_n_limit(tmp_path):
+    """`ops run task_priority_2016` (lockstep, 3 s, a set-point step at 0.5 s): the plant applies over step k the
+    joint torques the controller asked for at tick k (torque mode: not a servo's), and thrusts beyond the 2016
+    model's own 50 N (the 100 N of Section 7.4) reach the plant."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from ops import analysis as an
+
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2016", "--duration", "3",
+                        "--controller", "smc", "--set", "reference.times_s=[0.0, 0.5, 50.0, 90.0]",
+                        "--out", str(tmp_path / "runs"), "--quiet", "--no-report"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    log = an.read_mcap(an.find_mcap(next((tmp_path / "runs").iterdir())))
+    truth = {m["tick"]: m for m in log.get("plant/truth")}
+    desired = {m["tick"]: m for m in log.get("controller/desired")}
+    ticks = [k for k in sorted(desired) if k + 1 in truth]
+    assert len(ticks) > 250
+    applied = np.array([truth[k + 1]["joint_torque"] for k in ticks])
+    asked = np.array([desired[k]["joint_torque"] for k in ticks])
+    assert np.abs(asked).max() > 1.0
+    np.testing.assert_allclose(applied, asked, atol=1e-9)
+    thrust = np.abs([truth[k]["thrust"] for k in truth])
+    assert 50.0 < thrust.max() <= 100.0 + 1e-9
