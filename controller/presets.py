@@ -128,8 +128,9 @@ for _tab, _sec, _src in (("5_1", "5.2", "simulation"), ("5_6", "5.3.1", "experim
 # the STA and the GSTA on the same surface. Lambda = diag(K_p R_I^B(p), sgn(eta_tilde) I3, K_q): the
 # orientation block as printed (K_o = 1, no gain); K_p and K_q are positive definite but not printed anywhere:
 # ours, K_p = K_q = I, the identity the printed orientation block has. (Measured, inspection_2020_short, ops
-# run, 20 s: with 1 the position RMSE ranks AGSTA < GSTA < STA as Table 6.5 does, with 0.5 in the same order
-# but 1.1-1.35x larger; the earlier K_p = K_q = K_o = 5 for Tables 6.1/6.2 alone put the STA ahead of the GSTA.)
+# run, 20 s: with 1 the position RMSE ranks AGSTA < GSTA < STA as Table 6.5 does, with 0.5 in the same
+# order but 1.1-1.35x larger; the earlier K_p = K_q = K_o = 5 for Tables 6.1/6.2 alone put the STA ahead of
+# the GSTA.)
 SURFACE_6_43 = {"surface_kp": 1.0, "surface_kq": 1.0, "surface_ko": 1.0}
 
 _add(Preset("section_6_2_2", "gsta_adaptive",
@@ -144,13 +145,13 @@ _add(Preset("section_6_2_2_gsta", "gsta", GstaParams(k1=5.0, k2=0.02, beta=80.0,
             notes="the constant-gain GSTA compared with the adaptive GSTA"))
 
 _INSP = ("6.3", "eelume_2020", "inspection", "simulation and experiment")
-# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md): the starting gains
-# k1(0) = alpha(0) = [20 (x, y, z), 10 (roll), 20 (pitch, yaw), 3 (joints)]: large enough that the base errors
-# stay small from the start (the adaptation only adds where it must), small enough not to chatter. The centre
-# link's roll (the C-shape's twist: small inertia, no added mass) and the joints are the fast modes: roll >= 15
-# or joints >= 5 (GSTA), and the monotone (6.51)/(3.28) gains grow without end on the inspection case's moving
-# head (measured with the earlier K = 5 surface: joints 5 -> roll gain 10 -> 44 in 120 s, thrust at the 60 N
-# limit). Not solved by any start: the lab profile (thruster lag), where the roll gain keeps growing
+# Not printed for Tables 6.1/6.2, our reconstruction (docs/controllers.md): the starting gains k1(0) =
+# alpha(0) = [20 (x, y, z), 10 (roll), 20 (pitch, yaw), 3 (joints)]: large enough that the base errors stay
+# small from the start (the adaptation only adds where it must), small enough not to chatter. The centre
+# link's roll (the C-shape's twist: small inertia, no added mass) and the joints are the fast modes: roll >=
+# 15 or joints >= 5 (GSTA), and the monotone (6.51)/(3.28) gains grow without end on the inspection case's
+# moving head (measured with the earlier K = 5 surface: joints 5 -> roll gain 10 -> 44 in 120 s, thrust at the
+# 60 N limit). Not solved by any start: the lab profile (thruster lag), where the roll gain keeps growing
 # (docs/controllers.md). The thesis does not print its own starting gains.
 _START6 = (20.0, 20.0, 20.0, 10.0, 20.0, 20.0) + (3.0,) * 8  # x, y, z, roll, pitch, yaw, q1..q8
 _NOTE6 = ("K_p = K_q = 1 of (6.43) and the starting gains [20, 20, 20, 10, 20, 20, 3 e8] are our "
@@ -165,7 +166,8 @@ _add(Preset("table_6_2", "sta_adaptive",
             "Table 6.2", *_INSP, notes=_NOTE6))
 _add(Preset("table_6_3", "gsta",
             GstaParams(k1=v(2.0, 1.0), k2=v(0.004, 0.002), beta=v(80.0, 15.0), surface="virtual",
-                       **SURFACE_6_43), "Table 6.3", *_INSP, notes="K_p = K_q = 1 of (6.43): our reconstruction"))
+                       **SURFACE_6_43),
+            "Table 6.3", *_INSP, notes="K_p = K_q = 1 of (6.43): our reconstruction"))
 _add(Preset("table_6_4", "pid", PidParams(kp=v(250.0, 20.0), kd=v(80.0, 5.0), ki=v(5.0, 1.0), surface="none"),
             "Table 6.4", *_INSP, notes="PID (5.1)"))
 

@@ -234,7 +234,7 @@ def tracking_error_euler(x, zeta, position_d, euler_d, q_d, velocity_d=None, ome
 
 
 def euler_error(p: np.ndarray, p_d: np.ndarray) -> np.ndarray:
-    """eta2 - eta2_d of (2.12) [rad]: the zyx Euler angles of p minus those of p_d, each wrapped to [-pi, pi)."""
+    """eta2 - eta2_d of (2.12) [rad]: zyx Euler angles of p minus those of p_d, each wrapped to [-pi, pi)."""
     d = euler_from_quaternion(p) - euler_from_quaternion(p_d)
     return (d + math.pi) % (2 * math.pi) - math.pi
 

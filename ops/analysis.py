@@ -13,12 +13,12 @@ Definitions, stated once (docs/analysis.md repeats them):
   (the tick period in lockstep).
 - SRMTP task errors (Chapter 7, Tables 7.6/7.12) are computed from truth: the front end (front tip of link 9)
   and back end (back tip of link 1) from the logged link poses of ``plant/truth`` and the plant's link
-  lengths, against the task set-points the controller derives from its reference configuration (``position_d``,
-  ``quaternion_d``, ``q_d``) with its own model (``vehicle.end_poses``); position truth minus set-point
-  (inertial), orientation as the tracking errors (zyx Euler differences, wrapped). Task set (2.13) front and
-  back pose, or (7.29) centre-link pose and front/back pitch and yaw, from the run's resolved scenario
-  (``scenario.json`` beside the MCAP). The controller's own estimated ``task_error`` (EKF state, log3 error)
-  is kept as ``tracking.tasks_estimated``; without a scenario it is all there is (``tasks_source``).
+  lengths, against the task set-points the controller derives from its reference configuration
+  (``position_d``, ``quaternion_d``, ``q_d``) with its own model (``vehicle.end_poses``); position truth minus
+  set-point (inertial), orientation as the tracking errors (zyx Euler differences, wrapped). Task set (2.13)
+  front and back pose, or (7.29) centre-link pose and front/back pitch and yaw, from the run's resolved
+  scenario (``scenario.json`` beside the MCAP). The controller's own estimated ``task_error`` (EKF state, log3
+  error) is kept as ``tracking.tasks_estimated``; without a scenario it is all there is (``tasks_source``).
 
 Reading copes with a log whose writer was killed (no summary, a torn last chunk): records are read in order
 with the non-seeking `mcap.stream_reader.StreamReader`; reading stops at the first damaged record, and the
@@ -322,11 +322,12 @@ def truth_task_errors(truth: list[dict], telemetry: list[dict], setup: dict) -> 
     """Per task, the (N, k) error arrays {"position", "orientation"} of the matched samples, from truth.
 
     Truth: link 9's centre + R_9 [l_9/2, 0, 0] (front end), link 1's centre - R_1 [l_1/2, 0, 0] (back end),
-    link 5 (centre link), from ``link_position``/``link_quaternion`` and the *plant's* link lengths. Set-points:
-    the same points of the reference configuration [position_d, quaternion_d, q_d] in the *controller's*
-    model (its base link), as controller.core derives the task set-points (vehicle.end_poses); the poses
-    relative to the base are computed once per q_d. Tasks "front_back_pose" (2.13): [front pose, back pose];
-    "centre_pitch_yaw" (7.29): [centre pose, front pitch/yaw, back pitch/yaw] (orientation = [theta, psi])."""
+    link 5 (centre link), from ``link_position``/``link_quaternion`` and the *plant's* link lengths.
+    Set-points: the same points of the reference configuration [position_d, quaternion_d, q_d] in the
+    *controller's* model (its base link), as controller.core derives the task set-points (vehicle.end_poses);
+    the poses relative to the base are computed once per q_d. Tasks "front_back_pose" (2.13): [front pose,
+    back pose]; "centre_pitch_yaw" (7.29): [centre pose, front pitch/yaw, back pitch/yaw] (orientation =
+    [theta, psi])."""
     import vehicle
 
     if not truth:

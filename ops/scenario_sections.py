@@ -56,8 +56,9 @@ class VehicleSection:
     base_link: int = field(5, min=1, max=9, doc="link whose pose is the base of the tree (mocap markers)")
     plant_model: str = field("", choices=("", *VEHICLE_MODELS), doc="plant's own description ('' = model)")
     joint_mode: str = field("", choices=("", "torque", "position"),
-                            doc="joints driven by the law's torque or held by their P servo ('' = the model's: "
-                                "torque 2020, position 2016); Section 7.4 drives the 2016 joints by torque")
+                            doc="joints driven by the law's torque or held by their P servo ('' = the "
+                                "model's: torque 2020, position 2016); Section 7.4 drives the 2016 joints by "
+                                "torque")
     max_thrust_n: float = field(0.0, min=0.0, max=1000.0,
                                 doc="every thruster's limit [N] (0 = the model's: 60 N 2020, 50 N 2016); "
                                     "Section 7.4: 100 N")

@@ -98,8 +98,8 @@ def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
     60 s), no tick at the limit; the slightly heavy robot sinks inside the adaptation's dead band
     (alpha_m / K_p = 5 cm): position error <= 6.0 cm after 10 s, <= 1.53 cm after 30 s, <= 0.24 cm after
     60 s; attitude <= 9.6 deg after 10 s, <= 3.6 deg after 30 s, <= 2.3 deg after 60 s. (With the earlier
-    K = 5 surface: 0.90 / 0.31 cm, 2.35 / 1.21 deg after 10 / 30 s.) Unbounded, the roll gain runs away and the
-    thrusters saturate (not asserted)."""
+    K = 5 surface: 0.90 / 0.31 cm, 2.35 / 1.21 deg after 10 / 30 s.) Unbounded, the roll gain runs away and
+    the thrusters saturate (not asserted)."""
     import vehicle
     from controller.offline import run_offline
     from controller.references import Schedule

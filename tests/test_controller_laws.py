@@ -305,9 +305,9 @@ def test_feedback_linearisation_on_the_vehicle_model():
 
 
 def test_pid_5_1_acts_on_the_euler_angle_error_2_12():
-    """(5.1)/(5.4): xi_tilde_e = [eta1 - eta1_d, eta2 - eta2_d, q - q_d] (2.12), the Euler-angle error, not the
-    quaternion error eps_tilde of (2.9) (about half the angle). A 40 deg yaw, 10 deg pitch, -15 deg roll error
-    from the same tracking_error the controller builds: tau's moment is -k_p times the angles in radians."""
+    """(5.1)/(5.4): xi_tilde_e = [eta1 - eta1_d, eta2 - eta2_d, q - q_d] (2.12), the Euler-angle error, not
+    the quaternion error eps_tilde of (2.9) (about half the angle). A 40 deg yaw, 10 deg pitch, -15 deg roll
+    error from the same tracking_error the controller builds: tau's moment is -k_p times the angles (rad)."""
     import math
 
     from controller import surfaces

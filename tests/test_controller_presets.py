@@ -200,4 +200,4 @@ def test_chapter_6_laws_share_one_surface_6_43():
     for name, s in zip(names[1:], sigmas[1:], strict=True):
         np.testing.assert_array_equal(s, sigmas[0], err_msg=name)
     zr = err.zeta - sigmas[0]
-    np.testing.assert_allclose(zr[3:6], -(-1.0) * err.xi_tilde[3:6])  # zeta_d = 0: zeta_r = -sgn(eta) eps
+    np.testing.assert_allclose(zr[3:6], err.xi_tilde[3:6])  # zeta_d = 0, eta < 0: -sgn(eta) eps = eps

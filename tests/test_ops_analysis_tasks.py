@@ -1,6 +1,6 @@
-"""ops.analysis: the SRMTP task metrics of Tables 7.6/7.12 come from truth (the logged link poses), not from the
-controller's estimated task errors. MCAP files written with the real recorder and codec; the expected errors by
-a second path (vehicle.end_poses / link_poses on the full configurations)."""
+"""ops.analysis: the SRMTP task metrics of Tables 7.6/7.12 come from truth (the logged link poses), not from
+the controller's estimated task errors. MCAP files written with the real recorder and codec; the expected
+errors by a second path (vehicle.end_poses / link_poses on the full configurations)."""
 
 from __future__ import annotations
 
@@ -90,10 +90,11 @@ def _sc(tasks, model, plant="", base_link=5):
 
 
 def test_front_and_back_pose_metrics_come_from_the_logged_link_poses(tmp_path):
-    """(2.13), Tables 7.6/7.12: task 1 = front-end pose, task 2 = back-end pose, from plant/truth's link poses;
-    the controller's task_error (here deliberately wrong: 1 m, 1 rad) is kept aside as the estimate."""
+    """(2.13), Tables 7.6/7.12: task 1 = front-end pose, task 2 = back-end pose, from plant/truth's link
+    poses; the controller's task_error (here deliberately wrong: 1 m, 1 rad) is kept aside as the estimate."""
     _write(tmp_path / "run.mcap", "eelume_2020", 5, [[1.0] * 6, [1.0] * 6])
-    m = an.compute_metrics(an.read_mcap(tmp_path / "run.mcap"), scenario=_sc("front_back_pose", "eelume_2020"))
+    sc = _sc("front_back_pose", "eelume_2020")
+    m = an.compute_metrics(an.read_mcap(tmp_path / "run.mcap"), scenario=sc)
     tr = m["tracking"]
     assert tr["tasks_source"] == "truth" and len(tr["tasks"]) == 2
     e = _expected("eelume_2020", "eelume_2020", 5)
@@ -101,7 +102,8 @@ def test_front_and_back_pose_metrics_come_from_the_logged_link_poses(tmp_path):
         assert task["position"]["rmse"] == pytest.approx(an.rmse(e[end][:, :3]), rel=1e-9)
         assert task["position"]["max"] == pytest.approx(an.max_abs(e[end][:, :3]), rel=1e-9)
         assert task["orientation"]["rmse"] == pytest.approx(an.rmse(e[end][:, 3:]), rel=1e-7)
-        assert task["orientation"]["max_deg"] == pytest.approx(math.degrees(an.max_abs(e[end][:, 3:])), rel=1e-7)
+        max_deg = math.degrees(an.max_abs(e[end][:, 3:]))
+        assert task["orientation"]["max_deg"] == pytest.approx(max_deg, rel=1e-7)
         assert 0.005 < task["position"]["rmse"] < 0.2  # a real error, far from the estimate's 1 m
     assert tr["tasks_estimated"][0]["position"]["rmse"] == pytest.approx(1.0)
     # the ends move with the shape: the task errors are not the base's
@@ -135,15 +137,16 @@ def test_without_a_scenario_the_estimate_is_reported_as_such(tmp_path):
 
 
 def test_rig_run_truth_task_errors_agree_with_the_controller_given_the_true_state(tmp_path):
-    """`ops run task_priority_2020` (lockstep, 6 s, a roll and x step at 0.5 s) with the controller on the true
-    state: its task errors (R^T (p_d - p), log3) and ours from the logged link poses (inertial, Euler) are two
-    paths to the same position RMSE (the RMSE over all components does not depend on the frame)."""
+    """`ops run task_priority_2020` (lockstep, 6 s, a roll and x step at 0.5 s) with the controller on the
+    true state: its task errors (R^T (p_d - p), log3) and ours from the logged link poses (inertial, Euler)
+    are two paths to the same position RMSE (the RMSE over all components does not depend on the frame)."""
     import json
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2020", "--observer", "truth-velocity",
-                        "--duration", "6", "--set", "reference.times_s=[0.0, 0.5]",
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2020",
+                        "--observer", "truth-velocity", "--duration", "6",
+                        "--set", "reference.times_s=[0.0, 0.5]",
                         "--set", "reference.x_m=[0.0, 0.2]", "--set", "reference.roll_deg=[0.0, 8.0]",
                         "--set", "reference.omega_rad_s=1.0", "--out", str(tmp_path / "runs"), "--quiet"],
                        capture_output=True, text=True, timeout=300)
@@ -154,4 +157,5 @@ def test_rig_run_truth_task_errors_agree_with_the_controller_given_the_true_stat
     for ours, est in zip(tr["tasks"], tr["tasks_estimated"], strict=True):
         assert ours["position"]["rmse"] > 0.02  # the step moved the ends by centimetres
         assert ours["position"]["rmse"] == pytest.approx(est["position"]["rmse"], rel=1e-9)
-        assert ours["orientation"]["rmse"] == pytest.approx(est["orientation"]["rmse"], rel=0.1)  # Euler vs log3
+        # Euler differences against log3: near, not equal
+        assert ours["orientation"]["rmse"] == pytest.approx(est["orientation"]["rmse"], rel=0.1)

@@ -1,6 +1,7 @@
-"""The shipped cases' timelines against what the thesis text says about them (Sections 2.3.3, 2.4.3, 6.3.1, 6.4,
-7.4.2, 7.5.1): set-point times, which coordinates change when, the values it gives, and the run lengths its
-discussion implies. The quotes are checked in the thesis text itself; the figures' time axes are not in it."""
+"""The shipped cases' timelines against what the thesis text says about them (Sections 2.3.3, 2.4.3, 6.3.1,
+6.4, 7.4.2, 7.5.1): set-point times, which coordinates change when, the values it gives, and the run lengths
+its discussion implies. The quotes are checked in the thesis text itself; the figures' time axes are not in
+it."""
 
 from __future__ import annotations
 
@@ -39,13 +40,15 @@ def _has(thesis, *quotes):
         assert q in text, q
 
 
-@pytest.mark.parametrize("name,z", [("c_shape_2016", (-1.0, -0.7)), ("c_shape_moving_head_2016", (-0.7, -0.5)),
+@pytest.mark.parametrize("name,z", [("c_shape_2016", (-1.0, -0.7)),
+                                    ("c_shape_moving_head_2016", (-0.7, -0.5)),
                                     ("i_shape_2016", (-0.7, -0.5))])
 def test_figure_2_5_timeline(thesis, name, z):
-    _has(thesis, "At 100 s, we change the reference for x , y and ψ , and at 300 s, we change the reference for z "
-                 "and θ . We also change the reference for x , ψ and θ at 450 s and for x , y and z at 600 s.",
-         "For the C-shape, the reference for z starts at -1 and goes to -0.7 , and for the C-shape with a moving "
-         "head and the I-shape, the z reference starts at -0.7 and goes to -0.5 .")
+    _has(thesis, "At 100 s, we change the reference for x , y and ψ , and at 300 s, we change the reference "
+                 "for z and θ . We also change the reference for x , ψ and θ at 450 s and for x , y and z at "
+                 "600 s.",
+         "For the C-shape, the reference for z starts at -1 and goes to -0.7 , and for the C-shape with a "
+         "moving head and the I-shape, the z reference starts at -0.7 and goes to -0.5 .")
     sc, ref = _ref(name)
     assert changes(ref) == {100.0: {"x", "y", "psi"}, 300.0: {"z", "theta"}, 450.0: {"x", "psi", "theta"},
                             600.0: {"x", "y", "z"}}
@@ -58,8 +61,8 @@ def test_figure_2_5_timeline(thesis, name, z):
 def test_inspection_2020_timeline(thesis, name):
     _has(thesis, "We do see some chattering in the beginning of the simulation, however, this stops after "
                  "approximately 300 s.",
-         "some small oscillations on joints q_3 and q_5 after approximately 200 s. These oscillations may occur "
-         "because of the position and orientation movement of the AIAUV.",
+         "some small oscillations on joints q_3 and q_5 after approximately 200 s. These oscillations may "
+         "occur because of the position and orientation movement of the AIAUV.",
          "except for yaw, where there are some small oscillations around 200 s.")
     sc, ref = _ref(name)
     assert sc["scenario"]["duration_s"] > 300.0
@@ -73,8 +76,8 @@ def test_inspection_2020_timeline(thesis, name):
 def test_task_priority_2020_timeline(thesis):
     _has(thesis, "small transient deviations at approximately 200 s and 400 s in the position and in the yaw "
                  "orientation. These transient errors correspond to a roll movement of the front end",
-         "small transient errors in the roll and pitch directions at approximately 550 s, which correspond to "
-         "movement in the x -direction for task 1.")
+         "small transient errors in the roll and pitch directions at approximately 550 s, which correspond "
+         "to movement in the x -direction for task 1.")
     sc, ref = _ref("task_priority_2020")
     assert changes(ref) == {200.0: {"phi"}, 400.0: {"phi"}, 550.0: {"x"}}
     assert sc["scenario"]["duration_s"] >= 600.0

@@ -56,9 +56,9 @@ def test_bad_options_are_refused_by_name():
 
 
 def test_rig_run_applies_the_laws_joint_torques_and_the_100_n_limit(tmp_path):
-    """`ops run task_priority_2016` (lockstep, 3 s, a set-point step at 0.5 s): the plant applies over step k the
-    joint torques the controller asked for at tick k (torque mode: not a servo's), and thrusts beyond the 2016
-    model's own 50 N (the 100 N of Section 7.4) reach the plant."""
+    """`ops run task_priority_2016` (lockstep, 3 s, a set-point step at 0.5 s): the plant applies over step k
+    the joint torques the controller asked for at tick k (torque mode: not a servo's), and thrusts beyond the
+    2016 model's own 50 N (the 100 N of Section 7.4) reach the plant."""
     import subprocess
     import sys
 

@@ -1,8 +1,8 @@
 """PID control laws: (5.1)/(5.4) on the tracking error, or (7.30) on the reference velocity.
 
 surface "none" (5.1):  tau = -k_p xi_tilde_e - k_d (zeta - zeta_d) - k_i int xi_tilde_e dt
-    xi_tilde_e is the Euler-angle error (2.12), as (5.1) and (5.4) define it and as Chapters 5 and 6 (Table 6.4)
-    use it: the orientation block is eta2 - eta2_d (zyx, each wrapped to [-pi, pi)), computed here from
+    xi_tilde_e is the Euler-angle error (2.12), as (5.1) and (5.4) define it and as Chapters 5 and 6 (Table
+    6.4) use it: the orientation block is eta2 - eta2_d (zyx, each wrapped to [-pi, pi)), computed here from
     err.x and err.quaternion_d, not the quaternion error eps_tilde of (2.9) (about half the angle) that the
     sliding-mode surfaces use. A TrackingError without x or quaternion_d is taken as given (its xi_tilde is
     the error to act on). With the HOSMO (5.4), pass zeta = J_e^-1 x2_hat in err (controller.core does).
