@@ -94,12 +94,11 @@ def angle_deg(qa, qb):
 
 def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
     """90 s of inspection_2020_lab in lockstep on the in-process transport (the rig's nodes: lab plant, lab
-    mocap with its 20 ms latency, noise, dropouts and 5 cm outliers, the plant's sensor noise). The bound
-    holds roll and the joints at their start gains; the thrusters stay off their limit but for isolated
-    peaks, the errors stay small. Measured: 12 of 9001 ticks with a thruster at +-100 (0.13 %; with perfect
-    sensing none, max 83.9), position <= 0.88 cm after 10 s and <= 0.49 cm after 30 s, attitude <= 2.25 /
-    1.21 deg. Unbounded, the same case had the roll gain at 48.5 after 60 s and the thrusters at +-100 on 43%
-    of the ticks (measured with perfect sensing; not asserted)."""
+    mocap with its 20 ms latency, noise, dropouts and 5 cm outliers, the plant's sensor noise), on the
+    Chapter 6 surface (6.43) K_p = K_q = 1 (presets.SURFACE_6_43). The bound holds roll and the joints at
+    their start gains; the thrusters stay off their limit but for isolated peaks; the slightly heavy robot
+    sinks inside the adaptation's dead band (alpha_m / K_p = 5 cm) before the errors settle. Unbounded, the
+    roll gain runs away and the thrusters saturate (not asserted)."""
     from ops import inproc, scenario
 
     sc = scenario.load("inspection_2020_lab", {"scenario.mode": "lockstep", "scenario.duration_s": 90.0})
@@ -115,7 +114,8 @@ def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
     at_limit = np.abs(r.command).max(axis=1) >= 100.0 - 1e-9
     assert at_limit.mean() < 0.005  # 0.13 % measured; unbounded, 43 %
     late = r.t >= 30.0
+    later = r.t >= 60.0
     pos_cm = 100.0 * np.linalg.norm(r.position - r.position_d, axis=1)
     att = angle_deg(r.quaternion, r.quaternion_d)
-    assert pos_cm[r.t >= 10.0].max() < 1.5 and pos_cm[late].max() < 0.6
-    assert att[r.t >= 10.0].max() < 3.5 and att[late].max() < 2.0
+    assert pos_cm[r.t >= 10.0].max() < 8.0 and pos_cm[late].max() < 2.5 and pos_cm[later].max() < 0.5
+    assert att[r.t >= 10.0].max() < 12.0 and att[late].max() < 5.0 and att[later].max() < 3.5
