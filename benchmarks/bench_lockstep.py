@@ -118,7 +118,7 @@ def rig(duration_s: float, out_dir: Path, **overrides) -> dict:
         del os.environ[TRACE_ENV]
     if not run.outcome.ok:
         raise SystemExit(f"the rig run failed: {run.explain()}")
-    clock = [r.log_ns for r in run.log.by_suffix["clock"]]
+    clock = [r.publish_ns for r in run.log.by_suffix["clock"]]  # receive instants
     ticks = len(clock)
     wall = (clock[-1] - clock[0]) * 1e-9
     sim = (ticks - 1) / run.resolved["rates"]["controller_hz"]

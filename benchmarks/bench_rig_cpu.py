@@ -104,7 +104,7 @@ def run_once(duration_s: float, scenario: str) -> dict:
         last["launcher"] = _cpu_ns(os.getpid()) - cpu0
         if not run.outcome.ok:
             raise SystemExit(f"the rig run failed: {run.explain()}")
-        clock = [r.log_ns for r in run.log.by_suffix["clock"]]
+        clock = [r.publish_ns for r in run.log.by_suffix["clock"]]  # receive instants
         nodes = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
         perf = {n: run.log.perf(n) for n in nodes}
     return {"wall": wall, "cpu": dict(last), "ticks": len(clock) - 1,

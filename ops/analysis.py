@@ -37,12 +37,14 @@ from scipy.spatial.transform import Rotation
 
 TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
 MOCAP, DRIVER, CLOCK, EVENTS = "mocap/pose", "driver/command", "clock", "ops/events"
+DERIVED_PREFIX = "foxglove/"
+"""Channels the recorder derives for viewers (ops.foxglove); `read_mcap` leaves them out of `RunLog.topics`."""
 
 
 @dataclass
 class RunLog:
     """Decoded contents of one MCAP: ``topics[suffix]`` holds the messages (dicts) of ``aiauv/<run>/<suffix>``
-    in file order."""
+    (MCAP topic ``/<suffix>``) in file order; `run_id` from the metadata ``recorder.run``."""
 
     path: Path
     run_id: str = ""
@@ -58,10 +60,9 @@ class RunLog:
 
 
 def _split_topic(topic: str) -> tuple[str, str]:
-    parts = topic.split("/", 2)
-    if len(parts) == 3 and parts[0] == "aiauv":
-        return parts[1], parts[2]
-    return "", topic
+    from ops.recorder import split_topic  # one naming rule: /<suffix>, or aiauv/<run>/<suffix> in old logs
+
+    return split_topic(topic)
 
 
 def read_mcap(path: str | Path) -> RunLog:
@@ -80,6 +81,8 @@ def read_mcap(path: str | Path) -> RunLog:
                     channels[record.id] = _split_topic(record.topic)
                 elif isinstance(record, Message):
                     run_id, suffix = channels.get(record.channel_id, ("", f"channel{record.channel_id}"))
+                    if suffix.startswith(DERIVED_PREFIX):
+                        continue
                     log.run_id = log.run_id or run_id
                     try:
                         msg = decoder.decode(record.data)
@@ -90,6 +93,8 @@ def read_mcap(path: str | Path) -> RunLog:
                     log.messages_read += 1
                 elif isinstance(record, Metadata):
                     log.metadata[record.name] = dict(record.metadata)
+                    if record.name == "recorder.run":
+                        log.run_id = log.run_id or record.metadata.get("run_id", "")
             log.complete = True
         except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
             log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__

@@ -343,6 +343,10 @@ class Supervisor:
                 if link is not None:
                     try:
                         link.event("disarm", "thruster_driver", out.reason)
+                        # the run status, for the log itself (ops.recorder attaches it as status.json)
+                        link.event("info", "recorder", json.dumps({
+                            "ok": out.ok, "reason": out.reason, "failed_node": out.failed_node,
+                            "interrupted": out.interrupted, "exit_code": out.exit_code}))
                         # the run is over: monitors attached from outside (`ops monitor RUN`) stop on this
                         link.event("stop", "monitor", out.reason or "run ended")
                     except Exception:  # noqa: BLE001 - the bus may be the thing that failed

@@ -206,8 +206,7 @@ class Monitor:
         quat = np.asarray(msg["link_quaternion"], float)
         if self.geometry is None and self.infer_geometry:  # the thruster count tells the 2020 from the 2016
             self.infer_geometry = False
-            model = {12: "eelume_2020", 7: "eelume_2016"}.get(len(msg.get("thrust") or []))
-            self.geometry = Geometry.from_name(model) if model else None
+            self.geometry = Geometry.from_thruster_count(len(msg.get("thrust") or []))
         g = self.geometry
         if g is None or len(g.lengths) != len(pos):
             self.rec.log("world/links", rr.LineStrips3D([pos], radii=0.05))

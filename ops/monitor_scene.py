@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
 _Y90 = Rotation.from_euler("y", 90, degrees=True)  # capsule axis z -> link axis x
@@ -35,6 +34,13 @@ class Geometry:
         import vehicle
 
         return cls.from_description(vehicle.by_name(model, base_link))
+
+    @classmethod
+    def from_thruster_count(cls, n: int) -> Geometry | None:
+        """The vehicle told by its thruster count (12: the 2020 robot, 7: the 2016 one), else None: what a
+        log without its scenario still says."""
+        model = {12: "eelume_2020", 7: "eelume_2016"}.get(int(n))
+        return cls.from_name(model) if model else None
 
 
 def geometry_from_scenario(scenario: dict) -> Geometry | None:
@@ -66,8 +72,11 @@ def thruster_arrows(pos: np.ndarray, quat: np.ndarray, length: np.ndarray, g: Ge
     return origins, rot.apply(np.asarray(g.thruster_dir, float)) * np.asarray(length, float)[:, None]
 
 
-def blueprint() -> rrb.Blueprint:
-    """3D view and event log on the left; tabs of time series on the right."""
+def blueprint():
+    """3D view and event log on the left; tabs of time series on the right (a ``rerun.blueprint.Blueprint``;
+    rerun is imported here only, so that the recorder's Foxglove scene can use `Geometry` without it)."""
+    import rerun.blueprint as rrb
+
     ts = rrb.TimeSeriesView
 
     def col(name, *origins):

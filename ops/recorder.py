@@ -1,8 +1,16 @@
 """The recorder: every message of one run into one MCAP file (DESIGN §9, issue 4).
 
-`McapLog` is the pure part (no Zenoh): one channel per key ``aiauv/<run>/<suffix>`` with ``message_encoding
-"json"`` and the topic's JSON Schema (``bus.messages.json_schema_bytes``, schema encoding ``"jsonschema"``);
-the payload bytes are written exactly as they travelled. Chunks are compressed (zstd) and closed when they
+`McapLog` is the pure part (no Zenoh): one channel per key ``aiauv/<run>/<suffix>``, named ``/<suffix>``
+(`topic_of`: the run id is not in the topic names, so one Foxglove layout fits every run; it is in the
+metadata ``recorder.run`` and the run directory's name), with ``message_encoding "json"`` and the topic's JSON
+Schema (``bus.messages.json_schema_bytes``, schema encoding ``"jsonschema"``); the payload bytes are written
+exactly as they travelled. The MCAP header's profile is `PROFILE` (``"aiauv"``: these topic names, JSON
+messages with jsonschema schemas, the times below, the metadata and attachments named here).
+Times: a message's **log_time is its ``header.stamp_ns``** (sim time in lockstep, CLOCK_MONOTONIC in real time;
+a payload without a readable header takes the previous message's), so Foxglove's timeline is the run's own;
+**publish_time is the wall instant (CLOCK_MONOTONIC) the recorder received it** (the publish instant plus one
+hop). With a `FoxgloveScene` (`ops.foxglove`) each ``plant/truth`` also gives ``/foxglove/transforms`` and
+``/foxglove/scene`` messages (Foxglove's well-known schemas) at the same log time. Chunks are compressed (zstd) and closed when they
 exceed `chunk_size` bytes *or* have been open `max_chunk_age_s` seconds, whichever comes first, and every
 closed
 chunk goes straight to the OS (the stream is unbuffered): a recorder killed with SIGKILL loses at most the
@@ -10,8 +18,11 @@ open
 chunk, i.e. at most ~`max_chunk_age_s` of traffic, and the file up to the last complete chunk is readable with
 mcap's non-seeking reader (`read_messages`). At `finish()` a summary — per topic the message count, bytes and
 sequence gaps from the ``header.seq`` of each publisher — is written as MCAP metadata ``"recorder.summary"``
-and returned. At the start, ``"recorder.run"`` holds the run id, the pid and (``--scenario``) the scenario's
-name, mode, seed, duration and command delay, as strings.
+and returned. At the start, ``"recorder.run"`` holds the run id, the pid, the time definitions and
+(``--scenario``) the scenario's name, mode, seed, duration and command delay, as strings; the resolved
+scenario is attached as ``scenario.json``. The run's status is attached at `finish()` as ``status.json`` and
+metadata ``"run.status"``: the launcher's status event (ops/events, kind ``info``, node ``recorder``, text
+the status JSON), else the last ``stop`` event's reason, else ``{"known": "false"}``.
 
 The chunk size: a lockstep tick of the 2020 rig (truth, sensors, clock, mocap, desired, telemetry, driver
 command) is about 5.1 kB of JSON, 0.51 MB per second of traffic at 100 Hz; the default 256 kB chunk is
@@ -44,11 +55,33 @@ from mcap.writer import CompressionType, Writer
 
 from bus import keys
 from bus.messages import TOPICS, json_schema_bytes
+from ops.foxglove import FoxgloveScene, schema_bytes
 
 CHUNK_SIZE = 256 * 1024
 MAX_CHUNK_AGE_S = 0.5
 SUMMARY_NAME = "recorder.summary"
 CLOSE_TIMEOUT_S = 2.0
+PROFILE = "aiauv"
+STATUS_NAME = "run.status"
+TIMES = {
+    "log_time": "header.stamp_ns: sim time in lockstep, CLOCK_MONOTONIC in real time [ns]",
+    "publish_time": "receive instant at the recorder, CLOCK_MONOTONIC [ns]",
+}
+
+
+def topic_of(suffix: str) -> str:
+    """The MCAP topic of key suffix `suffix`: ``/plant/truth`` for ``aiauv/<run>/plant/truth``."""
+    return "/" + suffix
+
+
+def split_topic(topic: str) -> tuple[str, str]:
+    """(run id, key suffix) of an MCAP topic: ``/plant/truth`` -> ("", "plant/truth"); the topics of logs
+    written before the run id left the topic names, ``aiauv/<run>/plant/truth``, -> ("<run>", "plant/truth")."""
+    if topic.startswith(keys.ROOT + "/"):
+        parts = topic.split("/", 2)
+        if len(parts) == 3:
+            return parts[1], parts[2]
+    return "", topic.removeprefix("/")
 
 
 class _Header(msgspec.Struct):
@@ -61,7 +94,14 @@ class _Envelope(msgspec.Struct):
     header: _Header | None = None
 
 
+class _Event(msgspec.Struct):
+    kind: str = ""
+    node: str = ""
+    text: str = ""
+
+
 _envelope = msgspec.json.Decoder(_Envelope)
+_event = msgspec.json.Decoder(_Event)
 
 
 class _Unbuffered:
@@ -149,6 +189,8 @@ class McapLog:
         max_chunk_age_s: float = MAX_CHUNK_AGE_S,
         compression: str = "zstd",
         metadata: dict[str, str] | None = None,
+        foxglove: FoxgloveScene | None = None,
+        scenario: bytes | None = None,
     ):
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size!r}")
@@ -163,7 +205,7 @@ class McapLog:
         self._prefix = keys.run_prefix(run_id) + "/"
         self._file = _Unbuffered(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp[compression])
-        self._writer.start(profile="", library="aiauv-rig ops.recorder")
+        self._writer.start(profile=PROFILE, library="aiauv-rig ops.recorder")
         self._max_age_ns = int(max_chunk_age_s * 1e9)
         self._chunk_opened_ns: int | None = None
         self._schemas: dict[str, int] = {}
@@ -173,7 +215,15 @@ class McapLog:
         """Messages offered whose key is not under this run (never written: the isolation check)."""
         self.started_ns = time.time_ns()
         self.finished = False
-        self._writer.add_metadata("recorder.run", {"run_id": run_id, **(metadata or {})})
+        self.foxglove = foxglove
+        self.derived: dict[str, int] = {}
+        """Messages written on channels derived here (the Foxglove ones), per topic."""
+        self.status: dict[str, str] = {}
+        self._stop_reason: str | None = None
+        self._last_log_ns = 0
+        self._writer.add_metadata("recorder.run", {"run_id": run_id, **TIMES, **(metadata or {})})
+        if scenario is not None:
+            self._writer.add_attachment(time.time_ns(), 0, "scenario.json", "application/json", bytes(scenario))
 
     def _channel(self, key: str) -> int:
         cid = self._channels.get(key)
@@ -187,33 +237,74 @@ class McapLog:
             if not schema_id:
                 schema_id = self._writer.register_schema(tp.__name__, "jsonschema", json_schema_bytes(tp))
                 self._schemas[tp.__name__] = schema_id
-        cid = self._writer.register_channel(key, "json", schema_id, {"suffix": suffix})
+        cid = self._writer.register_channel(topic_of(suffix), "json", schema_id, {"suffix": suffix})
         self._channels[key] = cid
         self.stats[suffix] = TopicStats()
         return cid
 
-    def write(self, key: str, payload: bytes, log_ns: int | None = None) -> bool:
-        """Record one message received on `key` at `log_ns` (the MCAP log time: receive instant on
-        CLOCK_MONOTONIC, default now; publish time is the header's stamp). False (and counted in `foreign`)
-        when `key` is not under this run."""
+    def _derived_channel(self, topic: str, schema: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            sid = self._schemas.get(schema) or self._writer.register_schema(schema, "jsonschema",
+                                                                            schema_bytes(schema))
+            self._schemas[schema] = sid
+            cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid, {})
+        return cid
+
+    def write(self, key: str, payload: bytes, recv_ns: int | None = None) -> bool:
+        """Record one message received on `key` at `recv_ns` (CLOCK_MONOTONIC, default now: the MCAP publish
+        time; the log time is the header's stamp, see the module docstring). False (and counted in
+        `foreign`) when `key` is not under this run."""
         if self.finished:
             raise ValueError(f"{self.path}: write after finish()")
         if not key.startswith(self._prefix):
             self.foreign += 1
             return False
-        now = time.monotonic_ns() if log_ns is None else int(log_ns)
+        now = time.monotonic_ns() if recv_ns is None else int(recv_ns)
         cid = self._channel(key)
         suffix = key[len(self._prefix) :]
         header = self.stats[suffix].add(payload)
         seq = header.seq if header is not None else 0
-        publish_ns = max(0, header.stamp_ns) if header is not None else 0
+        log_ns = max(0, header.stamp_ns) if header is not None else self._last_log_ns
+        self._last_log_ns = log_ns
         self._writer.add_message(
-            cid, log_time=now, data=bytes(payload), publish_time=publish_ns, sequence=seq & 0xFFFFFFFF
+            cid, log_time=log_ns, data=bytes(payload), publish_time=now, sequence=seq & 0xFFFFFFFF
         )
+        if suffix == "ops/events":
+            self._note_event(payload)
+        elif suffix == "plant/truth" and self.foxglove is not None:
+            for topic, schema, data in self.foxglove.derive(payload, log_ns):
+                self._writer.add_message(self._derived_channel(topic, schema), log_time=log_ns, data=data,
+                                         publish_time=now, sequence=self.derived.get(topic, 0) & 0xFFFFFFFF)
+                self.derived[topic] = self.derived.get(topic, 0) + 1
         if self._chunk_opened_ns is None:
             self._chunk_opened_ns = time.monotonic_ns()
         self.maybe_flush()
         return True
+
+    def _note_event(self, payload: bytes) -> None:
+        """The run status from the launcher's status event (or the last stop event's reason)."""
+        try:
+            ev = _event.decode(payload)
+        except msgspec.DecodeError:
+            return
+        if ev.kind == "info" and ev.node == "recorder":
+            try:
+                status = json.loads(ev.text)
+            except ValueError:
+                return
+            if isinstance(status, dict):
+                self.status = {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in status.items()}
+        elif ev.kind == "stop":
+            self._stop_reason = ev.text
+
+    def run_status(self) -> dict[str, str]:
+        """What the log knows of how the run ended (strings, as MCAP metadata holds them)."""
+        if self.status:
+            return {"known": "true", **self.status}
+        if self._stop_reason is not None:
+            return {"known": "true", "reason": self._stop_reason}
+        return {"known": "false"}
 
     def maybe_flush(self) -> None:
         """Close the open chunk if it is older than `max_chunk_age_s` (call this when idle, too)."""
@@ -240,6 +331,7 @@ class McapLog:
             "foreign": self.foreign,
             "wall_s": (time.time_ns() - self.started_ns) / 1e9,
             "topics": {k: v.as_dict() for k, v in sorted(self.stats.items())},
+            "derived": dict(sorted(self.derived.items())),
         }
 
     def finish(self) -> dict[str, Any]:
@@ -253,6 +345,10 @@ class McapLog:
             "gaps": str(summary["gaps"]),
         }
         self._writer.add_metadata(SUMMARY_NAME, meta)
+        status = self.run_status()
+        self._writer.add_metadata(STATUS_NAME, status)
+        self._writer.add_attachment(time.time_ns(), self._last_log_ns, "status.json", "application/json",
+                                    json.dumps(status, sort_keys=True).encode())
         self._writer.finish()
         self._file.close()
         self.finished = True
@@ -280,6 +376,11 @@ class LoggedMessage:
     publish_ns: int
     sequence: int
     data: bytes
+
+    @property
+    def suffix(self) -> str:
+        """The key suffix (``plant/truth``) of the topic, in a log of either topic naming (`split_topic`)."""
+        return split_topic(self.topic)[1]
 
 
 def read_messages(path: str | Path) -> Iterator[LoggedMessage]:
@@ -315,6 +416,19 @@ def read_summary(path: str | Path) -> dict[str, Any] | None:
     return None
 
 
+def read_attachment(path: str | Path, name: str) -> bytes | None:
+    """The data of attachment `name` (``scenario.json``, ``status.json``) of an MCAP file, or None."""
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(io.BytesIO(f.read()))
+        try:
+            for att in reader.iter_attachments():
+                if att.name == name:
+                    return bytes(att.data)
+        except Exception:  # noqa: BLE001 - torn file: what was read
+            return None
+    return None
+
+
 def _parse(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m ops.recorder", description=__doc__.splitlines()[0])
     p.add_argument("--run-id", required=True)
@@ -323,6 +437,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--chunk-size", type=int, default=CHUNK_SIZE)
     p.add_argument("--max-chunk-age", type=float, default=MAX_CHUNK_AGE_S)
     p.add_argument("--compression", default="zstd", choices=("zstd", "lz4", "none"))
+    p.add_argument("--no-foxglove", action="store_true", help="no /foxglove/* channels (ops.foxglove)")
     return p.parse_args(argv)
 
 
@@ -335,8 +450,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     from bus.lifecycle import PassiveSubscriber  # Zenoh only in the process part
     from bus.session import open_session, resolve
+    from ops.monitor_scene import geometry_from_scenario
 
-    resolved = json.loads(Path(args.scenario).read_text()) if args.scenario else {}
+    scenario_bytes = Path(args.scenario).read_bytes() if args.scenario else None
+    resolved = json.loads(scenario_bytes) if scenario_bytes else {}
     section = resolved.get("bus", {})
     run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # what the report names
     run_meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
@@ -354,6 +471,8 @@ def main(argv: list[str] | None = None) -> int:
         max_chunk_age_s=args.max_chunk_age,
         compression=args.compression,
         metadata={"pid": str(os.getpid()), **run_meta},
+        foxglove=None if args.no_foxglove else FoxgloveScene(geometry_from_scenario(resolved)),
+        scenario=scenario_bytes,
     )
     session = open_session(resolve(section))
     try:

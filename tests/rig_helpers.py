@@ -54,16 +54,18 @@ def load(name: str, **overrides) -> scenarios.Scenario:
 
 
 class Log:
-    """The messages of one MCAP file, in file order, grouped by topic suffix (``aiauv/<run>/<suffix>``)."""
+    """The messages of one MCAP file, in file order, grouped by key suffix (topic ``/<suffix>``); the run id
+    from the recorder's summary."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.messages: list[LoggedMessage] = list(read_messages(self.path))
         self.summary = read_summary(self.path)
-        self.run_ids = {m.topic.split("/")[1] for m in self.messages}
+        self.run_ids = {self.summary["run_id"]} if self.summary else set()
         self.by_suffix: dict[str, list[LoggedMessage]] = defaultdict(list)
+        self.derived: dict[str, list[LoggedMessage]] = defaultdict(list)  # the /foxglove/* channels
         for m in self.messages:
-            self.by_suffix[m.topic.split("/", 2)[2]].append(m)
+            (self.derived if m.suffix.startswith("foxglove/") else self.by_suffix)[m.suffix].append(m)
 
     def suffixes(self) -> set[str]:
         return set(self.by_suffix)

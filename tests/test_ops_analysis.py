@@ -75,7 +75,7 @@ def write_run(path, run_id="ana", n=N, skip_truth_seq=(), mocap_invalid=(), fini
         clock = bm.ClockTick(header=_hdr(k, k, "plant"), tick=k, sim_ns=round(t * 1e9))
         for suffix, msg in (("clock", clock), ("plant/truth", truth), ("mocap/pose", mocap),
                             ("controller/telemetry", tel), ("controller/desired", des)):
-            log.write(keys.key(run_id, suffix), codec.encode(msg), log_ns=k)
+            log.write(keys.key(run_id, suffix), codec.encode(msg), recv_ns=k)
     if finish:
         log.finish()
     return log

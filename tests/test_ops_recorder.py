@@ -134,19 +134,25 @@ def test_channels_schemas_and_payloads_round_trip(tmp_path):
     for k in range(50):
         for suffix, msg in tick_messages(k):
             payload = codec.encode(msg)
-            sent.append((keys.key("r1", suffix), payload))
-            assert log.write(keys.key("r1", suffix), payload)
+            sent.append(("/" + suffix, payload, msg.header.stamp_ns))
+            assert log.write(keys.key("r1", suffix), payload, recv_ns=10**12 + len(sent))
     summary = log.finish()
     assert summary["messages"] == 350 and summary["gaps"] == 0
     with open(path, "rb") as f:
         reader = make_reader(f)
-        got = [(ch.topic, bytes(m.data), sc) for sc, ch, m in reader.iter_messages(log_time_order=False)]
+        got = [(ch.topic, bytes(m.data), sc, m) for sc, ch, m in reader.iter_messages(log_time_order=False)]
         stats = reader.get_summary().statistics
-    assert [(t, d) for t, d, _ in got] == sent  # exact bytes, file order
+        header = reader.get_header()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    # topics without the run id, exact bytes, file order; log time = the message's stamp
+    assert [(t, d, m.log_time) for t, d, _, m in got] == sent
+    assert [m.publish_time for *_, m in got] == [10**12 + i + 1 for i in range(350)]  # the receive instant
+    assert header.profile == "aiauv"
+    assert meta["recorder.run"]["run_id"] == "r1" and "stamp_ns" in meta["recorder.run"]["log_time"]
     assert stats.message_count == 350 and stats.channel_count == 7
-    for topic, data, schema in got:
+    for topic, data, schema, _ in got:
         assert schema.encoding == "jsonschema"
-        tp = {s: type(m) for s, m in tick_messages(0)}[keys.split("r1", topic)]
+        tp = {s: type(m) for s, m in tick_messages(0)}[topic.removeprefix("/")]
         assert schema.name == tp.__name__
         codec.decode(tp, data, topic)  # decodes against the same type the schema was made from
         json.loads(schema.data)  # a JSON Schema document
@@ -174,7 +180,7 @@ def test_foreign_keys_are_not_written(tmp_path):
     assert log.write("aiauv/r1/clock", payload)
     s = log.finish()
     assert s["foreign"] == 2 and s["messages"] == 1
-    assert [m.topic for m in read_messages(tmp_path / "f.mcap")] == ["aiauv/r1/clock"]
+    assert [m.topic for m in read_messages(tmp_path / "f.mcap")] == ["/clock"]
 
 
 def test_chunk_holds_at_most_about_a_second_of_100hz_traffic(tmp_path):
@@ -206,7 +212,7 @@ def test_idle_chunk_is_closed_by_age(tmp_path):
     time.sleep(0.06)
     log.maybe_flush()
     assert path.stat().st_size > size_before + 50  # the chunk reached the file before finish()
-    assert [m.topic for m in read_messages(path)] == ["aiauv/r1/clock"]  # readable without footer
+    assert [m.topic for m in read_messages(path)] == ["/clock"]  # readable without footer
     log.finish()
 
 
@@ -309,10 +315,62 @@ def test_two_runs_at_once_never_mix(tmp_path):
     for i, r in enumerate(runs):
         assert procs[r].returncode == 0, logs[r]
         msgs = list(read_messages(tmp_path / f"{r}.mcap"))
-        assert {m.topic.split("/")[1] for m in msgs} == {r}
+        assert {m.suffix for m in msgs} <= {"clock", "ops/events"}
+        from ops.analysis import read_mcap
+
+        assert read_mcap(tmp_path / f"{r}.mcap").run_id == r  # the run id is in the metadata
         clock = [json.loads(m.data) for m in msgs if m.topic.endswith("/clock")]
         assert [c["tick"] for c in clock] == list(range(200))
         assert all(c["sim_ns"] == (i + 1) * c["tick"] and c["header"]["source"] == f"pub_{r}" for c in clock)
         s = read_summary(tmp_path / f"{r}.mcap")
         assert s["foreign"] == 0 and s["gaps"] == 0 and s["topics"]["clock"]["messages"] == 200
         assert ("ops/events" in s["topics"]) == (r == "iso10")
+
+
+def test_logs_with_run_id_topics_are_still_read(tmp_path):
+    """Logs written before the run id left the topic names (``aiauv/<run>/<suffix>``) read as before."""
+    from mcap.writer import Writer
+
+    from ops.analysis import read_mcap
+    from ops.recorder import split_topic
+
+    assert split_topic("/plant/truth") == ("", "plant/truth")
+    assert split_topic("aiauv/old1/plant/truth") == ("old1", "plant/truth")
+    path = tmp_path / "old.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        cid = w.register_channel("aiauv/old1/clock", "json", 0)
+        for k in range(5):
+            w.add_message(cid, log_time=k, publish_time=k, data=codec.encode(ClockTick(tick=k, sim_ns=k)))
+        w.finish()
+    log = read_mcap(path)
+    assert log.run_id == "old1" and [m["tick"] for m in log.get("clock")] == list(range(5))
+    assert {m.suffix for m in read_messages(path)} == {"clock"}
+
+
+def test_scenario_and_run_status_are_attached(tmp_path):
+    from ops.recorder import read_attachment
+
+    path = tmp_path / "s.mcap"
+    scenario = json.dumps({"scenario": {"name": "x", "seed": 3}}).encode()
+    log = McapLog(path, "r1", scenario=scenario)
+    status = {"ok": False, "reason": "controller stalled", "exit_code": 1}
+    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="ignored: a status came")))
+    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="info", node="recorder",
+                                                                  text=json.dumps(status))))
+    log.finish()
+    assert read_attachment(path, "scenario.json") == scenario
+    got = json.loads(read_attachment(path, "status.json"))
+    assert got == {"known": "true", "ok": "false", "reason": "controller stalled", "exit_code": "1"}
+    with open(path, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert meta["run.status"] == got
+    # without the launcher's status event: the last stop event's reason; without either: unknown
+    log = McapLog(tmp_path / "t.mcap", "r1")
+    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="duration reached")))
+    log.finish()
+    assert json.loads(read_attachment(tmp_path / "t.mcap", "status.json")) == {
+        "known": "true", "reason": "duration reached"}
+    McapLog(tmp_path / "u.mcap", "r1").finish()
+    assert json.loads(read_attachment(tmp_path / "u.mcap", "status.json")) == {"known": "false"}

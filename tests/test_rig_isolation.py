@@ -41,13 +41,13 @@ def test_two_runs_at_once_do_not_see_each_other(tmp_path):
     id_a, id_b = a.run_dir.name, b.run_dir.name
     assert id_a != id_b
     # they did run at once: the recorders' receive times (CLOCK_MONOTONIC) overlap for most of the runs
-    (a0, a1), (b0, b1) = ((min(m.log_ns for m in r.log.messages), max(m.log_ns for m in r.log.messages))
+    (a0, a1), (b0, b1) = ((min(m.publish_ns for m in r.log.messages), max(m.publish_ns for m in r.log.messages))
                           for r in (a, b))
     assert min(a1, b1) - max(a0, b0) > 0.5 * min(a1 - a0, b1 - b0), ((a0, a1), (b0, b1))
     for mine, other in ((a, b), (b, a)):
         log = mine.log
         assert log.run_ids == {mine.run_dir.name}
-        assert all(m.topic.startswith(f"aiauv/{mine.run_dir.name}/") for m in log.messages)
+        assert all(m.topic == "/" + m.suffix for m in log.messages)  # no run id in the topic names
         assert log.suffixes() == set(TOPICS)
         for suffix in (*PER_TICK, "mocap/pose"):
             assert log.count(suffix) == expected_count(mine.resolved, suffix), suffix
