@@ -38,7 +38,7 @@ from scipy.spatial.transform import Rotation
 TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
 MOCAP, DRIVER, CLOCK, EVENTS = "mocap/pose", "driver/command", "clock", "ops/events"
 DERIVED_PREFIX = "foxglove/"
-"""Channels the recorder derives for viewers (ops.foxglove); `read_mcap` leaves them out of `RunLog.topics`."""
+"""Channels the recorder derives for viewers (ops.foxglove); `read_mcap` leaves them out of `topics`."""
 
 
 @dataclass

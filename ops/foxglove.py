@@ -213,7 +213,8 @@ class FoxgloveScene:
         if n == 0 or len(t.link_quaternion) != n:
             return []
         truth = {"link_position": t.link_position, "link_quaternion": t.link_quaternion, "thrust": t.thrust}
-        out = [(TRANSFORMS_TOPIC, TOPIC_SCHEMAS[TRANSFORMS_TOPIC], _enc.encode(frame_transforms(truth, stamp_ns)))]
+        transforms = _enc.encode(frame_transforms(truth, stamp_ns))
+        out = [(TRANSFORMS_TOPIC, TOPIC_SCHEMAS[TRANSFORMS_TOPIC], transforms)]
         if self.infer_geometry:
             self.infer_geometry = False
             self.geometry = Geometry.from_thruster_count(len(t.thrust))

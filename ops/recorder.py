@@ -6,11 +6,13 @@ metadata ``recorder.run`` and the run directory's name), with ``message_encoding
 Schema (``bus.messages.json_schema_bytes``, schema encoding ``"jsonschema"``); the payload bytes are written
 exactly as they travelled. The MCAP header's profile is `PROFILE` (``"aiauv"``: these topic names, JSON
 messages with jsonschema schemas, the times below, the metadata and attachments named here).
-Times: a message's **log_time is its ``header.stamp_ns``** (sim time in lockstep, CLOCK_MONOTONIC in real time;
-a payload without a readable header takes the previous message's), so Foxglove's timeline is the run's own;
-**publish_time is the wall instant (CLOCK_MONOTONIC) the recorder received it** (the publish instant plus one
-hop). With a `FoxgloveScene` (`ops.foxglove`) each ``plant/truth`` also gives ``/foxglove/transforms`` and
-``/foxglove/scene`` messages (Foxglove's well-known schemas) at the same log time. Chunks are compressed (zstd) and closed when they
+Times: a message's **log_time is its ``header.stamp_ns``** (sim time in lockstep, CLOCK_MONOTONIC in real
+time; a payload without a readable header takes the previous message's), so Foxglove's timeline is the run's
+own; **publish_time is the wall instant (CLOCK_MONOTONIC) the recorder received it** (the publish instant
+plus one hop). With a `FoxgloveScene` (`ops.foxglove`) each ``plant/truth`` also gives
+``/foxglove/transforms`` and ``/foxglove/scene`` messages (Foxglove's well-known schemas) at the same log
+time.
+Chunks are compressed (zstd) and closed when they
 exceed `chunk_size` bytes *or* have been open `max_chunk_age_s` seconds, whichever comes first, and every
 closed
 chunk goes straight to the OS (the stream is unbuffered): a recorder killed with SIGKILL loses at most the
@@ -76,7 +78,8 @@ def topic_of(suffix: str) -> str:
 
 def split_topic(topic: str) -> tuple[str, str]:
     """(run id, key suffix) of an MCAP topic: ``/plant/truth`` -> ("", "plant/truth"); the topics of logs
-    written before the run id left the topic names, ``aiauv/<run>/plant/truth``, -> ("<run>", "plant/truth")."""
+    written before the run id left the topic names: ``aiauv/<run>/plant/truth`` -> ("<run>", "plant/truth").
+    """
     if topic.startswith(keys.ROOT + "/"):
         parts = topic.split("/", 2)
         if len(parts) == 3:
@@ -223,7 +226,8 @@ class McapLog:
         self._last_log_ns = 0
         self._writer.add_metadata("recorder.run", {"run_id": run_id, **TIMES, **(metadata or {})})
         if scenario is not None:
-            self._writer.add_attachment(time.time_ns(), 0, "scenario.json", "application/json", bytes(scenario))
+            self._writer.add_attachment(time.time_ns(), 0, "scenario.json", "application/json",
+                                        bytes(scenario))
 
     def _channel(self, key: str) -> int:
         cid = self._channels.get(key)

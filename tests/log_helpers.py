@@ -1,6 +1,6 @@
-"""A real run's log without the bus: the real plant (plant_emulator.Plant, eelume_2020) driven by known thruster
-commands and joint torques, its messages built as the plant node builds them, written by the real recorder
-(ops.recorder.McapLog) with the Foxglove channels. Shared by the Foxglove, ROS 2 export and Rerun tests."""
+"""A real run's log without the bus: the real plant (plant_emulator.Plant, eelume_2020) driven by known
+thruster commands and joint torques, its messages built as the plant node builds them, written by the real
+recorder (ops.recorder.McapLog) with the Foxglove channels. Shared by the Foxglove, ROS 2 export and Rerun tests."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ def thrusts(k: int, m: int) -> np.ndarray:
     return np.array([40.0 * math.sin(0.05 * k + i) for i in range(m)])
 
 
-def write_plant_log(path: str | Path, n: int = 60, run_id: str = "plog", scene_hz: float = 10.0) -> list[dict]:
+def write_plant_log(path: str | Path, n: int = 60, run_id: str = "plog",
+                    scene_hz: float = 10.0) -> list[dict]:
     """`n` ticks of the 2020 robot; returns the truth messages written (dicts, as the log holds them)."""
     from plant_emulator import Plant, PlantConfig
 

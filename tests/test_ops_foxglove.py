@@ -91,8 +91,8 @@ def test_capsules_meet_at_the_joints_and_arrows_match_the_world_frame_arrows(pla
             np.testing.assert_allclose(front, back, atol=1e-9)  # link i's front end is link i+1's back end
         # arrows: tail and tip in the world frame = the monitor's world-frame arrows
         truth = truth_time[m.log_time]
-        origins, vectors = thruster_arrows(np.array(truth["link_position"]), np.array(truth["link_quaternion"]),
-                                           np.array(truth["thrust"]) * 0.01, g)
+        pos, quat = np.array(truth["link_position"]), np.array(truth["link_quaternion"])
+        origins, vectors = thruster_arrows(pos, quat, np.array(truth["thrust"]) * 0.01, g)
         got_o, got_v = [], []
         for (p, rot), e in zip(poses, entities, strict=True):
             for a in e["arrows"]:
@@ -116,5 +116,6 @@ def test_layout_names_only_topics_a_log_has(plant_log):
     assert {fx.TRANSFORMS_TOPIC, fx.SCENE_TOPIC, "/plant/truth"} <= named
     import re
 
-    referenced = set(re.findall(r'"(/[a-z_]+/[a-z_]+)', text)) | set(re.findall(r'(/[a-z_]+/[a-z_]+)\.', text))
+    topic = r"(/[a-z_]+/[a-z_]+)"
+    referenced = set(re.findall('"' + topic, text)) | set(re.findall(topic + r"\.", text))
     assert referenced and referenced <= set(by_topic), referenced - set(by_topic)

@@ -356,7 +356,7 @@ def test_scenario_and_run_status_are_attached(tmp_path):
     scenario = json.dumps({"scenario": {"name": "x", "seed": 3}}).encode()
     log = McapLog(path, "r1", scenario=scenario)
     status = {"ok": False, "reason": "controller stalled", "exit_code": 1}
-    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="ignored: a status came")))
+    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="a status came after")))
     log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="info", node="recorder",
                                                                   text=json.dumps(status))))
     log.finish()
