@@ -1,6 +1,7 @@
 """A real run's log without the bus: the real plant (plant_emulator.Plant, eelume_2020) driven by known
 thruster commands and joint torques, its messages built as the plant node builds them, written by the real
-recorder (ops.recorder.McapLog) with the Foxglove channels. Shared by the Foxglove, ROS 2 export and Rerun tests."""
+recorder (ops.recorder.McapLog) with the Foxglove channels.
+Shared by the Foxglove, ROS 2 export and Rerun tests."""
 
 from __future__ import annotations
 
