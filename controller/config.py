@@ -3,7 +3,7 @@
 Keys (all optional; defaults are the 2020 inspection case with the adaptive GSTA of Table 6.1):
 
     [controller]
-    law = "gsta_adaptive"         # one of controller.laws NAMES
+    law = "gsta_adaptive"         # one of LAWS or the thesis's AGSTA, STA, GSTA, PID, SMC, FL (any case)
     preset = "table_6_1"          # a controller.presets key for that law ("" = the law's own defaults)
     gains = {}                    # law-parameter overrides on top of the preset (e.g. {surface_kp = 0.4})
     observer = "ekf"              # "ekf" (the 2020 rig) | "hosmo" (3.10)-(3.11) | "truth" = "truth-velocity"
@@ -35,6 +35,19 @@ from controller.ekf import EkfParams
 from controller.srmtp import SrmtpParams
 
 LAWS = ("sta_adaptive", "gsta", "gsta_adaptive", "smc", "pid", "fl")
+LAW_ABBREVIATIONS = {"agsta": "gsta_adaptive", "sta": "sta_adaptive", "gsta": "gsta", "pid": "pid",
+                     "smc": "smc", "fl": "fl"}
+"""The thesis's names of the laws (adaptive GSTA, the STA with adaptive gains, GSTA, PID, SMC, feedback
+linearization) -> LAWS."""
+
+
+def canonical_law(name: Any) -> Any:
+    """The LAWS name of `name`: a LAWS name or a thesis abbreviation, in any case (``"AGSTA"`` ->
+    ``"gsta_adaptive"``, ``"Pid"`` -> ``"pid"``); anything else unchanged (refused where it is checked)."""
+    if not isinstance(name, str):
+        return name
+    key = name.strip().lower()
+    return LAW_ABBREVIATIONS.get(key, key if key in LAWS else name)
 OBSERVERS = ("ekf", "hosmo", "truth", "truth-velocity")
 TASK_SETS = ("front_back_pose", "centre_pitch_yaw")
 # thesis values: (2.13) Lambda_1 = Lambda_2 = 0.5 I6; (7.29) L_1 = diag(.5,.5,.5,.1,.5,.5), L_2 = L_3 = 0.5 I2
@@ -124,6 +137,8 @@ class ControllerConfig:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], prefix: str = "controller") -> ControllerConfig:
+        if isinstance(data, Mapping) and "law" in data:
+            data = {**data, "law": canonical_law(data["law"])}
         return from_mapping(cls, data, prefix)
 
     from_dict = from_mapping

@@ -448,6 +448,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-report", action="store_true", help="only metrics.json and the terminal table")
     p.add_argument("--out", help="also write the comparison table (Markdown) to this file")
     p.add_argument("--angles", choices=("deg", "rad"), default="deg", help="angle unit of the comparison")
+    from ops.jsonout import add_json_flag, emit
+
+    add_json_flag(p)
     args = p.parse_args(argv)
     try:
         tables = [thesis_tables.parse_ref(t) for t in args.thesis]
@@ -455,15 +458,22 @@ def main(argv: list[str] | None = None) -> int:
         for run in args.runs:
             m = analyze(run, report=not args.no_report, window=tuple(args.window) if args.window else None)
             results.append((report_mod.run_label(m, run), m))
-            print(report_mod.terminal_summary(m, title=str(run)))
+            if not args.json:
+                print(report_mod.terminal_summary(m, title=str(run)))
     except ValueError as exc:
         print(f"ops analyze: {exc}", file=sys.stderr)
         return 2
+    text = ""
     if len(results) > 1 or tables:
         text = report_mod.comparison_markdown(results, tables, angles=args.angles)
-        print(text)
+        if not args.json:
+            print(text)
         if args.out:
             Path(args.out).write_text(text)
+    if args.json:
+        emit({"runs": [{"run": str(run), "label": label, "metrics": m}
+                       for run, (label, m) in zip(args.runs, results, strict=True)],
+              "comparison_markdown": text})
     return 0
 
 

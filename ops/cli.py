@@ -3,11 +3,15 @@
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
             [--profile ideal|lab] [--mode lockstep|realtime] [--duration S] [--seed N] [--out DIR]
             [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
-    ops scenarios                 one line per scenario file
-    ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)
-    ops analyze RUN... [--thesis TABLE]      (ops.analysis)
+    ops scenarios [--json]        one line per scenario file
+    ops check SCENARIO [--json]   validate; print the resolved summary or the error naming the key (exit 2)
+    ops analyze RUN... [--thesis TABLE] [--json]  (ops.analysis)
     ops monitor RUN_ID [--rerun ...]         attach Rerun to a live run (ops.monitor)
     ops replay FILE.mcap [--rerun ...]       send a finished log to Rerun (ops.monitor)
+    ops export RUN --ros2 OUT.mcap           the log as ROS 2 messages (ops.export; extra [ros2])
+    ops --version
+
+``--json`` (ops.jsonout) prints one JSON document on stdout instead of the text; exit codes are unchanged.
 
 Exit codes: 0 success; 1 the run failed (the reason and the node are printed and in RUN/status.json);
 2 a bad scenario or bad arguments (nothing was started); 130 interrupted (Ctrl-C; the log is kept).
@@ -22,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from bus.config import ConfigError
+from ops.jsonout import add_json_flag, emit
 
 OBSERVER_NAMES = {"truth-velocity": "truth"}
 """`--observer` spelling (the issue's) -> the controller's `observer` value."""
@@ -108,6 +113,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     from ops import scenario
 
     rows = scenario.list_scenarios()
+    if args.json:
+        emit({"scenarios": [
+            {"name": name, "default": name == scenario.DEFAULT_SCENARIO, "valid": info != "INVALID",
+             "summary": " ".join(info.split()), "description": description}
+            for name, info, description in rows]})
+        return 0
     width = max((len(r[0]) for r in rows), default=10)
     for name, info, description in rows:
         mark = "*" if name == scenario.DEFAULT_SCENARIO else " "
@@ -122,7 +133,13 @@ def cmd_check(args: argparse.Namespace) -> int:
         sc = scenario.load(args.scenario, overrides_from(args))
     except ConfigError as exc:
         print(f"ops check: {exc}", file=sys.stderr)
+        if args.json:
+            emit({"ok": False, "scenario": args.scenario, "error": str(exc), "key": exc.key})
         return 2
+    if args.json:
+        emit({"ok": not sc.unchecked, "scenario": sc.name, "path": sc.path, "unchecked": sc.unchecked,
+              "summary": sc.summary(), "resolved": sc.resolved()})
+        return 2 if sc.unchecked else 0
     print(sc.summary())
     if sc.unchecked:
         print("ops check: some sections could not be validated here (see UNCHECKED)", file=sys.stderr)
@@ -187,14 +204,42 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from ops import export
+
+    if not args.ros2:
+        print("ops export: choose a format: --ros2 OUT.mcap", file=sys.stderr)
+        return 2
+    try:
+        counts = export.export_ros2(args.run, args.ros2)
+    except (ValueError, OSError, RuntimeError) as exc:
+        print(f"ops export: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.ros2}: " + ", ".join(f"{t} {n}" for t, n in counts.items()), file=sys.stderr)
+    return 0
+
+
+def version() -> str:
+    """The installed package's version (pyproject's), or "unknown" when run from a tree not installed."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version("aiauv-rig")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ops", description="Operate the Eelume AIAUV software-in-the-loop rig.")
+    p.add_argument("--version", action="version", version=f"ops (aiauv-rig) {version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     r = sub.add_parser("run", help="run a scenario (default: the short 2020 inspection case)")
     r.add_argument("scenario", nargs="?", default=None, help="scenario name or file (see `ops scenarios`)")
     for parser_ in (r, sub.add_parser("check", help="validate a scenario")):
         if parser_ is not r:
             parser_.add_argument("scenario", help="scenario name or file")
+            add_json_flag(parser_)
         parser_.add_argument("--controller", metavar="LAW", help="control law (controller.law)")
         parser_.add_argument("--preset", metavar="NAME", help="gain preset (controller.preset)")
         parser_.add_argument("--observer", choices=("ekf", "hosmo", "truth-velocity"))
@@ -212,7 +257,7 @@ def parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    sub.add_parser("scenarios", help="list the scenarios")
+    add_json_flag(sub.add_parser("scenarios", help="list the scenarios"))
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
     m.add_argument("run_id", help="run id (looked up under --runs) or run directory")
@@ -223,6 +268,9 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd"
     )
+    ex = sub.add_parser("export", help="write a run's log in another ecosystem's format")
+    ex.add_argument("run", help="run directory or .mcap file")
+    ex.add_argument("--ros2", metavar="OUT.mcap", help="ROS 2 messages (tf, joint states, poses, wrench)")
     return p
 
 
@@ -242,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
             "check": cmd_check,
             "monitor": cmd_monitor,
             "replay": cmd_replay,
+            "export": cmd_export,
         }[args.command](args)
     except ConfigError as exc:
         print(f"ops {args.command}: {exc}", file=sys.stderr)

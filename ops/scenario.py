@@ -275,6 +275,7 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
     """Validate a scenario mapping (top-level keys, own sections, each delegated section, cross checks)."""
     if not isinstance(raw, Mapping):
         raise ConfigError("", f"a scenario must be a table, got {type(raw).__name__}")
+    raw = _canonical_law(raw)
     known = set(OWN_SECTIONS) | set(DELEGATED_SECTIONS)
     for key, value in raw.items():
         if key not in known:
@@ -333,6 +334,20 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
         configs=configs,
         unchecked=unchecked,
     )
+
+
+def _canonical_law(raw: Mapping[str, Any]) -> Mapping[str, Any]:
+    """`raw` with ``controller.law`` spelled as the controller names it (the thesis's abbreviations, any case,
+    are accepted: controller.config.canonical_law)."""
+    ctrl = raw.get("controller")
+    if not isinstance(ctrl, Mapping) or "law" not in ctrl:
+        return raw
+    try:
+        from controller.config import canonical_law
+    except ImportError:
+        return raw
+    law = canonical_law(ctrl["law"])
+    return raw if law == ctrl["law"] else {**raw, "controller": {**ctrl, "law": law}}
 
 
 def _presets():
@@ -415,6 +430,9 @@ def load(name_or_path: str | Path | None = None, overrides: Mapping[str, Any] | 
     path = find(name_or_path)
     overrides = dict(overrides or {})
     raw = read(path)
+    if "controller.law" in overrides:
+        overrides["controller.law"] = _canonical_law({"controller": {"law": overrides["controller.law"]}})[
+            "controller"]["law"]
     if "controller.law" in overrides and "controller.preset" not in overrides:
         model = str(overrides.get("vehicle.model", raw.get("vehicle", {}).get("model", "eelume_2020")))
         like = str(raw.get("controller", {}).get("preset", ""))
