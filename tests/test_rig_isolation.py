@@ -41,8 +41,8 @@ def test_two_runs_at_once_do_not_see_each_other(tmp_path):
     id_a, id_b = a.run_dir.name, b.run_dir.name
     assert id_a != id_b
     # they did run at once: the recorders' receive times (CLOCK_MONOTONIC) overlap for most of the runs
-    (a0, a1), (b0, b1) = ((min(m.publish_ns for m in r.log.messages), max(m.publish_ns for m in r.log.messages))
-                          for r in (a, b))
+    (a0, a1), (b0, b1) = ((min(m.publish_ns for m in r.log.messages),
+                           max(m.publish_ns for m in r.log.messages)) for r in (a, b))
     assert min(a1, b1) - max(a0, b0) > 0.5 * min(a1 - a0, b1 - b0), ((a0, a1), (b0, b1))
     for mine, other in ((a, b), (b, a)):
         log = mine.log
