@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from ops.progress import Progress
+from ops.progress import Display, Progress
 
 POLL_S = 0.02
 SETTLE_S = 0.3
@@ -147,6 +147,7 @@ class Supervisor:
         self._paused: dict[str, float] = {}
         self._t0 = time.monotonic()
         self._last_plain = 0.0
+        self._display: Display | None = None
 
     # -- processes --------------------------------------------------------------------------------------
     def spawn(self) -> None:
@@ -249,15 +250,12 @@ class Supervisor:
         return ""
 
     def _print(self, text: str, end: str = "\n") -> None:
-        """One updating line on a terminal; on a pipe or file, a plain line every 2 s (and the last one)."""
+        """A progress bar on a terminal; on a pipe or file, a plain line every 2 s (and the last one)."""
         if not self.show_progress:
             return
-        if getattr(self.out, "isatty", lambda: False)():
-            self.out.write("\r" + text + "\x1b[K" + end)
-        elif end == "\n" or time.monotonic() - self._last_plain >= 2.0:
-            self.out.write(text + "\n")
-            self._last_plain = time.monotonic()
-        self.out.flush()
+        if self._display is None:  # a rich bar on a terminal, plain lines otherwise (ops.progress.Display)
+            self._display = Display(self.out)
+        self._display.show(self.progress, final=end == "\n")
 
     def run(self, link_factory: Callable[[], RunLink]) -> Outcome:
         """Start, supervise, stop. Never raises for a failed run: the reason is in the outcome."""

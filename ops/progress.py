@@ -130,3 +130,52 @@ class Progress:
         if not math.isnan(self.orientation_error_deg):
             err += f"  |e_o| {self.orientation_error_deg:5.2f} deg"
         return f"[{'#' * n}{'.' * (width - n)}] {self.sim_s:7.2f}/{self.duration_s:g} s  RTF {rtf:5.2f}x{err}"
+
+
+class Display:
+    """Where a run's progress goes: on a terminal a bar drawn by `rich` (sim time of the duration, real-time
+    factor, the errors of `Progress.line`), redrawn in place; on a pipe or a file, `Progress.line` as a plain
+    line every `plain_every_s` seconds and once at the end (logs and CI keep readable text).
+    ``show(progress)`` while running, ``show(progress, final=True)`` once at the end."""
+
+    def __init__(self, out, plain_every_s: float = 2.0, terminal: bool | None = None):
+        self.out, self.plain_every_s = out, plain_every_s
+        self.terminal = getattr(out, "isatty", lambda: False)() if terminal is None else terminal
+        self._last_plain = -math.inf
+        self._bar = None
+        self._task = None
+
+    def _start_bar(self, duration_s: float) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, TextColumn, TimeElapsedColumn
+        from rich.progress import Progress as RichProgress
+
+        self._bar = RichProgress(
+            TextColumn("[bold]sim"), BarColumn(), TextColumn("{task.completed:7.2f}/{task.total:g} s"),
+            TextColumn("RTF {task.fields[rtf]:5.2f}x{task.fields[err]}"), TimeElapsedColumn(),
+            console=Console(file=self.out, force_terminal=True), transient=False, auto_refresh=False)
+        self._bar.start()
+        self._task = self._bar.add_task("run", total=max(duration_s, 1e-9), rtf=0.0, err="")
+
+    def show(self, progress: Progress, final: bool = False) -> None:
+        if self.terminal:
+            if self._bar is None:
+                self._start_bar(progress.duration_s)
+            wall = time.monotonic() - progress.started_wall if progress.started_wall else 0.0
+            err = ""
+            if not math.isnan(progress.position_error_m):
+                err = f"  |e_p| {progress.position_error_m * 100:6.2f} cm"
+            if not math.isnan(progress.orientation_error_deg):
+                err += f"  |e_o| {progress.orientation_error_deg:5.2f} deg"
+            self._bar.update(self._task, completed=min(progress.sim_s, progress.duration_s),
+                             rtf=progress.sim_s / wall if wall > 0 else 0.0, err=err)
+            self._bar.refresh()
+            if final:
+                self._bar.stop()
+                self._bar = None
+            return
+        now = time.monotonic()
+        if final or now - self._last_plain >= self.plain_every_s:
+            self.out.write(progress.line() + "\n")
+            self.out.flush()
+            self._last_plain = now
