@@ -1,20 +1,26 @@
 """Rerun monitoring of a run: live from the bus (`attach`) or from a finished MCAP (`replay`) (DESIGN §9).
 
 `Monitor` is the pure part (no Zenoh): it takes messages (key suffix, JSON payload) and logs them to a
-`rerun.RecordingStream` on the timeline ``sim_time``:
+`rerun.RecordingStream` on two timelines, ``sim_time`` (the message's stamp less the clock's offset) and
+``tick`` (the lockstep tick the message belongs to):
 
-- ``world/links``: the 9 links from ``plant/truth`` (capsules of the vehicle description's lengths and radii;
-  a line through the link centres when no description is known), ``world/mocap`` the measured base-link pose
-  (a box; cleared while frames are invalid), ``world/thrust`` one arrow per thruster (actual thrust,
-  ``arrow_m_per_n`` metres per newton, from the thruster's point along its direction);
+- ``world/robot/link<i>``: an entity per link (i = 1..9) whose ``Transform3D`` is the link's pose from
+  ``plant/truth`` (centre, orientation); under it, in the link's own frame, ``capsule`` (static: the vehicle
+  description's length and radius) and ``thrust`` (one arrow per thruster on that link: actual thrust,
+  ``arrow_m_per_n`` metres per newton, from the thruster's point along its direction). Without a vehicle
+  description, ``world/links`` is a line through the link centres. ``world/mocap`` is the measured base-link
+  pose (a box; cleared while frames are invalid);
 - ``plots/...``: references and states (position, zyx Euler angles in degrees, joints), their errors, sigma,
   adaptive gains k1/k2, thruster commands and forces, joint torques, controller compute time and budget, input
   ages and mocap validity; ``events`` the ops/events text log;
 - `blueprint()` lays these out (3D view beside tabs of time series).
 
 The monitor must never slow the rig: the bus's passive subscription only queues samples on Zenoh's thread; the
-monitor decimates in sim time (`scene_hz` for the 3D scene, `plot_hz` for the plots), decodes only what it
-logs, and drops the oldest samples of a backlog larger than `max_backlog` (counted in `stats`).
+monitor decimates in sim time (`scene_hz` for the 3D scene, `plot_hz` for the plots; None: every message),
+decodes only what it logs, and drops the oldest samples of a backlog larger than `max_backlog` (counted in
+`stats`). `replay` logs every message of a finished log (no decimation) and sends them as columns
+(``rerun.send_columns``, one call per entity and archetype per `COLUMN_ROWS` rows) instead of a log call per
+message.
 Sim time: stamp_ns - offset, the offset learned from the first ``clock`` message (stamp_ns - sim_ns: zero in
 lockstep, the start instant in real time); until then messages are not logged (counted as ``early``).
 """
@@ -32,10 +38,11 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from ops import analysis as an
-from ops.monitor_scene import Geometry, geometry_from_scenario, link_capsules, thruster_arrows
+from ops.monitor_scene import Geometry, geometry_from_scenario, local_capsule, local_thrusters
 from ops.monitor_sink import close_recording, default_sink, open_recording, parse_sink
 
 NODE = "monitor"
@@ -75,14 +82,18 @@ def _names(prefix: str, n: int) -> list[str]:
 class Monitor:
     """Messages in, Rerun log calls out (see the module docstring)."""
 
-    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *, scene_hz: float = 20.0,
-                 plot_hz: float = 50.0, arrow_m_per_n: float = 0.01, offset_ns: int | None = None,
-                 max_backlog: int = 5000, infer_geometry: bool = True):
+    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *,
+                 scene_hz: float | None = 20.0, plot_hz: float | None = 50.0, arrow_m_per_n: float = 0.01,
+                 offset_ns: int | None = None, max_backlog: int = 5000, infer_geometry: bool = True):
         for name, v in (("scene_hz", scene_hz), ("plot_hz", plot_hz), ("arrow_m_per_n", arrow_m_per_n)):
+            if v is None and name != "arrow_m_per_n":
+                continue
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"monitor {name} must be a positive number, got {v!r}")
         self.rec, self.geometry = rec, geometry
-        self.scene_dt, self.plot_dt, self.arrow = 1.0 / scene_hz, 1.0 / plot_hz, arrow_m_per_n
+        self.scene_dt = 0.0 if scene_hz is None else 1.0 / scene_hz
+        self.plot_dt = 0.0 if plot_hz is None else 1.0 / plot_hz
+        self.arrow = arrow_m_per_n
         self.offset_ns, self.max_backlog, self.infer_geometry = offset_ns, max_backlog, infer_geometry
         self.stats = Stats()
         self.stopped = False
@@ -90,6 +101,8 @@ class Monitor:
         self._truth: dict[int, dict] = {}
         self._tel: dict[int, dict] = {}
         self._static_done = False
+        self._tick = 0
+        self._geometry_logged: Geometry | None = None
 
     # ------------------------------------------------------------------ intake
 
@@ -119,6 +132,7 @@ class Monitor:
             self.stats.early += 1
             return False
         t = (stamp - self.offset_ns) * 1e-9
+        self._tick = head.tick if head.tick >= 0 else self._tick
         if suffix == "ops/events":
             return self._log(suffix, payload, t, self._log_event)
         if suffix == "plant/truth":
@@ -148,6 +162,8 @@ class Monitor:
         return self._log(suffix, payload, t, handler)
 
     def _due(self, what: str, t: float, dt: float) -> bool:
+        if dt <= 0.0:
+            return True
         last = self._last.get(what)
         if last is not None and last <= t < last + dt * 0.999:
             return False
@@ -182,6 +198,7 @@ class Monitor:
         if not self._static_done:
             self._log_static()
         self.rec.set_time("sim_time", duration=t)
+        self.rec.set_time("tick", sequence=self._tick)
 
     # ------------------------------------------------------------------ logging
 
@@ -211,13 +228,26 @@ class Monitor:
         if g is None or len(g.lengths) != len(pos):
             self.rec.log("world/links", rr.LineStrips3D([pos], radii=0.05))
             return
-        start, q_cap, lengths = link_capsules(pos, quat, g)
-        self.rec.log("world/links", rr.Capsules3D(lengths=lengths, radii=g.radii, translations=start,
-                                                  quaternions=q_cap, labels=_names("link", len(pos))))
+        if self._geometry_logged != g:
+            self._log_robot_static(g)
+        for i in range(len(pos)):
+            self.rec.log(f"world/robot/link{i + 1}", rr.Transform3D(translation=pos[i],
+                                                                    quaternion=rr.Quaternion(xyzw=quat[i])))
         thrust = np.asarray(msg.get("thrust") or [], float)
         if g.thruster_link and len(thrust) == len(g.thruster_link):
-            origins, vectors = thruster_arrows(pos, quat, thrust * self.arrow, g)
-            self.rec.log("world/thrust", rr.Arrows3D(origins=origins, vectors=vectors, radii=0.01))
+            for li, (idx, points, dirs) in local_thrusters(g).items():
+                self.rec.log(f"world/robot/link{li + 1}/thrust", rr.Arrows3D(
+                    origins=points, vectors=dirs * (thrust[idx] * self.arrow)[:, None], radii=0.01))
+
+    def _log_robot_static(self, g: Geometry) -> None:
+        """Each link's capsule, in the link's frame (static: it moves with the link's transform)."""
+        self._geometry_logged = g
+        for i in range(len(g.lengths)):
+            start, q_cap, length = local_capsule(g, i)
+            color = (255, 160, 0) if i == g.base else (190, 200, 210)
+            self.rec.log(f"world/robot/link{i + 1}/capsule", rr.Capsules3D(
+                lengths=[length], radii=[g.radii[i]], translations=[start], quaternions=[q_cap],
+                colors=[color], labels=[f"link{i + 1}"]), static=True)
 
     def _log_truth_plots(self, msg: dict) -> None:
         self.rec.log("plots/position/state", rr.Scalars(msg["position"]))
@@ -289,11 +319,76 @@ class Monitor:
             self.stopped = True
 
 
-def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None,
-           **monitor_kw) -> Stats:
+COLUMN_ROWS = 2000
+"""Rows per entity and archetype that `ColumnStream` gathers before one ``send_columns``."""
+
+
+class _Batch:
+    """A concatenated arrow array as rerun's ComponentColumn takes it."""
+
+    def __init__(self, array: pa.Array):
+        self.array = array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+class ColumnStream:
+    """Stands in for the RecordingStream while a log is replayed: each ``log(path, archetype)`` becomes a row
+    of its entity and archetype at the current times (``set_time``), and every `rows` rows (and at `flush`)
+    a group goes out in one ``rerun.send_columns`` call. Static logs, clears and text logs go to the stream
+    at once."""
+
+    _DIRECT = (rr.Clear, rr.TextLog)
+
+    def __init__(self, rec: rr.RecordingStream, rows: int = COLUMN_ROWS):
+        self.rec, self.rows = rec, rows
+        self.times: dict[str, tuple[str, float | int]] = {}
+        self.groups: dict[tuple, dict] = {}
+        self.sent_calls = 0
+
+    def set_time(self, timeline: str, *, duration: float | None = None, sequence: int | None = None) -> None:
+        self.times[timeline] = ("duration", duration) if duration is not None else ("sequence", sequence)
+
+    def log(self, path: str, archetype, static: bool = False) -> None:
+        if static or isinstance(archetype, self._DIRECT):
+            for timeline, (kind, value) in self.times.items():
+                self.rec.set_time(timeline, **{kind: value})
+            self.rec.log(path, archetype, static=static)
+            return
+        batches = archetype.as_component_batches()
+        key = (path, tuple(str(b.component_descriptor()) for b in batches), tuple(self.times))
+        g = self.groups.get(key)
+        if g is None:
+            g = self.groups[key] = {"path": path, "descriptors": [b.component_descriptor() for b in batches],
+                                    "times": {t: [] for t in self.times}, "arrays": [[] for _ in batches]}
+        for timeline, (_, value) in self.times.items():
+            g["times"][timeline].append(value)
+        for arrays, b in zip(g["arrays"], batches, strict=True):
+            arrays.append(b.as_arrow_array())
+        if len(g["arrays"][0]) >= self.rows:
+            self._send(key)
+
+    def _send(self, key: tuple) -> None:
+        g = self.groups.pop(key)
+        indexes = [rr.TimeColumn(t, **{self.times.get(t, ("sequence", 0))[0]: values})
+                   for t, values in g["times"].items()]
+        columns = [rr.ComponentColumn(d, _Batch(pa.concat_arrays(arrays)), lengths=[len(a) for a in arrays])
+                   for d, arrays in zip(g["descriptors"], g["arrays"], strict=True)]
+        self.rec.send_columns(g["path"], indexes=indexes, columns=columns, strict=True)
+        self.sent_calls += 1
+
+    def flush(self) -> None:
+        for key in list(self.groups):
+            self._send(key)
+
+
+def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None, *,
+           columns: bool = True, **monitor_kw) -> Stats:
     """Send a finished (or killed writer's) MCAP to Rerun; returns the monitor's counts. Without a sink:
-    spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Decimation as live, unless
-    `scene_hz`/`plot_hz` say otherwise."""
+    spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Every message is logged (no
+    decimation unless `scene_hz`/`plot_hz` are given), sent as columns (`ColumnStream`; ``columns=False``:
+    one log call per message, as live)."""
     mcap_path = Path(mcap_path)
     log = an.read_mcap(mcap_path)
     rrd = mcap_path.with_suffix(".rrd")
@@ -301,12 +396,17 @@ def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometr
     clocks = log.get("clock")
     offset = (clocks[0]["header"]["stamp_ns"] - clocks[0]["sim_ns"]) if clocks else an.start_ns(log)
     rec = open_recording(log.run_id or mcap_path.stem, sink)
-    mon = Monitor(rec, geometry, offset_ns=offset, **monitor_kw)
+    monitor_kw.setdefault("scene_hz", None)
+    monitor_kw.setdefault("plot_hz", None)
+    stream = ColumnStream(rec) if columns else rec
+    mon = Monitor(stream, geometry, offset_ns=offset, **monitor_kw)
     enc = msgspec.json.Encoder()
     items = sorted(((m["header"]["stamp_ns"], s, m) for s, msgs in log.topics.items() for m in msgs),
                    key=lambda x: x[0])
     for _, suffix, m in items:
         mon.handle(suffix, enc.encode(m))
+    if columns:
+        stream.flush()
     close_recording(rec)
     return mon.stats
 
@@ -362,12 +462,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", nargs="+", metavar="SINK", help="spawn | connect [URL] | save PATH")
     p.add_argument("--replay", metavar="FILE.mcap", help="send a finished log instead of following a run")
     p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
-    p.add_argument("--plot-hz", type=float, default=50.0, help="plots logged at most this often (sim time)")
-    p.add_argument("--scene-hz", type=float, default=20.0, help="3D scene logged at most this often")
+    p.add_argument("--plot-hz", type=float, help="plots logged at most this often (sim time; default 50 Hz "
+                                                  "live, every message in a replay)")
+    p.add_argument("--scene-hz", type=float, help="3D scene logged at most this often (default 20 Hz live)")
     args = p.parse_args(argv)
     try:
         sink = args.rerun or None
-        rates = {"plot_hz": args.plot_hz, "scene_hz": args.scene_hz}
+        rates = {k: v for k, v in (("plot_hz", args.plot_hz), ("scene_hz", args.scene_hz)) if v is not None}
         if args.replay:
             stats = replay(args.replay, sink, **rates)
         else:

@@ -1,5 +1,6 @@
 """What the Rerun monitor draws and how it lays it out: link capsules and thruster arrows from a vehicle
-description (pure geometry, tested against the link kinematics), and the viewer blueprint."""
+description (pure geometry, tested against the link kinematics; in the world frame, and in each link's own
+frame for the monitor's entity tree), and the viewer blueprint."""
 
 from __future__ import annotations
 
@@ -70,6 +71,25 @@ def thruster_arrows(pos: np.ndarray, quat: np.ndarray, length: np.ndarray, g: Ge
     local[:, 0] = g.thruster_x
     origins = np.asarray(pos, float)[li] + rot.apply(local)
     return origins, rot.apply(np.asarray(g.thruster_dir, float)) * np.asarray(length, float)[:, None]
+
+
+def local_capsule(g: Geometry, i: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Link `i`'s capsule in its own frame (origin at the link centre, x along the link): (start point,
+    quaternion [x, y, z, w] turning the capsule's z axis onto x, length between the cap centres); the same
+    shape as `link_capsules` (world frame) once the link's transform is applied."""
+    half = max(g.lengths[i] / 2 - g.radii[i], 0.0)
+    return np.array([-half, 0.0, 0.0]), _Y90.as_quat(), 2 * half
+
+
+def local_thrusters(g: Geometry) -> dict[int, tuple[list[int], np.ndarray, np.ndarray]]:
+    """Per link (0-based) that carries thrusters: (the thrusters' indices, their points (k, 3) and unit
+    directions (k, 3) in the link's frame); an arrow is then point + direction * thrust * scale."""
+    out: dict[int, tuple[list[int], np.ndarray, np.ndarray]] = {}
+    for li in sorted(set(g.thruster_link)):
+        idx = [j for j, lk in enumerate(g.thruster_link) if lk == li]
+        points = np.array([[g.thruster_x[j], 0.0, 0.0] for j in idx])
+        out[li] = (idx, points, np.array([g.thruster_dir[j] for j in idx], float))
+    return out
 
 
 def blueprint():

@@ -50,23 +50,46 @@ def rrd_rows(path) -> Counter:
     return rows
 
 
-def test_replay_sends_every_view_and_decimates_in_sim_time(tmp_path):
+PLOTS = ("/plots/position/state", "/plots/position/reference", "/plots/error/position",
+         "/plots/error/orientation", "/plots/error/joints", "/plots/sigma/base", "/plots/gains/k1",
+         "/plots/gains/k2", "/plots/thrusters/desired_n", "/plots/thrusters/actual_n",
+         "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms", "/plots/timing/input_age_ms/mocap_pose",
+         "/plots/mocap/valid")
+
+
+def test_replay_sends_every_message_as_columns(tmp_path):
     write_run(tmp_path / "run.mcap", mocap_invalid={8})
     rrd = tmp_path / "replay.rrd"
     stats = mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}")
+    # full rate: every message of every topic, 100 Hz in and out
+    assert stats.by_topic == {"plant/truth": N, "controller/telemetry": N, "controller/desired": N,
+                              "mocap/pose": N}
+    assert stats.received == 5 * N and stats.malformed == 0 and stats.decimated == 0
+    rows = rrd_rows(rrd)
+    for entity in PLOTS:
+        assert rows[(entity, "Scalars")] == N, entity
+    for i in range(1, 10):  # a transform per link and tick; the capsule once, static, in the link's frame
+        assert rows[(f"/world/robot/link{i}", "Transform3D")] == N
+        assert rows[(f"/world/robot/link{i}/capsule", "Capsules3D")] == 1
+    from ops.monitor_scene import Geometry
+
+    for li in set(Geometry.from_name("eelume_2020").thruster_link):  # the arrows of the links with thrusters
+        assert rows[(f"/world/robot/link{li + 1}/thrust", "Arrows3D")] == N
+    assert rows[("/world/mocap", "Boxes3D")] == N - 1 and rows[("/world/mocap", "Clear")] == 1
+
+
+def test_replay_decimates_in_sim_time_when_asked_as_live(tmp_path):
+    write_run(tmp_path / "run.mcap", mocap_invalid={8})
+    rrd = tmp_path / "replay.rrd"
+    stats = mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}", scene_hz=20.0, plot_hz=50.0, columns=False)
     # 100 Hz in, plots at 50 Hz (even ticks), the 3D scene at 20 Hz (every 5th tick): truth is logged on
     # the union of both (200 + 80 - 40 ticks), the other topics on even ticks
     assert stats.by_topic == {"plant/truth": 240, "controller/telemetry": 200, "controller/desired": 200,
                               "mocap/pose": 200}
-    assert stats.received == 5 * N and stats.malformed == 0
     rows = rrd_rows(rrd)
-    for entity in ("/plots/position/state", "/plots/position/reference", "/plots/error/position",
-                   "/plots/error/orientation", "/plots/error/joints", "/plots/sigma/base", "/plots/gains/k1",
-                   "/plots/gains/k2", "/plots/thrusters/desired_n", "/plots/thrusters/actual_n",
-                   "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms",
-                   "/plots/timing/input_age_ms/mocap_pose", "/plots/mocap/valid"):
+    for entity in PLOTS:
         assert rows[(entity, "Scalars")] == 200, entity
-    assert rows[("/world/links", "Capsules3D")] == 80 and rows[("/world/thrust", "Arrows3D")] == 80
+    assert rows[("/world/robot/link1", "Transform3D")] == 80
     assert rows[("/world/mocap", "Boxes3D")] == 199 and rows[("/world/mocap", "Clear")] == 1
 
 
@@ -176,7 +199,7 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
     assert "0 malformed" in stdout
     rows = rrd_rows(rrd)
     assert rows[("/plots/error/position", "Scalars")] == 50  # 100 ticks at 100 Hz, plotted at 50 Hz
-    assert rows[("/world/links", "Capsules3D")] == 20 and rows[("/events", "TextLog")] == 1
+    assert rows[("/world/robot/link3", "Transform3D")] == 20 and rows[("/events", "TextLog")] == 1
 
 
 def test_ops_replay_cli_and_default_save_path(tmp_path):
@@ -184,9 +207,9 @@ def test_ops_replay_cli_and_default_save_path(tmp_path):
 
     write_run(tmp_path / "run.mcap", n=50)
     stats = mon.replay(tmp_path / "run.mcap", sink="save", target="")  # the CLI's call: save, no path
-    assert int(stats) == 0 and stats.by_topic["controller/telemetry"] == 25
-    assert rrd_rows(tmp_path / "run.rrd")[("/plots/error/position", "Scalars")] == 25
+    assert int(stats) == 0 and stats.by_topic["controller/telemetry"] == 50
+    assert rrd_rows(tmp_path / "run.rrd")[("/plots/error/position", "Scalars")] == 50
     rrd = tmp_path / "cli.rrd"
     assert cli.main(["replay", str(tmp_path / "run.mcap"), "--rerun", "save", str(rrd)]) == 0
-    assert rrd_rows(rrd)[("/world/links", "Capsules3D")] == 10
+    assert rrd_rows(rrd)[("/world/robot/link9", "Transform3D")] == 50
     assert mon.main(["--replay", str(tmp_path / "missing.mcap"), "--rerun", "save", str(rrd)]) == 2

@@ -35,4 +35,4 @@ def test_monitor_attaches_to_a_live_run_by_its_directory(tmp_path):
     rows = rrd_rows(rrd)
     # the monitor joined within the run's 6 s and followed it to the end: plots at 50 Hz of sim time
     assert rows[("/plots/position/state", "Scalars")] > 50
-    assert rows[("/world/links", "Capsules3D")] > 20
+    assert rows[("/world/robot/link5", "Transform3D")] > 20
