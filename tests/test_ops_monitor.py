@@ -12,6 +12,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rerun as rr
 from test_ops_analysis import N, write_run
@@ -53,8 +54,8 @@ def rrd_rows(path) -> Counter:
 PLOTS = ("/plots/position/state", "/plots/position/reference", "/plots/error/position",
          "/plots/error/orientation", "/plots/error/joints", "/plots/sigma/base", "/plots/gains/k1",
          "/plots/gains/k2", "/plots/thrusters/desired_n", "/plots/thrusters/actual_n",
-         "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms", "/plots/timing/input_age_ms/mocap_pose",
-         "/plots/mocap/valid")
+         "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms",
+         "/plots/timing/input_age_ms/mocap_pose", "/plots/mocap/valid")
 
 
 def test_replay_sends_every_message_as_columns(tmp_path):
@@ -213,3 +214,27 @@ def test_ops_replay_cli_and_default_save_path(tmp_path):
     assert cli.main(["replay", str(tmp_path / "run.mcap"), "--rerun", "save", str(rrd)]) == 0
     assert rrd_rows(rrd)[("/world/robot/link9", "Transform3D")] == 50
     assert mon.main(["--replay", str(tmp_path / "missing.mcap"), "--rerun", "save", str(rrd)]) == 2
+
+
+def test_replayed_link_transforms_are_the_logged_link_poses_on_both_timelines(tmp_path):
+    """`rerun rrd print -vvv` of a replayed log of the real plant: per link, one Transform3D row per truth
+    message, at its tick and sim time, equal to the logged pose (to float32)."""
+    from log_helpers import write_plant_log
+
+    truths = write_plant_log(tmp_path / "run.mcap", n=30)
+    rrd = tmp_path / "p.rrd"
+    mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}")
+    out = subprocess.run([RERUN, "rrd", "print", "-vvv", str(rrd)], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    row = re.compile(r"┆ P(?:T([0-9.]+)S|0D)\s*┆ (\d+)\s*┆ \[\[([^\]]+)\]\]\s*┆ \[\[([^\]]+)\]\]")
+    for link in (1, 5, 9):
+        start = out.index(f"- /world/robot/link{link} - ")
+        chunk = out[start:out.index("Chunk(", start + 10)]
+        rows = row.findall(chunk)
+        assert [int(r[1]) for r in rows] == [t["tick"] for t in truths]
+        for (sim, _tick, q, p), truth in zip(rows, truths, strict=True):
+            assert float(sim or 0) == pytest.approx(truth["header"]["stamp_ns"] * 1e-9, abs=1e-9)
+            np.testing.assert_allclose([float(x) for x in q.split(",")], truth["link_quaternion"][link - 1],
+                                       atol=1e-6)
+            np.testing.assert_allclose([float(x) for x in p.split(",")], truth["link_position"][link - 1],
+                                       atol=1e-6)

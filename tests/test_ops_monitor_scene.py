@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import rerun.blueprint as rrb
 from scipy.spatial.transform import Rotation
 
@@ -45,3 +46,29 @@ def test_blueprint_lays_out_the_3d_view_beside_the_plots():
     assert isinstance(bp, rrb.Blueprint)
     assert mon.geometry_from_scenario({"vehicle": {"model": "eelume_2016", "base_link": 1}}).base == 0
     assert mon.geometry_from_scenario({}) is None
+
+
+def test_link_frame_shapes_are_the_world_frame_shapes_once_transformed():
+    """The entity tree's capsule and arrows (in each link's frame, under its Transform3D) land where the
+    world-frame functions put them."""
+    g = mon.Geometry.from_name("eelume_2020")
+    rng = np.random.default_rng(5)
+    pos = rng.normal(size=(9, 3))
+    quat = Rotation.random(9, random_state=6).as_quat()
+    thrust = rng.normal(scale=20.0, size=len(g.thruster_link))
+    start_w, q_w, length_w = mon.link_capsules(pos, quat, g)
+    for i in range(9):
+        start, q_cap, length = mon.local_capsule(g, i)
+        r = Rotation.from_quat(quat[i])
+        np.testing.assert_allclose(pos[i] + r.apply(start), start_w[i], atol=1e-12)
+        np.testing.assert_allclose((r * Rotation.from_quat(q_cap)).as_matrix(),
+                                   Rotation.from_quat(q_w[i]).as_matrix(), atol=1e-12)
+        assert length == pytest.approx(length_w[i])
+    origins_w, vectors_w = mon.thruster_arrows(pos, quat, thrust * 0.01, g)
+    seen = []
+    for li, (idx, points, dirs) in mon.local_thrusters(g).items():
+        r = Rotation.from_quat(quat[li])
+        np.testing.assert_allclose(pos[li] + r.apply(points), origins_w[idx], atol=1e-12)
+        np.testing.assert_allclose(r.apply(dirs * (thrust[idx] * 0.01)[:, None]), vectors_w[idx], atol=1e-12)
+        seen += idx
+    assert sorted(seen) == list(range(len(g.thruster_link)))
