@@ -38,7 +38,6 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
-import pyarrow as pa
 import rerun as rr
 
 from ops import analysis as an
@@ -202,6 +201,17 @@ class Monitor:
 
     # ------------------------------------------------------------------ logging
 
+    def _emit(self, path: str, kind, **fields) -> None:
+        """Log archetype `kind` built from `fields` at `path`: one log call live, a row of a column when the
+        stream is a `ColumnStream` (replay)."""
+        if isinstance(self.rec, ColumnStream):
+            self.rec.emit(path, kind, fields)
+        else:
+            self.rec.log(path, kind(**fields))
+
+    def _scalars(self, path: str, values) -> None:
+        self._emit(path, rr.Scalars, scalars=np.asarray(values, float))
+
     def _series(self, path: str, names: list[str]) -> None:
         self.rec.log(path, rr.SeriesLines(names=names), static=True)
 
@@ -231,13 +241,12 @@ class Monitor:
         if self._geometry_logged != g:
             self._log_robot_static(g)
         for i in range(len(pos)):
-            self.rec.log(f"world/robot/link{i + 1}", rr.Transform3D(translation=pos[i],
-                                                                    quaternion=rr.Quaternion(xyzw=quat[i])))
+            self._emit(f"world/robot/link{i + 1}", rr.Transform3D, translation=pos[i], quaternion=quat[i])
         thrust = np.asarray(msg.get("thrust") or [], float)
         if g.thruster_link and len(thrust) == len(g.thruster_link):
             for li, (idx, points, dirs) in local_thrusters(g).items():
-                self.rec.log(f"world/robot/link{li + 1}/thrust", rr.Arrows3D(
-                    origins=points, vectors=dirs * (thrust[idx] * self.arrow)[:, None], radii=0.01))
+                self._emit(f"world/robot/link{li + 1}/thrust", rr.Arrows3D, origins=points,
+                           vectors=dirs * (thrust[idx] * self.arrow)[:, None], radii=0.01)
 
     def _log_robot_static(self, g: Geometry) -> None:
         """Each link's capsule, in the link's frame (static: it moves with the link's transform)."""
@@ -250,12 +259,12 @@ class Monitor:
                 colors=[color], labels=[f"link{i + 1}"]), static=True)
 
     def _log_truth_plots(self, msg: dict) -> None:
-        self.rec.log("plots/position/state", rr.Scalars(msg["position"]))
-        self.rec.log("plots/orientation/state", rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion"])[0])))
-        self.rec.log("plots/joints/state", rr.Scalars(np.degrees(msg["q"])))
+        self._scalars("plots/position/state", msg["position"])
+        self._scalars("plots/orientation/state", np.degrees(an.euler_zyx(msg["quaternion"])[0]))
+        self._scalars("plots/joints/state", np.degrees(msg["q"]))
         if msg.get("thrust"):
-            self.rec.log("plots/thrusters/actual_n", rr.Scalars(msg["thrust"]))
-        self.rec.log("plots/joint_torque/actual_nm", rr.Scalars(msg["joint_torque"]))
+            self._scalars("plots/thrusters/actual_n", msg["thrust"])
+        self._scalars("plots/joint_torque/actual_nm", msg["joint_torque"])
 
     def _pair(self, truth: dict | None, tel: dict | None) -> None:
         """Errors (truth - reference) once both halves of a tick have arrived (lockstep ticks match)."""
@@ -265,42 +274,41 @@ class Monitor:
             self._tel[int(tel["tick"])] = tel
         for k in sorted(set(self._truth) & set(self._tel)):
             e = an.tracking_errors([self._truth.pop(k)], [self._tel.pop(k)])
-            self.rec.log("plots/error/position", rr.Scalars(e["position"][0]))
-            self.rec.log("plots/error/orientation", rr.Scalars(np.degrees(e["orientation"][0])))
-            self.rec.log("plots/error/joints", rr.Scalars(np.degrees(e["joints"][0])))
+            self._scalars("plots/error/position", e["position"][0])
+            self._scalars("plots/error/orientation", np.degrees(e["orientation"][0]))
+            self._scalars("plots/error/joints", np.degrees(e["joints"][0]))
         for d in (self._truth, self._tel):  # keep a short memory only
             while len(d) > 8:
                 d.pop(min(d))
 
     def _log_telemetry(self, msg: dict) -> None:
-        self.rec.log("plots/position/reference", rr.Scalars(msg["position_d"]))
-        self.rec.log("plots/orientation/reference",
-                     rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion_d"])[0])))
-        self.rec.log("plots/joints/reference", rr.Scalars(np.degrees(msg["q_d"])))
+        self._scalars("plots/position/reference", msg["position_d"])
+        self._scalars("plots/orientation/reference", np.degrees(an.euler_zyx(msg["quaternion_d"])[0]))
+        self._scalars("plots/joints/reference", np.degrees(msg["q_d"]))
         sigma = msg["sigma"]
-        self.rec.log("plots/sigma/base", rr.Scalars(sigma[:6]))
-        self.rec.log("plots/sigma/joints", rr.Scalars(sigma[6:]))
+        self._scalars("plots/sigma/base", sigma[:6])
+        self._scalars("plots/sigma/joints", sigma[6:])
         for k in ("k1", "k2"):
             if msg.get(k):
-                self.rec.log(f"plots/gains/{k}", rr.Scalars(msg[k]))
-        self.rec.log("plots/timing/compute_ms", rr.Scalars([msg.get("compute_ns", 0) * 1e-6]))
-        self.rec.log("plots/timing/budget_ms", rr.Scalars([msg.get("budget_ns", 0) * 1e-6]))
+                self._scalars(f"plots/gains/{k}", msg[k])
+        self._scalars("plots/timing/compute_ms", [msg.get("compute_ns", 0) * 1e-6])
+        self._scalars("plots/timing/budget_ms", [msg.get("budget_ns", 0) * 1e-6])
         ages = msg.get("input_age_ns") or {}
         for name, age in ages.items():
-            self.rec.log(f"plots/timing/input_age_ms/{name.replace('/', '_')}", rr.Scalars([age * 1e-6]))
+            self._scalars(f"plots/timing/input_age_ms/{name.replace('/', '_')}", [age * 1e-6])
         self._pair(None, msg)
 
     def _log_desired(self, msg: dict) -> None:
-        self.rec.log("plots/thrusters/desired_n", rr.Scalars(msg["thrust"]))
-        self.rec.log("plots/joint_torque/desired_nm", rr.Scalars(msg["joint_torque"]))
+        self._scalars("plots/thrusters/desired_n", msg["thrust"])
+        self._scalars("plots/joint_torque/desired_nm", msg["joint_torque"])
 
     def _log_driver(self, msg: dict) -> None:
-        self.rec.log("plots/thrusters/command", rr.Scalars(msg["thruster_command"]))
-        self.rec.log("plots/timing/watchdog", rr.Scalars([float(bool(msg.get("watchdog")))]))
+        self._scalars("plots/thrusters/command", msg["thruster_command"])
+        self._scalars("plots/timing/watchdog", [float(bool(msg.get("watchdog")))])
 
     def _log_mocap(self, msg: dict) -> None:
         valid = bool(msg["valid"])
-        self.rec.log("plots/mocap/valid", rr.Scalars([float(valid)]))
+        self._scalars("plots/mocap/valid", [float(valid)])
         if not valid:
             self.rec.log("world/mocap", rr.Clear(recursive=False))
             return
@@ -323,23 +331,13 @@ COLUMN_ROWS = 2000
 """Rows per entity and archetype that `ColumnStream` gathers before one ``send_columns``."""
 
 
-class _Batch:
-    """A concatenated arrow array as rerun's ComponentColumn takes it."""
-
-    def __init__(self, array: pa.Array):
-        self.array = array
-
-    def as_arrow_array(self) -> pa.Array:
-        return self.array
-
-
 class ColumnStream:
-    """Stands in for the RecordingStream while a log is replayed: each ``log(path, archetype)`` becomes a row
-    of its entity and archetype at the current times (``set_time``), and every `rows` rows (and at `flush`)
-    a group goes out in one ``rerun.send_columns`` call. Static logs, clears and text logs go to the stream
-    at once."""
+    """Stands in for the RecordingStream while a log is replayed: each `Monitor._emit` becomes a row of its
+    entity and archetype at the current times (``set_time``), kept as numpy arrays; every `rows` rows (and at
+    `flush`) a group goes out as one ``rerun.send_columns`` call (``Archetype.columns(...).partition``). Other
+    logs (static ones, clears, text, boxes) go to the stream at once, at the current times."""
 
-    _DIRECT = (rr.Clear, rr.TextLog)
+    _ONE_PER_ROW = (rr.Transform3D,)
 
     def __init__(self, rec: rr.RecordingStream, rows: int = COLUMN_ROWS):
         self.rec, self.rows = rec, rows
@@ -351,31 +349,36 @@ class ColumnStream:
         self.times[timeline] = ("duration", duration) if duration is not None else ("sequence", sequence)
 
     def log(self, path: str, archetype, static: bool = False) -> None:
-        if static or isinstance(archetype, self._DIRECT):
-            for timeline, (kind, value) in self.times.items():
-                self.rec.set_time(timeline, **{kind: value})
-            self.rec.log(path, archetype, static=static)
-            return
-        batches = archetype.as_component_batches()
-        key = (path, tuple(str(b.component_descriptor()) for b in batches), tuple(self.times))
+        for timeline, (kind, value) in self.times.items():
+            self.rec.set_time(timeline, **{kind: value})
+        self.rec.log(path, archetype, static=static)
+
+    def emit(self, path: str, kind, fields: dict) -> None:
+        arrays = {k: np.asarray(v) for k, v in fields.items()}
+        if kind in self._ONE_PER_ROW:
+            arrays = {k: a[None] for k, a in arrays.items()}
+        count = max((len(a) for a in arrays.values() if a.ndim), default=1)
+        arrays = {k: a if a.ndim else np.full(count, a) for k, a in arrays.items()}
+        key = (path, kind, tuple(arrays), tuple(self.times))
         g = self.groups.get(key)
         if g is None:
-            g = self.groups[key] = {"path": path, "descriptors": [b.component_descriptor() for b in batches],
-                                    "times": {t: [] for t in self.times}, "arrays": [[] for _ in batches]}
+            g = self.groups[key] = {"times": {t: [] for t in self.times}, "fields": {k: [] for k in arrays},
+                                    "lengths": []}
         for timeline, (_, value) in self.times.items():
             g["times"][timeline].append(value)
-        for arrays, b in zip(g["arrays"], batches, strict=True):
-            arrays.append(b.as_arrow_array())
-        if len(g["arrays"][0]) >= self.rows:
+        for k, a in arrays.items():
+            g["fields"][k].append(a)
+        g["lengths"].append(count)
+        if len(g["lengths"]) >= self.rows:
             self._send(key)
 
     def _send(self, key: tuple) -> None:
+        path, kind = key[0], key[1]
         g = self.groups.pop(key)
         indexes = [rr.TimeColumn(t, **{self.times.get(t, ("sequence", 0))[0]: values})
                    for t, values in g["times"].items()]
-        columns = [rr.ComponentColumn(d, _Batch(pa.concat_arrays(arrays)), lengths=[len(a) for a in arrays])
-                   for d, arrays in zip(g["descriptors"], g["arrays"], strict=True)]
-        self.rec.send_columns(g["path"], indexes=indexes, columns=columns, strict=True)
+        columns = kind.columns(**{k: np.concatenate(v) for k, v in g["fields"].items()})
+        self.rec.send_columns(path, indexes=indexes, columns=columns.partition(g["lengths"]), strict=True)
         self.sent_calls += 1
 
     def flush(self) -> None:
