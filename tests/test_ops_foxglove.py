@@ -119,3 +119,30 @@ def test_layout_names_only_topics_a_log_has(plant_log):
     topic = r"(/[a-z_]+/[a-z_]+)"
     referenced = set(re.findall('"' + topic, text)) | set(re.findall(topic + r"\.", text))
     assert referenced and referenced <= set(by_topic), referenced - set(by_topic)
+
+
+@pytest.mark.slow
+def test_a_real_run_s_log_carries_the_foxglove_channels_the_scenario_and_its_status(tmp_path):
+    """`ops run` (real processes, real Zenoh): the recorder process writes the /foxglove channels from the
+    scenario's vehicle, attaches the resolved scenario and the launcher's status; no topic has the run id."""
+    import subprocess
+    import sys
+
+    from ops.recorder import read_attachment, read_messages
+
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "inspection_2020_short", "--duration", "1",
+                        "--out", str(tmp_path), "--no-report", "--quiet"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run_dir = next(tmp_path.iterdir())
+    log = run_dir / "run.mcap"
+    msgs = list(read_messages(log))
+    topics = {m.topic for m in msgs}
+    assert all(t.startswith("/") and run_dir.name not in t for t in topics)
+    truth = [m for m in msgs if m.topic == "/plant/truth"]
+    assert len(truth) >= 100 and len([m for m in msgs if m.topic == fx.TRANSFORMS_TOPIC]) == len(truth)
+    assert len([m for m in msgs if m.topic == fx.SCENE_TOPIC]) >= 10  # 10 Hz of 1 s
+    resolved = json.loads((run_dir / "scenario.json").read_text())
+    assert json.loads(read_attachment(log, "scenario.json")) == resolved
+    status = json.loads(read_attachment(log, "status.json"))
+    assert status["known"] == "true" and status["ok"] == "true" and status["exit_code"] == "0"
