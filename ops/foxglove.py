@@ -26,6 +26,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from bus import messages as bm
 from ops.monitor_scene import Geometry
 
 TRANSFORMS_TOPIC, SCENE_TOPIC = "/foxglove/transforms", "/foxglove/scene"
@@ -130,14 +131,50 @@ def x_to(direction) -> tuple[float, float, float, float]:
     return tuple(float(c) for c in q)
 
 
-def frame_transforms(truth: dict, stamp_ns: int) -> dict[str, Any]:
-    """``foxglove.FrameTransforms``: world -> link<i> for every link of a ``plant/truth`` message (a dict)."""
-    ts = stamp(stamp_ns)
-    return {"transforms": [
-        {"timestamp": ts, "parent_frame_id": WORLD, "child_frame_id": link_frame(i), "translation": _v(p),
-         "rotation": _q(q)}
+class _Time(msgspec.Struct):
+    sec: int
+    nsec: int
+
+
+class _Vector3(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+
+
+class _Quaternion(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class _FrameTransform(msgspec.Struct):
+    timestamp: _Time
+    parent_frame_id: str
+    child_frame_id: str
+    translation: _Vector3
+    rotation: _Quaternion
+
+
+class FrameTransforms(msgspec.Struct):
+    """``foxglove.FrameTransforms`` (msgspec encodes it to the JSON the schema describes, fast: the recorder
+    makes one per truth message)."""
+
+    transforms: list[_FrameTransform]
+
+
+_FRAMES = tuple(link_frame(i) for i in range(bm.N_LINKS))
+
+
+def frame_transforms(truth: dict, stamp_ns: int) -> FrameTransforms:
+    """``foxglove.FrameTransforms``: world -> link<i> for every link of a ``plant/truth`` message (a dict with
+    ``link_position`` and ``link_quaternion``)."""
+    ts = _Time(*divmod(max(0, int(stamp_ns)), 1_000_000_000))
+    return FrameTransforms([
+        _FrameTransform(ts, WORLD, _FRAMES[i], _Vector3(*p), _Quaternion(*q))
         for i, (p, q) in enumerate(zip(truth["link_position"], truth["link_quaternion"], strict=True))
-    ]}
+    ])
 
 
 @functools.lru_cache(maxsize=8)
@@ -182,8 +219,8 @@ def scene_update(truth: dict, stamp_ns: int, g: Geometry, arrow_m_per_n: float =
 
 
 class _TruthPoses(msgspec.Struct):
-    link_position: list[list[float]] = []
-    link_quaternion: list[list[float]] = []
+    link_position: list[tuple[float, float, float]] = []
+    link_quaternion: list[tuple[float, float, float, float]] = []
     thrust: list[float] = []
 
 

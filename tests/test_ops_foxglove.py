@@ -10,6 +10,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import jsonschema
+import msgspec
 import numpy as np
 import pytest
 from log_helpers import write_plant_log
@@ -49,7 +50,8 @@ def test_channels_have_foxglove_schemas_and_every_message_validates(plant_log):
             assert (schema.name, schema.encoding, channel.message_encoding) == (name, "jsonschema", "json")
             jsonschema.validate(json.loads(message.data), json.loads(schema.data))
     with pytest.raises(jsonschema.ValidationError):  # the schema does check: a rotation without w fails
-        bad = fx.frame_transforms({"link_position": [[0, 0, 0]], "link_quaternion": [[0, 0, 0, 1]]}, 0)
+        bad = msgspec.to_builtins(fx.frame_transforms({"link_position": [[0, 0, 0]],
+                                                       "link_quaternion": [[0, 0, 0, 1]]}, 0))
         del bad["transforms"][0]["rotation"]["w"]
         jsonschema.validate(bad, fx.SCHEMAS["foxglove.FrameTransforms"])
 
