@@ -43,12 +43,14 @@ from scipy.spatial.transform import Rotation
 
 TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
 MOCAP, DRIVER, CLOCK, EVENTS = "mocap/pose", "driver/command", "clock", "ops/events"
+DERIVED_PREFIX = "foxglove/"
+"""Channels the recorder derives for viewers (ops.foxglove); `read_mcap` leaves them out of `topics`."""
 
 
 @dataclass
 class RunLog:
     """Decoded contents of one MCAP: ``topics[suffix]`` holds the messages (dicts) of ``aiauv/<run>/<suffix>``
-    in file order."""
+    (MCAP topic ``/<suffix>``) in file order; `run_id` from the metadata ``recorder.run``."""
 
     path: Path
     run_id: str = ""
@@ -64,10 +66,9 @@ class RunLog:
 
 
 def _split_topic(topic: str) -> tuple[str, str]:
-    parts = topic.split("/", 2)
-    if len(parts) == 3 and parts[0] == "aiauv":
-        return parts[1], parts[2]
-    return "", topic
+    from ops.recorder import split_topic  # one naming rule: /<suffix>, or aiauv/<run>/<suffix> in old logs
+
+    return split_topic(topic)
 
 
 def read_mcap(path: str | Path) -> RunLog:
@@ -86,6 +87,8 @@ def read_mcap(path: str | Path) -> RunLog:
                     channels[record.id] = _split_topic(record.topic)
                 elif isinstance(record, Message):
                     run_id, suffix = channels.get(record.channel_id, ("", f"channel{record.channel_id}"))
+                    if suffix.startswith(DERIVED_PREFIX):
+                        continue
                     log.run_id = log.run_id or run_id
                     try:
                         msg = decoder.decode(record.data)
@@ -96,6 +99,8 @@ def read_mcap(path: str | Path) -> RunLog:
                     log.messages_read += 1
                 elif isinstance(record, Metadata):
                     log.metadata[record.name] = dict(record.metadata)
+                    if record.name == "recorder.run":
+                        log.run_id = log.run_id or record.metadata.get("run_id", "")
             log.complete = True
         except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
             log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
@@ -539,6 +544,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-report", action="store_true", help="only metrics.json and the terminal table")
     p.add_argument("--out", help="also write the comparison table (Markdown) to this file")
     p.add_argument("--angles", choices=("deg", "rad"), default="deg", help="angle unit of the comparison")
+    from ops.jsonout import add_json_flag, emit
+
+    add_json_flag(p)
     args = p.parse_args(argv)
     try:
         tables = [thesis_tables.parse_ref(t) for t in args.thesis]
@@ -546,15 +554,22 @@ def main(argv: list[str] | None = None) -> int:
         for run in args.runs:
             m = analyze(run, report=not args.no_report, window=tuple(args.window) if args.window else None)
             results.append((report_mod.run_label(m, run), m))
-            print(report_mod.terminal_summary(m, title=str(run)))
+            if not args.json:
+                print(report_mod.terminal_summary(m, title=str(run)))
     except ValueError as exc:
         print(f"ops analyze: {exc}", file=sys.stderr)
         return 2
+    text = ""
     if len(results) > 1 or tables:
         text = report_mod.comparison_markdown(results, tables, angles=args.angles)
-        print(text)
+        if not args.json:
+            print(text)
         if args.out:
             Path(args.out).write_text(text)
+    if args.json:
+        emit({"runs": [{"run": str(run), "label": label, "metrics": m}
+                       for run, (label, m) in zip(args.runs, results, strict=True)],
+              "comparison_markdown": text})
     return 0
 
 

@@ -1,20 +1,26 @@
 """Rerun monitoring of a run: live from the bus (`attach`) or from a finished MCAP (`replay`) (DESIGN §9).
 
 `Monitor` is the pure part (no Zenoh): it takes messages (key suffix, JSON payload) and logs them to a
-`rerun.RecordingStream` on the timeline ``sim_time``:
+`rerun.RecordingStream` on two timelines, ``sim_time`` (the message's stamp less the clock's offset) and
+``tick`` (the lockstep tick the message belongs to):
 
-- ``world/links``: the 9 links from ``plant/truth`` (capsules of the vehicle description's lengths and radii;
-  a line through the link centres when no description is known), ``world/mocap`` the measured base-link pose
-  (a box; cleared while frames are invalid), ``world/thrust`` one arrow per thruster (actual thrust,
-  ``arrow_m_per_n`` metres per newton, from the thruster's point along its direction);
+- ``world/robot/link<i>``: an entity per link (i = 1..9) whose ``Transform3D`` is the link's pose from
+  ``plant/truth`` (centre, orientation); under it, in the link's own frame, ``capsule`` (static: the vehicle
+  description's length and radius) and ``thrust`` (one arrow per thruster on that link: actual thrust,
+  ``arrow_m_per_n`` metres per newton, from the thruster's point along its direction). Without a vehicle
+  description, ``world/links`` is a line through the link centres. ``world/mocap`` is the measured base-link
+  pose (a box; cleared while frames are invalid);
 - ``plots/...``: references and states (position, zyx Euler angles in degrees, joints), their errors, sigma,
   adaptive gains k1/k2, thruster commands and forces, joint torques, controller compute time and budget, input
   ages and mocap validity; ``events`` the ops/events text log;
 - `blueprint()` lays these out (3D view beside tabs of time series).
 
 The monitor must never slow the rig: the bus's passive subscription only queues samples on Zenoh's thread; the
-monitor decimates in sim time (`scene_hz` for the 3D scene, `plot_hz` for the plots), decodes only what it
-logs, and drops the oldest samples of a backlog larger than `max_backlog` (counted in `stats`).
+monitor decimates in sim time (`scene_hz` for the 3D scene, `plot_hz` for the plots; None: every message),
+decodes only what it logs, and drops the oldest samples of a backlog larger than `max_backlog` (counted in
+`stats`). `replay` logs every message of a finished log (no decimation) and sends them as columns
+(``rerun.send_columns``, one call per entity and archetype per `COLUMN_ROWS` rows) instead of a log call per
+message.
 Sim time: stamp_ns - offset, the offset learned from the first ``clock`` message (stamp_ns - sim_ns: zero in
 lockstep, the start instant in real time); until then messages are not logged (counted as ``early``).
 """
@@ -35,7 +41,7 @@ import numpy as np
 import rerun as rr
 
 from ops import analysis as an
-from ops.monitor_scene import Geometry, geometry_from_scenario, link_capsules, thruster_arrows
+from ops.monitor_scene import Geometry, geometry_from_scenario, local_capsule, local_thrusters
 from ops.monitor_sink import close_recording, default_sink, open_recording, parse_sink
 
 NODE = "monitor"
@@ -75,14 +81,18 @@ def _names(prefix: str, n: int) -> list[str]:
 class Monitor:
     """Messages in, Rerun log calls out (see the module docstring)."""
 
-    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *, scene_hz: float = 20.0,
-                 plot_hz: float = 50.0, arrow_m_per_n: float = 0.01, offset_ns: int | None = None,
-                 max_backlog: int = 5000, infer_geometry: bool = True):
+    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *,
+                 scene_hz: float | None = 20.0, plot_hz: float | None = 50.0, arrow_m_per_n: float = 0.01,
+                 offset_ns: int | None = None, max_backlog: int = 5000, infer_geometry: bool = True):
         for name, v in (("scene_hz", scene_hz), ("plot_hz", plot_hz), ("arrow_m_per_n", arrow_m_per_n)):
+            if v is None and name != "arrow_m_per_n":
+                continue
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"monitor {name} must be a positive number, got {v!r}")
         self.rec, self.geometry = rec, geometry
-        self.scene_dt, self.plot_dt, self.arrow = 1.0 / scene_hz, 1.0 / plot_hz, arrow_m_per_n
+        self.scene_dt = 0.0 if scene_hz is None else 1.0 / scene_hz
+        self.plot_dt = 0.0 if plot_hz is None else 1.0 / plot_hz
+        self.arrow = arrow_m_per_n
         self.offset_ns, self.max_backlog, self.infer_geometry = offset_ns, max_backlog, infer_geometry
         self.stats = Stats()
         self.stopped = False
@@ -90,6 +100,8 @@ class Monitor:
         self._truth: dict[int, dict] = {}
         self._tel: dict[int, dict] = {}
         self._static_done = False
+        self._tick = 0
+        self._geometry_logged: Geometry | None = None
 
     # ------------------------------------------------------------------ intake
 
@@ -119,6 +131,7 @@ class Monitor:
             self.stats.early += 1
             return False
         t = (stamp - self.offset_ns) * 1e-9
+        self._tick = head.tick if head.tick >= 0 else self._tick
         if suffix == "ops/events":
             return self._log(suffix, payload, t, self._log_event)
         if suffix == "plant/truth":
@@ -148,6 +161,8 @@ class Monitor:
         return self._log(suffix, payload, t, handler)
 
     def _due(self, what: str, t: float, dt: float) -> bool:
+        if dt <= 0.0:
+            return True
         last = self._last.get(what)
         if last is not None and last <= t < last + dt * 0.999:
             return False
@@ -182,8 +197,20 @@ class Monitor:
         if not self._static_done:
             self._log_static()
         self.rec.set_time("sim_time", duration=t)
+        self.rec.set_time("tick", sequence=self._tick)
 
     # ------------------------------------------------------------------ logging
+
+    def _emit(self, path: str, kind, **fields) -> None:
+        """Log archetype `kind` built from `fields` at `path`: one log call live, a row of a column when the
+        stream is a `ColumnStream` (replay)."""
+        if isinstance(self.rec, ColumnStream):
+            self.rec.emit(path, kind, fields)
+        else:
+            self.rec.log(path, kind(**fields))
+
+    def _scalars(self, path: str, values) -> None:
+        self._emit(path, rr.Scalars, scalars=np.asarray(values, float))
 
     def _series(self, path: str, names: list[str]) -> None:
         self.rec.log(path, rr.SeriesLines(names=names), static=True)
@@ -206,27 +233,38 @@ class Monitor:
         quat = np.asarray(msg["link_quaternion"], float)
         if self.geometry is None and self.infer_geometry:  # the thruster count tells the 2020 from the 2016
             self.infer_geometry = False
-            model = {12: "eelume_2020", 7: "eelume_2016"}.get(len(msg.get("thrust") or []))
-            self.geometry = Geometry.from_name(model) if model else None
+            self.geometry = Geometry.from_thruster_count(len(msg.get("thrust") or []))
         g = self.geometry
         if g is None or len(g.lengths) != len(pos):
             self.rec.log("world/links", rr.LineStrips3D([pos], radii=0.05))
             return
-        start, q_cap, lengths = link_capsules(pos, quat, g)
-        self.rec.log("world/links", rr.Capsules3D(lengths=lengths, radii=g.radii, translations=start,
-                                                  quaternions=q_cap, labels=_names("link", len(pos))))
+        if self._geometry_logged != g:
+            self._log_robot_static(g)
+        for i in range(len(pos)):
+            self._emit(f"world/robot/link{i + 1}", rr.Transform3D, translation=pos[i], quaternion=quat[i])
         thrust = np.asarray(msg.get("thrust") or [], float)
         if g.thruster_link and len(thrust) == len(g.thruster_link):
-            origins, vectors = thruster_arrows(pos, quat, thrust * self.arrow, g)
-            self.rec.log("world/thrust", rr.Arrows3D(origins=origins, vectors=vectors, radii=0.01))
+            for li, (idx, points, dirs) in local_thrusters(g).items():
+                self._emit(f"world/robot/link{li + 1}/thrust", rr.Arrows3D, origins=points,
+                           vectors=dirs * (thrust[idx] * self.arrow)[:, None], radii=0.01)
+
+    def _log_robot_static(self, g: Geometry) -> None:
+        """Each link's capsule, in the link's frame (static: it moves with the link's transform)."""
+        self._geometry_logged = g
+        for i in range(len(g.lengths)):
+            start, q_cap, length = local_capsule(g, i)
+            color = (255, 160, 0) if i == g.base else (190, 200, 210)
+            self.rec.log(f"world/robot/link{i + 1}/capsule", rr.Capsules3D(
+                lengths=[length], radii=[g.radii[i]], translations=[start], quaternions=[q_cap],
+                colors=[color], labels=[f"link{i + 1}"]), static=True)
 
     def _log_truth_plots(self, msg: dict) -> None:
-        self.rec.log("plots/position/state", rr.Scalars(msg["position"]))
-        self.rec.log("plots/orientation/state", rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion"])[0])))
-        self.rec.log("plots/joints/state", rr.Scalars(np.degrees(msg["q"])))
+        self._scalars("plots/position/state", msg["position"])
+        self._scalars("plots/orientation/state", np.degrees(an.euler_zyx(msg["quaternion"])[0]))
+        self._scalars("plots/joints/state", np.degrees(msg["q"]))
         if msg.get("thrust"):
-            self.rec.log("plots/thrusters/actual_n", rr.Scalars(msg["thrust"]))
-        self.rec.log("plots/joint_torque/actual_nm", rr.Scalars(msg["joint_torque"]))
+            self._scalars("plots/thrusters/actual_n", msg["thrust"])
+        self._scalars("plots/joint_torque/actual_nm", msg["joint_torque"])
 
     def _pair(self, truth: dict | None, tel: dict | None) -> None:
         """Errors (truth - reference) once both halves of a tick have arrived (lockstep ticks match)."""
@@ -236,42 +274,41 @@ class Monitor:
             self._tel[int(tel["tick"])] = tel
         for k in sorted(set(self._truth) & set(self._tel)):
             e = an.tracking_errors([self._truth.pop(k)], [self._tel.pop(k)])
-            self.rec.log("plots/error/position", rr.Scalars(e["position"][0]))
-            self.rec.log("plots/error/orientation", rr.Scalars(np.degrees(e["orientation"][0])))
-            self.rec.log("plots/error/joints", rr.Scalars(np.degrees(e["joints"][0])))
+            self._scalars("plots/error/position", e["position"][0])
+            self._scalars("plots/error/orientation", np.degrees(e["orientation"][0]))
+            self._scalars("plots/error/joints", np.degrees(e["joints"][0]))
         for d in (self._truth, self._tel):  # keep a short memory only
             while len(d) > 8:
                 d.pop(min(d))
 
     def _log_telemetry(self, msg: dict) -> None:
-        self.rec.log("plots/position/reference", rr.Scalars(msg["position_d"]))
-        self.rec.log("plots/orientation/reference",
-                     rr.Scalars(np.degrees(an.euler_zyx(msg["quaternion_d"])[0])))
-        self.rec.log("plots/joints/reference", rr.Scalars(np.degrees(msg["q_d"])))
+        self._scalars("plots/position/reference", msg["position_d"])
+        self._scalars("plots/orientation/reference", np.degrees(an.euler_zyx(msg["quaternion_d"])[0]))
+        self._scalars("plots/joints/reference", np.degrees(msg["q_d"]))
         sigma = msg["sigma"]
-        self.rec.log("plots/sigma/base", rr.Scalars(sigma[:6]))
-        self.rec.log("plots/sigma/joints", rr.Scalars(sigma[6:]))
+        self._scalars("plots/sigma/base", sigma[:6])
+        self._scalars("plots/sigma/joints", sigma[6:])
         for k in ("k1", "k2"):
             if msg.get(k):
-                self.rec.log(f"plots/gains/{k}", rr.Scalars(msg[k]))
-        self.rec.log("plots/timing/compute_ms", rr.Scalars([msg.get("compute_ns", 0) * 1e-6]))
-        self.rec.log("plots/timing/budget_ms", rr.Scalars([msg.get("budget_ns", 0) * 1e-6]))
+                self._scalars(f"plots/gains/{k}", msg[k])
+        self._scalars("plots/timing/compute_ms", [msg.get("compute_ns", 0) * 1e-6])
+        self._scalars("plots/timing/budget_ms", [msg.get("budget_ns", 0) * 1e-6])
         ages = msg.get("input_age_ns") or {}
         for name, age in ages.items():
-            self.rec.log(f"plots/timing/input_age_ms/{name.replace('/', '_')}", rr.Scalars([age * 1e-6]))
+            self._scalars(f"plots/timing/input_age_ms/{name.replace('/', '_')}", [age * 1e-6])
         self._pair(None, msg)
 
     def _log_desired(self, msg: dict) -> None:
-        self.rec.log("plots/thrusters/desired_n", rr.Scalars(msg["thrust"]))
-        self.rec.log("plots/joint_torque/desired_nm", rr.Scalars(msg["joint_torque"]))
+        self._scalars("plots/thrusters/desired_n", msg["thrust"])
+        self._scalars("plots/joint_torque/desired_nm", msg["joint_torque"])
 
     def _log_driver(self, msg: dict) -> None:
-        self.rec.log("plots/thrusters/command", rr.Scalars(msg["thruster_command"]))
-        self.rec.log("plots/timing/watchdog", rr.Scalars([float(bool(msg.get("watchdog")))]))
+        self._scalars("plots/thrusters/command", msg["thruster_command"])
+        self._scalars("plots/timing/watchdog", [float(bool(msg.get("watchdog")))])
 
     def _log_mocap(self, msg: dict) -> None:
         valid = bool(msg["valid"])
-        self.rec.log("plots/mocap/valid", rr.Scalars([float(valid)]))
+        self._scalars("plots/mocap/valid", [float(valid)])
         if not valid:
             self.rec.log("world/mocap", rr.Clear(recursive=False))
             return
@@ -290,11 +327,71 @@ class Monitor:
             self.stopped = True
 
 
-def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None,
-           **monitor_kw) -> Stats:
+COLUMN_ROWS = 2000
+"""Rows per entity and archetype that `ColumnStream` gathers before one ``send_columns``."""
+
+
+class ColumnStream:
+    """Stands in for the RecordingStream while a log is replayed: each `Monitor._emit` becomes a row of its
+    entity and archetype at the current times (``set_time``), kept as numpy arrays; every `rows` rows (and at
+    `flush`) a group goes out as one ``rerun.send_columns`` call (``Archetype.columns(...).partition``). Other
+    logs (static ones, clears, text, boxes) go to the stream at once, at the current times."""
+
+    _ONE_PER_ROW = (rr.Transform3D,)
+
+    def __init__(self, rec: rr.RecordingStream, rows: int = COLUMN_ROWS):
+        self.rec, self.rows = rec, rows
+        self.times: dict[str, tuple[str, float | int]] = {}
+        self.groups: dict[tuple, dict] = {}
+        self.sent_calls = 0
+
+    def set_time(self, timeline: str, *, duration: float | None = None, sequence: int | None = None) -> None:
+        self.times[timeline] = ("duration", duration) if duration is not None else ("sequence", sequence)
+
+    def log(self, path: str, archetype, static: bool = False) -> None:
+        for timeline, (kind, value) in self.times.items():
+            self.rec.set_time(timeline, **{kind: value})
+        self.rec.log(path, archetype, static=static)
+
+    def emit(self, path: str, kind, fields: dict) -> None:
+        arrays = {k: np.asarray(v) for k, v in fields.items()}
+        if kind in self._ONE_PER_ROW:
+            arrays = {k: a[None] for k, a in arrays.items()}
+        count = max((len(a) for a in arrays.values() if a.ndim), default=1)
+        arrays = {k: a if a.ndim else np.full(count, a) for k, a in arrays.items()}
+        key = (path, kind, tuple(arrays), tuple(self.times))
+        g = self.groups.get(key)
+        if g is None:
+            g = self.groups[key] = {"times": {t: [] for t in self.times}, "fields": {k: [] for k in arrays},
+                                    "lengths": []}
+        for timeline, (_, value) in self.times.items():
+            g["times"][timeline].append(value)
+        for k, a in arrays.items():
+            g["fields"][k].append(a)
+        g["lengths"].append(count)
+        if len(g["lengths"]) >= self.rows:
+            self._send(key)
+
+    def _send(self, key: tuple) -> None:
+        path, kind = key[0], key[1]
+        g = self.groups.pop(key)
+        indexes = [rr.TimeColumn(t, **{self.times.get(t, ("sequence", 0))[0]: values})
+                   for t, values in g["times"].items()]
+        columns = kind.columns(**{k: np.concatenate(v) for k, v in g["fields"].items()})
+        self.rec.send_columns(path, indexes=indexes, columns=columns.partition(g["lengths"]), strict=True)
+        self.sent_calls += 1
+
+    def flush(self) -> None:
+        for key in list(self.groups):
+            self._send(key)
+
+
+def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None, *,
+           columns: bool = True, **monitor_kw) -> Stats:
     """Send a finished (or killed writer's) MCAP to Rerun; returns the monitor's counts. Without a sink:
-    spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Decimation as live, unless
-    `scene_hz`/`plot_hz` say otherwise."""
+    spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Every message is logged (no
+    decimation unless `scene_hz`/`plot_hz` are given), sent as columns (`ColumnStream`; ``columns=False``:
+    one log call per message, as live)."""
     mcap_path = Path(mcap_path)
     log = an.read_mcap(mcap_path)
     rrd = mcap_path.with_suffix(".rrd")
@@ -302,12 +399,17 @@ def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometr
     clocks = log.get("clock")
     offset = (clocks[0]["header"]["stamp_ns"] - clocks[0]["sim_ns"]) if clocks else an.start_ns(log)
     rec = open_recording(log.run_id or mcap_path.stem, sink)
-    mon = Monitor(rec, geometry, offset_ns=offset, **monitor_kw)
+    monitor_kw.setdefault("scene_hz", None)
+    monitor_kw.setdefault("plot_hz", None)
+    stream = ColumnStream(rec) if columns else rec
+    mon = Monitor(stream, geometry, offset_ns=offset, **monitor_kw)
     enc = msgspec.json.Encoder()
     items = sorted(((m["header"]["stamp_ns"], s, m) for s, msgs in log.topics.items() for m in msgs),
                    key=lambda x: x[0])
     for _, suffix, m in items:
         mon.handle(suffix, enc.encode(m))
+    if columns:
+        stream.flush()
     close_recording(rec)
     return mon.stats
 
@@ -363,12 +465,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", nargs="+", metavar="SINK", help="spawn | connect [URL] | save PATH")
     p.add_argument("--replay", metavar="FILE.mcap", help="send a finished log instead of following a run")
     p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
-    p.add_argument("--plot-hz", type=float, default=50.0, help="plots logged at most this often (sim time)")
-    p.add_argument("--scene-hz", type=float, default=20.0, help="3D scene logged at most this often")
+    p.add_argument("--plot-hz", type=float, help="plots logged at most this often (sim time; default 50 Hz "
+                                                  "live, every message in a replay)")
+    p.add_argument("--scene-hz", type=float, help="3D scene logged at most this often (default 20 Hz live)")
     args = p.parse_args(argv)
     try:
         sink = args.rerun or None
-        rates = {"plot_hz": args.plot_hz, "scene_hz": args.scene_hz}
+        rates = {k: v for k, v in (("plot_hz", args.plot_hz), ("scene_hz", args.scene_hz)) if v is not None}
         if args.replay:
             stats = replay(args.replay, sink, **rates)
         else:
