@@ -337,13 +337,20 @@ def finish(rig: Rig, result: Loop) -> dict[str, dict]:
 
 def recorder(run_dir: Path, run_id: str, resolved: Mapping[str, Any]):
     """The run's `ops.recorder.McapLog` at ``run_dir/run.mcap``, with the metadata the recorder process
-    writes (``recorder.run``: pid and the scenario's name, mode, seed, duration, command delay)."""
+    writes (``recorder.run``: pid and the scenario's name, mode, seed, duration, command delay), the
+    Foxglove channels and the resolved scenario attached."""
     from ops.launcher import MCAP_NAME
     from ops.recorder import McapLog
 
     run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # as ops.recorder.main
     meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
-    return McapLog(Path(run_dir) / MCAP_NAME, run_id, metadata={"pid": str(os.getpid()), **meta})
+    from ops.foxglove import FoxgloveScene
+    from ops.monitor_scene import geometry_from_scenario
+
+    resolved_file = Path(run_dir) / "scenario.json"
+    return McapLog(Path(run_dir) / MCAP_NAME, run_id, metadata={"pid": str(os.getpid()), **meta},
+                   foxglove=FoxgloveScene(geometry_from_scenario(resolved)),
+                   scenario=resolved_file.read_bytes() if resolved_file.exists() else None)
 
 
 def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool = True, out=None,

@@ -26,13 +26,18 @@ from ops import scenario as scenarios
 from ops.recorder import read_messages, read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA_TOPICS = sorted(set(TOPICS) - {"ops/events"})
+FOXGLOVE = ["/foxglove/scene", "/foxglove/transforms"]  # derived by the recorder from plant/truth
+DATA_TOPICS = sorted(set(TOPICS) - {"ops/events"}) + FOXGLOVE
+RECORDED = set(TOPICS) | set(FOXGLOVE)
 
 
 def by_suffix(mcap: Path) -> dict[str, list[bytes]]:
     """The payloads of an MCAP file per topic suffix (the longest bus suffix the channel's topic ends in)."""
     out: dict[str, list[bytes]] = {}
     for m in read_messages(mcap):
+        if m.topic.startswith("/foxglove/"):  # derived by the recorder from plant/truth: compared too
+            out.setdefault(m.topic, []).append(m.data)
+            continue
         suffix = max((s for s in TOPICS if m.topic.endswith(s)), key=len)
         out.setdefault(suffix, []).append(m.data)
     return out
@@ -79,9 +84,9 @@ def test_lab_profile_with_faults_records_the_zenoh_rigs_bytes(tmp_path):
     of messages with the same bytes on both transports (telemetry: all but its wall-clock fields)."""
     runs = both(tmp_path, "inspection_2020_short", LAB_FAULTS)
     (z, _), (i, run_dir) = runs["zenoh"], runs["inproc"]
-    assert set(z) == set(i) == set(TOPICS)
+    assert set(z) == set(i) == RECORDED
     for suffix in DATA_TOPICS:
-        assert len(z[suffix]) == len(i[suffix]) == 301, suffix
+        assert len(z[suffix]) == len(i[suffix]) == (31 if suffix == "/foxglove/scene" else 301), suffix
         assert comparable(suffix, z[suffix]) == comparable(suffix, i[suffix]), f"{suffix} differs"
     # ... and the comparison is not that of two empty or trivial runs: the faults acted, on both
     poses = [msgspec.json.decode(p) for p in i["mocap/pose"]]
@@ -100,7 +105,7 @@ def test_lab_profile_with_faults_records_the_zenoh_rigs_bytes(tmp_path):
     # the in-process run directory: what ops run writes, less the processes
     assert (run_dir / "logs" / "inproc.log").is_file() and not (run_dir / "processes.json").exists()
     summary = read_summary(run_dir / launcher.MCAP_NAME)
-    assert summary["gaps"] == 0 and summary["messages"] == sum(len(v) for v in i.values())
+    assert summary["gaps"] == 0 and summary["messages"] == sum(len(v) for k, v in i.items() if k not in FOXGLOVE)
     kinds = [msgspec.json.decode(p)["kind"] for p in i["ops/events"]]
     assert kinds[:2] == ["arm", "start"] and kinds.count("fault") == 2 and kinds[-2:] == ["disarm", "stop"]
 
@@ -228,7 +233,7 @@ def test_the_study_api_arrays_are_the_recorded_messages(tmp_path):
     assert json.loads((res.run_dir / "status.json").read_text())["ok"]
     assert (res.run_dir / "scenario.json").is_file()
     recorded = by_suffix(res.run_dir / launcher.MCAP_NAME)
-    for suffix in DATA_TOPICS:
+    for suffix in sorted(set(TOPICS) - {"ops/events"}):
         assert [encode(m) for m in res.messages[suffix]] == recorded[suffix], suffix
     truth = [msgspec.json.decode(p) for p in recorded["plant/truth"]]
     assert res.position.tolist() == [t["position"] for t in truth] and len(res.t) == 101
