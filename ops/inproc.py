@@ -368,6 +368,8 @@ def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool 
 
     def show(k: int, end: str = "") -> None:
         now = time.monotonic()
+        if k == 0 and not end:
+            bar.started_wall = now  # the real-time factor from the first tick, as on Zenoh
         if end or now - shown[0] >= (0.1 if tty else 2.0):
             shown[0] = now
             bar.sim_s, bar.ticks = k * rig.period_s, k
