@@ -10,6 +10,9 @@ arm, supervise to the end, stop in a safe order, leave a run directory.
   exit, or any exit before the run's end), when a node reports ``stall``/``error`` on ``ops/events``, or when
   the
   run stops answering: no clock progress for ``scenario.stall_timeout_s`` of wall time.
+- A rig node's clean exit (code 0) counts as the run's end once the clock stream has reached the duration;
+  the supervisor waits up to ``stall_timeout_s`` for the stream to catch up (on a loaded host it lags by
+  seconds), and so it does, once every rig node has exited, before the recorder is stopped.
 - Stop order (`STOP_RANKS`): a ``disarm`` event, then controller and thruster driver (thrust goes to zero),
 then
   plant and mocap bridge, then the monitor, the recorder last; each rank gets SIGTERM, then SIGKILL after its
