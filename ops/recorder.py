@@ -11,7 +11,10 @@ time; a payload without a readable header takes the previous message's), so Foxg
 own; **publish_time is the wall instant (CLOCK_MONOTONIC) the recorder received it** (the publish instant
 plus one hop). With a `FoxgloveScene` (`ops.foxglove`) each ``plant/truth`` also gives
 ``/foxglove/transforms`` and ``/foxglove/scene`` messages (Foxglove's well-known schemas) at the same log
-time.
+time; with ``defer_derived`` (the process) they are made only while no bus message waits (`derive_pending`),
+so that the bus's messages always come first: what is still pending at `finish()` is derived for at most
+`DERIVE_AT_FINISH_S`, and what could not be derived (or exceeded `MAX_PENDING`) is counted in the summary
+(``derived_skipped``).
 Chunks are compressed (zstd) and closed when they
 exceed `chunk_size` bytes *or* have been open `max_chunk_age_s` seconds, whichever comes first, and every
 closed
@@ -39,6 +42,7 @@ once subscribed (so the start barrier guarantees nothing is missed), and finishe
 from __future__ import annotations
 
 import argparse
+import collections
 import io
 import json
 import os
@@ -64,6 +68,7 @@ MAX_CHUNK_AGE_S = 0.5
 SUMMARY_NAME = "recorder.summary"
 CLOSE_TIMEOUT_S = 2.0
 PROFILE = "aiauv"
+MAX_PENDING, DERIVE_AT_FINISH_S = 6000, 1.0
 STATUS_NAME = "run.status"
 TIMES = {
     "log_time": "header.stamp_ns: sim time in lockstep, CLOCK_MONOTONIC in real time [ns]",
@@ -194,6 +199,7 @@ class McapLog:
         metadata: dict[str, str] | None = None,
         foxglove: FoxgloveScene | None = None,
         scenario: bytes | None = None,
+        defer_derived: bool = False,
     ):
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size!r}")
@@ -221,6 +227,9 @@ class McapLog:
         self.foxglove = foxglove
         self.derived: dict[str, int] = {}
         """Messages written on channels derived here (the Foxglove ones), per topic."""
+        self.defer_derived = defer_derived
+        self._pending: collections.deque[tuple[bytes, int, int]] = collections.deque()
+        self.derived_skipped = 0
         self.status: dict[str, str] = {}
         self._stop_reason: str | None = None
         self._last_log_ns = 0
@@ -277,14 +286,38 @@ class McapLog:
         if suffix == "ops/events":
             self._note_event(payload)
         elif suffix == "plant/truth" and self.foxglove is not None:
-            for topic, schema, data in self.foxglove.derive(payload, log_ns):
-                self._writer.add_message(self._derived_channel(topic, schema), log_time=log_ns, data=data,
-                                         publish_time=now, sequence=self.derived.get(topic, 0) & 0xFFFFFFFF)
-                self.derived[topic] = self.derived.get(topic, 0) + 1
+            if self.defer_derived:
+                self._pending.append((bytes(payload), log_ns, now))
+                if len(self._pending) > MAX_PENDING:
+                    self._pending.popleft()
+                    self.derived_skipped += 1
+            else:
+                self._derive(bytes(payload), log_ns, now)
         if self._chunk_opened_ns is None:
             self._chunk_opened_ns = time.monotonic_ns()
         self.maybe_flush()
         return True
+
+    def _derive(self, payload: bytes, log_ns: int, recv_ns: int) -> None:
+        for topic, schema, data in self.foxglove.derive(payload, log_ns):
+            self._writer.add_message(self._derived_channel(topic, schema), log_time=log_ns, data=data,
+                                     publish_time=recv_ns, sequence=self.derived.get(topic, 0) & 0xFFFFFFFF)
+            self.derived[topic] = self.derived.get(topic, 0) + 1
+
+    @property
+    def pending(self) -> int:
+        """Truth messages whose Foxglove messages are deferred and not made yet."""
+        return len(self._pending)
+
+    def derive_pending(self, budget_s: float = 0.0) -> int:
+        """Derive the deferred Foxglove messages, oldest first: one truth message's, then more while
+        `budget_s` lasts; how many are left."""
+        end = time.monotonic() + budget_s
+        while self._pending:
+            self._derive(*self._pending.popleft())
+            if time.monotonic() >= end:
+                break
+        return len(self._pending)
 
     def _note_event(self, payload: bytes) -> None:
         """The run status from the launcher's status event (or the last stop event's reason)."""
@@ -336,12 +369,15 @@ class McapLog:
             "wall_s": (time.time_ns() - self.started_ns) / 1e9,
             "topics": {k: v.as_dict() for k, v in sorted(self.stats.items())},
             "derived": dict(sorted(self.derived.items())),
+            "derived_skipped": self.derived_skipped + len(self._pending),
         }
 
     def finish(self) -> dict[str, Any]:
         """Write the summary metadata, the MCAP summary section and footer; close the file. Idempotent."""
         if self.finished:
             return self.summary()
+        if self._pending and not self.finished:
+            self.derive_pending(DERIVE_AT_FINISH_S)
         summary = self.summary()
         meta = {
             "json": json.dumps(summary, sort_keys=True),
@@ -477,6 +513,7 @@ def main(argv: list[str] | None = None) -> int:
         metadata={"pid": str(os.getpid()), **run_meta},
         foxglove=None if args.no_foxglove else FoxgloveScene(geometry_from_scenario(resolved)),
         scenario=scenario_bytes,
+        defer_derived=True,
     )
     session = open_session(resolve(section))
     try:
@@ -484,11 +521,13 @@ def main(argv: list[str] | None = None) -> int:
         _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))  # noqa: F841
         print(f"recorder: recording {keys.run_all(args.run_id)} to {args.out}", flush=True)
         while not stop.is_set():
-            item = sub.get(timeout_s=0.1)
+            item = sub.get(timeout_s=0.0 if log.pending else 0.1)
             if item is not None:
                 log.write(item[0], item[1], item[2])
                 for key, payload, recv_ns in sub.drain():
                     log.write(key, payload, recv_ns)
+            elif log.pending:  # nothing waits: one truth message's deferred Foxglove messages
+                log.derive_pending()
             log.maybe_flush()
         # Stopped: keep what is still in flight (the launcher's last events go out just before it stops
         # us) until the run has been quiet for QUIET_S (DRAIN_MAX_S at most: inside the launcher's grace).

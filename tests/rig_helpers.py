@@ -59,13 +59,17 @@ class Log:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.messages: list[LoggedMessage] = list(read_messages(self.path))
+        self.messages: list[LoggedMessage] = []  # the bus's messages; the /foxglove/* channels in `derived`
         self.summary = read_summary(self.path)
         self.run_ids = {self.summary["run_id"]} if self.summary else set()
         self.by_suffix: dict[str, list[LoggedMessage]] = defaultdict(list)
-        self.derived: dict[str, list[LoggedMessage]] = defaultdict(list)  # the /foxglove/* channels
-        for m in self.messages:
-            (self.derived if m.suffix.startswith("foxglove/") else self.by_suffix)[m.suffix].append(m)
+        self.derived: dict[str, list[LoggedMessage]] = defaultdict(list)
+        for m in read_messages(self.path):
+            if m.suffix.startswith("foxglove/"):
+                self.derived[m.suffix].append(m)
+            else:
+                self.messages.append(m)
+                self.by_suffix[m.suffix].append(m)
 
     def suffixes(self) -> set[str]:
         return set(self.by_suffix)

@@ -148,3 +148,30 @@ def test_a_real_run_s_log_carries_the_foxglove_channels_the_scenario_and_its_sta
     assert json.loads(read_attachment(log, "scenario.json")) == resolved
     status = json.loads(read_attachment(log, "status.json"))
     assert status["known"] == "true" and status["ok"] == "true" and status["exit_code"] == "0"
+
+
+def test_deferred_foxglove_messages_wait_for_an_idle_recorder(tmp_path, monkeypatch):
+    """The recorder process defers the Foxglove channels (the bus's messages first): they are made one truth
+    message at a time while nothing waits, the rest at finish(); beyond MAX_PENDING the oldest are dropped
+    and counted."""
+    from bus import codec, keys
+    from ops import recorder
+    from tests.test_ops_recorder import tick_messages
+
+    def run(path, n):
+        log = recorder.McapLog(path, "d1", foxglove=fx.FoxgloveScene(Geometry.from_name("eelume_2020")),
+                               defer_derived=True)
+        for k in range(n):
+            for suffix, msg in tick_messages(k):
+                log.write(keys.key("d1", suffix), codec.encode(msg))
+        return log
+
+    log = run(tmp_path / "a.mcap", 20)
+    assert log.pending == 20 and log.derived == {}
+    assert log.derive_pending() == 19 and log.derived[fx.TRANSFORMS_TOPIC] == 1  # one at a time
+    summary = log.finish()
+    assert summary["derived"][fx.TRANSFORMS_TOPIC] == 20 and summary["derived_skipped"] == 0
+    monkeypatch.setattr(recorder, "MAX_PENDING", 5)
+    summary = run(tmp_path / "b.mcap", 12).finish()
+    assert summary["derived"][fx.TRANSFORMS_TOPIC] == 5 and summary["derived_skipped"] == 7
+    assert summary["messages"] == 12 * 7  # the bus's messages are all there
