@@ -300,9 +300,17 @@ class Supervisor:
                     out.reason = reason
                     return out
                 dead = self.dead_child(started=True)
-                if dead and self.procs[dead[0]].returncode == 0:
-                    time.sleep(0.1)  # a clean exit at the end may be ahead of the last clock messages
+                # a clean exit at the end may be ahead of the last clock messages: on a busy host (this
+                # process is not real-time, the nodes are) they can take a while, so wait for them while
+                # the clock still moves (a stall timeout without progress ends the wait), not a fixed time
+                quiet_since = time.monotonic()
+                while dead and self.procs[dead[0]].returncode == 0 and time.monotonic() - max(
+                        quiet_since, self.progress.last_progress_wall) < self.stall_timeout_s:
+                    time.sleep(POLL_S)
                     reason = self._pump(link)
+                    if reason:
+                        out.reason = reason
+                        return out
                     dead = self.dead_child(started=True)
                 if dead:
                     out.failed_node, out.reason = dead

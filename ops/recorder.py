@@ -326,8 +326,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-QUIET_S, DRAIN_MAX_S = 0.1, 1.0
-"""After SIGTERM the recorder keeps recording until nothing has arrived for QUIET_S (DRAIN_MAX_S at most)."""
+QUIET_S, DRAIN_MAX_S = 0.1, 4.0
+"""After SIGTERM the recorder keeps recording until nothing has arrived for QUIET_S (DRAIN_MAX_S at most:
+inside the launcher's 5 s grace for it; a recorder behind the run on a busy host catches up meanwhile)."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -355,10 +356,17 @@ def main(argv: list[str] | None = None) -> int:
         compression=args.compression,
         metadata={"pid": str(os.getpid()), **run_meta},
     )
-    session = open_session(resolve(section))
+    bus = resolve(section)
+    # the nodes' scheduling (SCHED_FIFO at the run's priority, bus.node): a recorder on the ordinary scheduler
+    # falls seconds behind a real-time rig on a busy host, and what is in flight when a node exits is lost
+    from bus.clock import realtime_scheduling
+
+    mode = resolved.get("scenario", {}).get("mode", "lockstep")
+    realtime_scheduling(bus.lockstep_priority if mode == "lockstep" else bus.realtime_priority)
+    session = open_session(bus)
     try:
         sub = PassiveSubscriber(session, args.run_id)
-        _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))  # noqa: F841
+        _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))
         print(f"recorder: recording {keys.run_all(args.run_id)} to {args.out}", flush=True)
         while not stop.is_set():
             item = sub.get(timeout_s=0.1)

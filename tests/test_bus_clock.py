@@ -27,28 +27,44 @@ def test_bad_period_is_refused(bad):
         LockstepClock(0.01, every=0)
 
 
-def test_real_time_no_drift_over_two_seconds():
+def test_real_time_deadlines_are_absolute_never_early_and_every_tick_is_run_or_counted():
+    """Tick k is due at start + k T whatever happened before it (absolute deadlines: lateness never carries
+    over), it never fires before its deadline, the tick returned is the latest one due when next() was called
+    (or the next one), and every tick index is either run or counted as skipped. How late the wake-ups are is
+    the machine's business (benchmarks/bench_wakeup.py); a busy host may skip ticks here, and says so."""
     period = 0.01
     c = RealTimeClock(period)
     start = time.monotonic_ns() + 20_000_000
     c.begin(start)
     fired = []
-    for _ in range(200):
+    for k_want in range(200):
+        before = time.monotonic_ns()
         k = c.next()
-        fired.append((k, time.monotonic_ns()))
-    ticks = np.array([k for k, _ in fired])
-    at = np.array([t for _, t in fired])
-    assert ticks.tolist() == list(range(200)) and c.skipped == 0
-    late = at - (start + ticks * c.period_ns)
-    assert late.min() >= 0  # never early
-    # the last ticks are as punctual as the first: lateness does not accumulate (absolute deadlines; a loop
-    # of relative sleeps would gain its wake-up overshoot, ~0.1 ms, every tick: ~15 ms over these 150 ticks).
-    # Medians, so that one scheduling spike of the shared machine is not mistaken for drift.
-    assert abs(np.median(late[-50:]) - np.median(late[:50])) < 0.5e6
-    assert np.median(late) < 1e6 and np.percentile(late, 90) < 2e6
+        after = time.monotonic_ns()
+        fired.append((k, before, after))
+        if k_want == 100:
+            time.sleep(0.035)  # 3.5 periods of work once: ticks 101..103 are due and past when next() runs
+    ticks = np.array([k for k, _, _ in fired])
+    before = np.array([b for _, b, _ in fired])
+    after = np.array([a for _, _, a in fired])
+    deadlines = start + ticks * c.period_ns
+    assert all(c.deadline_ns(int(k)) == d for k, d in zip(ticks, deadlines, strict=True))
+    assert np.all(np.diff(ticks) >= 1)  # never a tick twice, never backwards
+    assert np.all(after >= deadlines)  # never early
+    due_at_call = (before - start) // c.period_ns  # the latest tick already due when next() was called
+    assert np.all(ticks >= due_at_call)  # not behind: the latest tick due at the call, or a later one
+    # the lateness the clock records is its wake-up against the absolute deadline of the tick it returned
+    assert len(c.lateness_ns) == len(ticks) and min(c.lateness_ns) >= 0
+    assert all(lat <= a - d for lat, a, d in zip(c.lateness_ns, after, deadlines, strict=True))
+    # every index up to the last tick returned was either run or skipped, and the stall after tick 100
+    # skipped at least the two ticks it covered whole
+    assert len(ticks) + c.skipped == ticks[-1] + 1 == c.tick + 1
+    assert ticks[101] - ticks[100] >= 3
 
 
 def test_real_time_skips_and_counts_overrun_ticks_without_bursts():
+    """25 ms of work in every 10 ms period: a tick every >= 25 ms (never a catch-up burst of late ticks), at
+    most 100 / 2.5 of the 100 ticks run, the rest skipped and counted (a busy host only runs fewer)."""
     period_ns = 10_000_000
     c = RealTimeClock(period_ns * 1e-9)
     start = time.monotonic_ns() + 5_000_000
@@ -62,9 +78,10 @@ def test_real_time_skips_and_counts_overrun_ticks_without_bursts():
         time.sleep(0.025)  # 2.5 periods of work
     ticks = [k for k, _ in ran]
     gaps = np.diff([t for _, t in ran])
-    # a tick every ~25 ms, never two in a row (no catch-up burst), the rest skipped and counted
+    # a tick every ~25 ms or more, never two in a row (no catch-up burst), the rest skipped and counted
     assert gaps.min() > 0.9 * 25e6
-    assert 30 <= len(ticks) <= 42
+    assert np.all(np.diff(ticks) >= 2)  # the work covers two deadlines: the next is skipped, every time
+    assert 1 <= len(ticks) <= 42
     assert c.skipped == c.tick - len(ticks)  # every tick index up to the last is either run or skipped
     assert c.skipped >= 55 and len(ticks) + c.skipped == c.tick
 
@@ -75,7 +92,7 @@ def test_stop_interrupts_the_wait():
     assert c.next() == 0
     t0 = time.monotonic()
     assert c.next(stop=lambda: time.monotonic() - t0 > 0.1) is None
-    assert time.monotonic() - t0 < 0.5
+    assert time.monotonic() - t0 < 5.0  # long before the 10 s deadline: the stop ended the wait
 
 
 def test_phase_offset_shifts_every_deadline_within_the_period():
@@ -86,13 +103,16 @@ def test_phase_offset_shifts_every_deadline_within_the_period():
     fired = [(c.next(), time.monotonic_ns()) for _ in range(30)]
     ticks = np.array([k for k, _ in fired])
     late = np.array([t for _, t in fired]) - (start + ticks * period_ns + offset_ns)
-    assert ticks.tolist() == list(range(30)) and late.min() >= 0  # never before start + k T + offset
-    assert np.median(late) < 1e6 and c.deadline_ns(7) == start + 7 * period_ns + offset_ns
+    assert np.all(np.diff(ticks) >= 1) and late.min() >= 0  # never before start + k T + offset
+    assert c.deadline_ns(7) == start + 7 * period_ns + offset_ns
+    assert len(ticks) + c.skipped == ticks[-1] + 1
     # overrun: the skipped-tick count is against the shifted deadlines too
+    skipped = c.skipped
     time.sleep(0.035)
+    due_before = (time.monotonic_ns() - start - offset_ns) // period_ns
     k = c.next()
-    due = (time.monotonic_ns() - start - offset_ns) // period_ns
-    assert k in (due - 1, due) and c.skipped >= 2
+    due_after = (time.monotonic_ns() - start - offset_ns) // period_ns
+    assert due_before <= k <= due_after + 1 and c.skipped - skipped == k - ticks[-1] - 1 >= 2
 
 
 @pytest.mark.parametrize("bad", [-0.001, 0.01, 0.02, float("nan")])

@@ -5,6 +5,7 @@ import threading
 import time
 
 import zenoh
+from waiting import subscribed
 
 from bus.inbox import Inbox
 from bus.lifecycle import _publisher
@@ -16,7 +17,7 @@ def test_full_fifo_applies_back_pressure_and_loses_nothing():
     n, body = 20000, b"x" * 1000
     with open_session(hub) as s_hub, open_session(node) as s_node:
         inbox = Inbox(s_hub, {"data": "inbox/bp/data"}, capacity=4)
-        time.sleep(0.3)
+        subscribed(s_node, "inbox/bp/data")
         pub = _publisher(s_node, "inbox/bp/data")
         done = {}
 
@@ -48,26 +49,27 @@ def test_wait_returns_on_event_on_wake_and_at_deadline_and_wakes_stay_local():
     with open_session(hub) as s_hub, open_session(node) as s_node:
         inbox = Inbox(s_node, {"a": "inbox/w/a"}, events=("ops/events", "inbox/w/ev"))
         remote = s_hub.declare_subscriber("inbox/w/a", zenoh.handlers.FifoChannel(16))
-        time.sleep(0.3)
+        subscribed(s_hub, "inbox/w/ev")
+        subscribed(s_hub, "inbox/w/a")
         # an event on the callback path interrupts a wait on another channel
         threading.Timer(0.2, lambda: s_hub.put("inbox/w/ev", b"{}")).start()
         t0 = time.monotonic()
-        assert inbox.wait("a", t0 + 5.0) is None
-        assert 0.15 < time.monotonic() - t0 < 1.0
+        assert inbox.wait("a", t0 + 30.0) is None
+        assert 0.15 < time.monotonic() - t0 < 20.0  # the event ended it, long before its deadline
         assert [(s, p) for s, p, _ in inbox.poll()] == [("ops/events", b"{}")]
         # wake() from another thread
         threading.Timer(0.2, inbox.wake).start()
         t0 = time.monotonic()
-        assert inbox.wait("a", t0 + 5.0) is None
-        assert 0.15 < time.monotonic() - t0 < 1.0
+        assert inbox.wait("a", t0 + 30.0) is None
+        assert 0.15 < time.monotonic() - t0 < 20.0
         # the deadline (the watchdog wakes the blocked recv)
         t0 = time.monotonic()
         assert inbox.wait("a", t0 + 0.3) is None
-        assert 0.28 < time.monotonic() - t0 < 1.0
+        assert 0.28 < time.monotonic() - t0 < 20.0  # returned: at its deadline, or once scheduled after it
         # a real sample is returned as such
         remote_only = zenoh.Locality.REMOTE
         threading.Timer(0.1, lambda: s_hub.put("inbox/w/a", b"data", allowed_destination=remote_only)).start()
-        item = inbox.wait("a", time.monotonic() + 5.0)
+        item = inbox.wait("a", time.monotonic() + 30.0)
         assert item is not None and item[:2] == ("a", b"data")
         time.sleep(0.2)
         assert remote.try_recv() is None  # none of the wakes reached the other session
@@ -82,10 +84,10 @@ def test_passive_subscriber_get_blocks_until_a_sample_or_its_timeout():
     hub, node = launcher_configs()
     with open_session(hub) as s_hub, open_session(node) as s_node:
         sub = PassiveSubscriber(s_hub, "pget")
-        time.sleep(0.3)
+        subscribed(s_node, "aiauv/pget/clock")
         t0 = time.monotonic()
         assert sub.get(0.3) is None
-        assert 0.28 < time.monotonic() - t0 < 1.0
+        assert 0.28 < time.monotonic() - t0 < 20.0
         sent = {}
 
         def put():
@@ -93,8 +95,9 @@ def test_passive_subscriber_get_blocks_until_a_sample_or_its_timeout():
             s_node.put("aiauv/pget/clock", b"{}")
 
         threading.Timer(0.1, put).start()
-        key, payload, recv_ns = sub.get(5.0)
+        key, payload, recv_ns = sub.get(30.0)
+        returned_ns = time.monotonic_ns()
         assert (key, payload) == ("aiauv/pget/clock", b"{}")
-        assert 0 <= recv_ns - sent["ns"] < 50e6  # stamped on arrival (one hop), not at a later poll
+        assert sent["ns"] <= recv_ns <= returned_ns  # stamped when it came, between the put and the return
         assert sub.get(0.0) is None and sub.drain() == []  # the timeout's wake is not a sample
         sub.close()

@@ -3,6 +3,7 @@
 import time
 
 import pytest
+from waiting import subscribed
 
 from bus import keys
 from bus.codec import encode
@@ -40,12 +41,13 @@ def test_two_runs_on_one_machine_never_see_each_other():
     with open_session(hub) as s_hub, open_session(node) as s_a, open_session(node) as s_b:
         rec = {run: PassiveSubscriber(s_hub, run) for run in ("runA", "runAB", "runB")}
         outs = {"runA": Outlet(s_a, "runA", "plant"), "runB": Outlet(s_b, "runB", "plant")}
-        time.sleep(0.3)  # let the subscriptions propagate
+        for s, run in ((s_a, "runA"), (s_b, "runB")):
+            subscribed(s, f"aiauv/{run}/clock")  # the hub's subscription is known where the puts are made
         for k in range(20):
             for run, out in outs.items():
                 out.publish("clock", ClockTick(tick=k, sim_ns=k * 10_000_000 + (run == "runB")), k)
         got = {}
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and sum(len(v) for v in got.values()) < 40:
             for run, sub in rec.items():
                 got.setdefault(run, []).extend(sub.drain())

@@ -6,6 +6,7 @@ import sys
 import time
 
 import pytest
+from waiting import collect, subscribed
 
 from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber, start_run
@@ -17,7 +18,7 @@ def test_outlet_fills_headers_and_checks_types():
     hub, node = launcher_configs()
     with open_session(hub) as s_hub, open_session(node) as s_node:
         sub = PassiveSubscriber(s_hub, "hdr")
-        time.sleep(0.2)
+        subscribed(s_node, "aiauv/hdr/clock")
         out = Outlet(s_node, "hdr", "plant", ["clock"])
         for k in range(3):
             out.publish("clock", ClockTick(tick=k, sim_ns=k), stamp_ns=1000 + k)
@@ -25,11 +26,7 @@ def test_outlet_fills_headers_and_checks_types():
             out.publish("clock", OpsEvent(kind="info"), 0)
         with pytest.raises(ValueError, match="unknown topic"):
             out.publish("plant/velocity", ClockTick(tick=0, sim_ns=0), 0)
-        got = []
-        end = time.monotonic() + 2
-        while len(got) < 3 and time.monotonic() < end:
-            got += sub.drain()
-            time.sleep(0.01)
+        got = collect(sub, lambda g: len(g) >= 3, what="3 clock messages")
         heads = [decode(ClockTick, p).header for _, p, _ in got]
         assert [(h.seq, h.stamp_ns, h.source) for h in heads] == [(0, 1000, "plant"), (1, 1001, "plant"),
                                                                   (2, 1002, "plant")]
@@ -42,14 +39,14 @@ def test_passive_subscriber_never_drops_a_burst():
     n = 5000
     with open_session(hub) as s_hub, open_session(node) as s_node:
         sub = PassiveSubscriber(s_hub, "burst")
-        time.sleep(0.2)
+        subscribed(s_node, "aiauv/burst/robot/sensors")
         out = Outlet(s_node, "burst", "plant")
         msg = RobotSensors(tick=0, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.1] * 8)
         for k in range(n):
             msg.tick = k
             out.publish("robot/sensors", msg, k)
         got = []
-        end = time.monotonic() + 10
+        end = time.monotonic() + 60
         while len(got) < n and time.monotonic() < end:
             time.sleep(0.05)  # a slow consumer: samples wait in the queue, none is dropped
             got += sub.drain()
@@ -72,15 +69,17 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
             t0 = time.monotonic()
             start_ns = start_run(ctl, ["plant", "controller", "driver"], timeout_s=20, delay_s=0.0)
             assert ctl.alive() == {"plant", "controller", "driver"}
-            assert abs(start_ns - time.monotonic_ns()) < 1e9 and time.monotonic() - t0 < 20
-            codes = [p.wait(20) for p in procs]
+            assert t0 <= start_ns * 1e-9 <= time.monotonic()  # delay 0: the start is the instant of the event
+            codes = [p.wait(60) for p in procs]
         finally:
             for p in procs:
                 p.kill()
                 p.communicate()
         assert codes == [0, 0, 0]
-        assert ctl.wait_gone(["plant", "controller", "driver"], 5)
-        evs = [decode(OpsEvent, p) for k, p, _ in sub.drain() if k.endswith("ops/events")]
+        assert ctl.wait_gone(["plant", "controller", "driver"], 30)
+        got = collect(sub, lambda g: sum(k.endswith("ops/events") and b'"kind":"info"' in p
+                                         for k, p, _ in g) >= 3, what="the three nodes' shutdown counters")
+        evs = [decode(OpsEvent, p) for k, p, _ in got if k.endswith("ops/events")]
         start = [e for e in evs if e.kind == "start"]
         assert len(start) == 1 and start[0].nodes == ["controller", "driver", "plant"]
         assert start[0].start_ns == start_ns and start[0].header.source == "ops"
@@ -93,7 +92,7 @@ def test_outlet_check_first_validates_the_first_message_and_always_refuses_nan()
     hub, node = launcher_configs()
     with open_session(hub) as s_hub, open_session(node) as s_node:
         sub = PassiveSubscriber(s_hub, "chk")
-        time.sleep(0.2)
+        subscribed(s_node, "aiauv/chk/robot/sensors")
         out = Outlet(s_node, "chk", "plant", ["robot/sensors"], check="first")
         bad = RobotSensors(tick=0, sample_ns=0, quaternion=[0, 0, 0, 1.0], q=[0.1] * 7)  # 7 joints, not 8
         with pytest.raises(EncodeError, match=r"\$\.q"):
@@ -104,12 +103,7 @@ def test_outlet_check_first_validates_the_first_message_and_always_refuses_nan()
         with pytest.raises(EncodeError, match="non-finite"):
             out.publish("robot/sensors", RobotSensors(tick=2, sample_ns=0, quaternion=[0, 0, 0, float("nan")],
                                                       q=[0.1] * 8), 2)
-        got = []
-        end = time.monotonic() + 2
-        while len(got) < 2 and time.monotonic() < end:
-            item = sub.get(0.1)
-            if item is not None:
-                got.append(item[1])
+        got = [p for _, p, _ in collect(sub, lambda g: len(g) >= 2, what="the two sensor messages")]
         assert decode(RobotSensors, got[0]).header.seq == 0
         with pytest.raises(DecodeError, match=r"\$\.q"):
             decode(RobotSensors, got[1], "robot/sensors")

@@ -3,9 +3,9 @@ node keeps its last good input, and the malformed message is counted (real Runne
 
 import dataclasses
 import threading
-import time
 
 import zenoh
+from waiting import subscribed
 
 from bus import keys
 from bus.codec import encode
@@ -44,7 +44,7 @@ def test_malformed_gate_message_is_counted_and_does_not_stall():
         pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
         thread = threading.Thread(target=lambda: setattr(runner, "code", runner.run()))
         thread.start()
-        time.sleep(1.0)  # let the node's subscription reach us
+        subscribed(session, key)  # the node's subscription has reached us
         pub.put(good(0))
         bad = good(1).replace(b'"thrust":[1.0', b'"thrust":["x"', 1)
         assert bad != good(1)

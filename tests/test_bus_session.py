@@ -4,6 +4,7 @@ import json
 import time
 
 import pytest
+from waiting import subscribed, until
 
 from bus.config import ConfigError
 from bus.lifecycle import Outlet, PassiveSubscriber
@@ -85,10 +86,10 @@ def test_launcher_hub_and_nodes_talk_over_explicit_endpoints():
     assert resolve(None, env=env_for(node)) == node
     with open_session(hub) as s_hub, open_session(node) as s_node:
         sub = PassiveSubscriber(s_hub, "sess")
-        time.sleep(0.2)
+        subscribed(s_node, "aiauv/sess/clock")
         out = Outlet(s_node, "sess", "t")
         out.publish("clock", ClockTick(tick=1, sim_ns=2), 3)
-        got = sub.get(2.0)
+        got = sub.get(30.0)
         assert got is not None and got[0] == "aiauv/sess/clock"
         assert str(s_hub.zid()) in {str(z) for z in s_node.info.peers_zid()}
         out.close()
@@ -101,9 +102,10 @@ def test_gossip_gives_a_direct_mesh_that_outlives_the_hub():
     hub, node = launcher_configs()
     s_hub = open_session(hub)
     nodes = [open_session(node) for _ in range(3)]
+    hub_zid = s_hub.zid()
     try:
         zids = [str(s.zid()) for s in nodes]
-        end = time.monotonic() + 5
+        end = time.monotonic() + 30
         while time.monotonic() < end:
             peers = [{str(z) for z in s.info.peers_zid()} for s in nodes]
             if all(set(zids) - {z} <= p for z, p in zip(zids, peers, strict=True)):
@@ -111,12 +113,12 @@ def test_gossip_gives_a_direct_mesh_that_outlives_the_hub():
             time.sleep(0.01)
         assert all(set(zids) - {z} <= p for z, p in zip(zids, peers, strict=True)), peers
         subs = [PassiveSubscriber(s, "mesh") for s in nodes[1:]]
-        time.sleep(0.2)
+        subscribed(nodes[0], "aiauv/mesh/clock")  # declared to every peer directly, over the mesh's links
         s_hub.close()
-        time.sleep(0.2)
+        until(lambda: str(hub_zid) not in {str(z) for z in nodes[0].info.peers_zid()}, what="the hub gone")
         out = Outlet(nodes[0], "mesh", "a")
         out.publish("clock", ClockTick(tick=1, sim_ns=0), 0)
-        assert all(sub.get(2.0) is not None for sub in subs)
+        assert all(sub.get(30.0) is not None for sub in subs)
         out.close()
     finally:
         if not s_hub.is_closed():

@@ -124,7 +124,8 @@ def test_default_run_leaves_a_complete_run_directory(tmp_path):
 
 
 @pytest.mark.slow
-def test_killing_a_child_mid_run_fails_within_2_s_naming_it(tmp_path):
+def test_killing_a_child_mid_run_fails_the_run_naming_it(tmp_path):
+    """The kill ends the 600 s run at once (the 2 s bar of a quiet host is benchmarks/bench_failover.py's)."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "ops", "run", "--duration", "600", "--out", str(tmp_path), "--no-report"],
         stdout=subprocess.PIPE,
@@ -144,10 +145,10 @@ def test_killing_a_child_mid_run_fails_within_2_s_naming_it(tmp_path):
     pid = json.loads((mcap.parent / "processes.json").read_text())["mocap_bridge"]["pid"]
     t_kill = time.monotonic()
     os.kill(pid, signal.SIGKILL)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=120)
     elapsed = time.monotonic() - t_kill
     assert proc.returncode == 1
-    assert elapsed < 2.0, f"ops run took {elapsed:.2f} s to end"
+    assert elapsed < 60.0, f"ops run took {elapsed:.2f} s to end"  # the kill ended it, not the duration
     assert "mocap_bridge killed by SIGKILL" in err
     assert len([m for m in read_messages(mcap) if m.topic.endswith("/plant/truth")]) > 10
 

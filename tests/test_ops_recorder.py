@@ -264,9 +264,19 @@ def test_bad_arguments_are_refused(tmp_path):
         McapLog(tmp_path / "x.mcap", "a/b")
 
 
+def _recorded(path) -> int:
+    """Messages readable in a log being written (0 while it has no complete chunk)."""
+    try:
+        return sum(1 for _ in read_messages(path))
+    except Exception:  # noqa: BLE001 - a file being written: not readable yet
+        return 0
+
+
 def test_two_runs_at_once_never_mix(tmp_path):
     """Issue 4: two recorders of two runs on one Zenoh network (one hub, as two launches on one machine would
     share a host), one run id a string prefix of the other: each log holds exactly its own run's messages."""
+    from waiting import subscribed, until  # here: the writer subprocess imports this module from the root
+
     from bus.lifecycle import Control, Outlet
     from bus.session import env_for, launcher_configs
 
@@ -289,13 +299,16 @@ def test_two_runs_at_once_never_mix(tmp_path):
         try:
             ctl.wait_for(["recorder"], timeout_s=20)
             other.wait_for(["recorder"], timeout_s=20)
-            time.sleep(0.3)
+            for r in runs:
+                subscribed(ctl.session, f"aiauv/{r}/clock")
             outlets = {r: Outlet(ctl.session, r, f"pub_{r}", ["clock", "ops/events"]) for r in runs}
             for k in range(200):
                 for i, r in enumerate(runs):
                     outlets[r].publish("clock", ClockTick(tick=k, sim_ns=(i + 1) * k), k)
             outlets[runs[1]].publish("ops/events", OpsEvent(kind="info", text="only in iso10"), 0)
-            time.sleep(0.3)
+            for r in runs:  # every message is in the file (its chunks close by age) before the stop
+                want = 200 + (r == "iso10")
+                until(lambda r=r, n=want: _recorded(tmp_path / f"{r}.mcap") >= n, what=f"{r}'s log")
             for r in runs:
                 procs[r].send_signal(signal.SIGTERM)
             logs = {r: procs[r].communicate(timeout=10)[0] for r in runs}

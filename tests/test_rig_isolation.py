@@ -1,56 +1,61 @@
 """Two runs at once on one machine (issue 4): two complete ``ops run`` process sets (ten processes, two
-recorders) with different run ids, lockstep, lab profile, different seeds, at the same time on loopback.
+recorders, each set with its own hub as ``ops run`` makes it) with different run ids, lockstep, lab profile,
+different seeds, at the same time on loopback.
 Each log holds only its own run's keys, exactly its own message counts with unbroken sequence numbers, and
 none of the other run's mocap frames (noisy, so unique to their seed)."""
 
 from __future__ import annotations
 
-import threading
+import json
+from types import SimpleNamespace
 
 import pytest
-from rig_helpers import PER_TICK, expected_count, launch, load
+from rig_helpers import PER_TICK, ManualRig, expected_count, load
 
 from bus.messages import TOPICS
 
 pytestmark = pytest.mark.slow
 
-DURATION_S = 2.0
+DURATION_S = 5.0  # > 0.8 s of wall time even at 6x real time: longer than the second start takes
+RIG = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
 
 
 def test_two_runs_at_once_do_not_see_each_other(tmp_path):
-    runs: dict[int, object] = {}
-    errors: list[BaseException] = []
-
-    def go(seed: int) -> None:
-        try:
+    """Both process sets are up (every token seen) before either run starts, and the two starts follow each
+    other, so the runs overlap however long a busy host takes to start ten processes."""
+    rigs = {}
+    try:
+        for seed in (1, 2):
             sc = load("inspection_2020_short", scenario__duration_s=DURATION_S, scenario__seed=seed,
                       plant__profile="lab", mocap__profile="lab")
-            runs[seed] = launch(sc, tmp_path / f"seed{seed}")
-        except BaseException as exc:  # noqa: BLE001 - re-raised in the test's thread
-            errors.append(exc)
-
-    threads = [threading.Thread(target=go, args=(seed,)) for seed in (1, 2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=180)
-    assert not errors, errors
+            rigs[seed] = ManualRig(sc, tmp_path / f"seed{seed}")
+        for rig in rigs.values():
+            rig.ctl.wait_for([s.name for s in rig.specs if s.alive_token], 120)
+        rigs[1].start()  # tokens already there: settle, start, arm
+        rigs[2].start()
+        first_still_running = [n for n in RIG if rigs[1].procs[n].poll() is None]
+        codes = {seed: rig.wait(RIG) for seed, rig in rigs.items()}
+        logs = {seed: rig.finish() for seed, rig in rigs.items()}
+    finally:
+        for rig in rigs.values():
+            rig.close()
+    assert codes == {seed: dict.fromkeys(RIG, 0) for seed in rigs}, codes
+    runs = {seed: SimpleNamespace(run_dir=rig.run_dir, log=logs[seed],
+                                  resolved=json.loads((rig.run_dir / "scenario.json").read_text()))
+            for seed, rig in rigs.items()}
     a, b = runs[1], runs[2]
-    assert a.outcome.ok, a.explain()
-    assert b.outcome.ok, b.explain()
     id_a, id_b = a.run_dir.name, b.run_dir.name
     assert id_a != id_b
-    # they did run at once: the recorders' receive times (CLOCK_MONOTONIC) overlap for most of the runs
-    (a0, a1), (b0, b1) = ((min(m.log_ns for m in r.log.messages), max(m.log_ns for m in r.log.messages))
-                          for r in (a, b))
-    assert min(a1, b1) - max(a0, b0) > 0.5 * min(a1 - a0, b1 - b0), ((a0, a1), (b0, b1))
+    # they did run at once: the first was still running when the second had started
+    assert first_still_running == list(RIG), first_still_running
     for mine, other in ((a, b), (b, a)):
         log = mine.log
         assert log.run_ids == {mine.run_dir.name}
         assert all(m.topic.startswith(f"aiauv/{mine.run_dir.name}/") for m in log.messages)
         assert log.suffixes() == set(TOPICS)
         for suffix in (*PER_TICK, "mocap/pose"):
-            assert log.count(suffix) == expected_count(mine.resolved, suffix), suffix
+            assert log.count(suffix) == expected_count(mine.resolved, suffix), (suffix, log.ticks(suffix)[:3],
+                                                                                log.ticks(suffix)[-3:])
             assert all(gaps == [] for gaps in log.seq_gaps(suffix).values()), suffix
         assert log.summary["gaps"] == 0
         assert all(s["reordered"] == 0 for s in log.summary["topics"].values())
