@@ -138,7 +138,7 @@ def decode(tp: type[T], payload: bytes | bytearray | memoryview, topic: str = ""
         raise DecodeError(topic, field, reason) from None
     except msgspec.DecodeError as exc:
         raise DecodeError(topic, "", str(exc)) from None
-    except Exception as exc:  # e.g. a payload that is not bytes-like
+    except Exception as exc:  # noqa: BLE001 - e.g. a payload that is not bytes-like
         raise DecodeError(topic, "", f"{type(exc).__name__}: {exc}") from None
     header = getattr(msg, "header", None)
     if header is not None and header.v != SCHEMA_VERSION:

@@ -50,7 +50,7 @@ class Waker:
         self._closed = False
         self._thread: threading.Thread | None = None
 
-    def arm(self, key: str, deadline: float) -> None:
+    def arm(self, key: str, deadline: float | None) -> None:
         """The calling thread is about to block on `key` until `deadline` (time.monotonic()); None: for ever.
         """
         if self._thread is None:

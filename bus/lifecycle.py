@@ -81,7 +81,7 @@ class Outlet:
             raise ValueError(f"topic {suffix!r} carries {self._types[suffix].__name__}, "
                              f"got {type(msg).__name__}")
         seq = self.seq[suffix]
-        msg.header = Header(seq=seq, stamp_ns=int(stamp_ns), source=self.source)
+        msg.header = Header(seq=seq, stamp_ns=int(stamp_ns), source=self.source)  # type: ignore[attr-defined]
         data = encode(msg, check=self.check_all or seq == 0)
         self._pubs[suffix].put(data)
         self.seq[suffix] = seq + 1

@@ -105,7 +105,7 @@ class BusConfig:
         """This config with ``AIAUV_ZENOH_LISTEN`` / ``AIAUV_ZENOH_CONNECT`` applied (when set and non-empty).
         """
         env = os.environ if env is None else env
-        changes = {}
+        changes: dict[str, Any] = {}
         for var, name in ((ENV_LISTEN, "listen"), (ENV_CONNECT, "connect")):
             value = env.get(var, "").strip()
             if value:

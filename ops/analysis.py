@@ -91,7 +91,7 @@ def read_mcap(path: str | Path) -> RunLog:
                 elif isinstance(record, Metadata):
                     log.metadata[record.name] = dict(record.metadata)
             log.complete = True
-        except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
+        except Exception as exc:  # noqa: BLE001 - a torn file ends in struct/EOF/decompression errors
             log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if log.messages_read == 0 and not log.complete:
         raise ValueError(f"{path}: no message could be read ({log.stop_reason})")

@@ -12,11 +12,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from ops import analysis as an  # noqa: E402
-from ops import thesis_tables as tt  # noqa: E402
+from ops import analysis as an
+from ops import thesis_tables as tt
 
 AXES = ("x", "y", "z")
 EULER = ("phi", "theta", "psi")
