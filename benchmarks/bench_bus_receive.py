@@ -1,7 +1,7 @@
 """How a node receives: a Python callback on Zenoh's thread vs Zenoh's own FIFO channel, CPU per message and
 per-hop latency, measured in the same run.
 
-    /work/venv/bin/python benchmarks/bench_bus_receive.py [--n 2000] [--work-us 0,500] [--no-doc]
+    .venv/bin/python benchmarks/bench_bus_receive.py [--n 2000] [--work-us 0,500] [--no-doc]
 
 A ping-pong between two processes on 127.0.0.1 with the rig's session config and publishers (reliable,
 blocking congestion control, express), 600-byte payloads: the parent puts a ping, the echo child receives it,
@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import resource
 import subprocess
 import sys
@@ -35,6 +34,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+from benchout import save
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -137,17 +137,6 @@ def measure(mode: str, n: int, work_us: float) -> dict:
             "hop_p99_us": float(np.percentile(hop, 99)), **r}
 
 
-def write_doc(section: str) -> None:
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    doc.write_text(text.rstrip("\n") + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000)
@@ -174,7 +163,7 @@ def main(argv=None) -> int:
             cpu, ratio = med["cpu_per_msg_us"], med["cpu_per_msg_us"] / base["cpu_per_msg_us"]
             rows.append(f"| {m} | {work:g} | {med['hop_p50_us']:.0f} | {med['hop_p99_us']:.0f} | "
                         f"{cpu:.0f} | {ratio:.2f} | {med['put_p50_us']:.0f} | {med['put_p99_us']:.0f} |")
-    cmd = "/work/venv/bin/python benchmarks/bench_bus_receive.py"
+    cmd = ".venv/bin/python benchmarks/bench_bus_receive.py"
     section = "\n".join([
         HEADING, "",
         f"Ping-pong between two processes on 127.0.0.1, {args.n} round trips per measurement, {args.rounds} "
@@ -188,7 +177,7 @@ def main(argv=None) -> int:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_doc(section)
+        save(__file__, HEADING, section)
     return 0
 
 

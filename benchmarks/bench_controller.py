@@ -11,9 +11,10 @@ between the two trees (child processes, one tree each), so both see the same mac
 
 Also measured: the EKF alone (controller.ekf.Ekf.step, three measurement groups) beside filterpy's
 ExtendedKalmanFilter doing one predict + update on the same 28-state model (see controller/ekf.py for why
-the update is written out). Figures go to docs/benchmarks.md under "## Controller tick".
+the update is written out).
+Figures go to benchmarks/out/ (run_all: docs/benchmarks.md) under "## Controller tick".
 
-Reproduce: /work/venv/bin/python benchmarks/bench_controller.py --before 174f4d1     (--ticks 10000, --cpu 1)
+Reproduce: .venv/bin/python benchmarks/bench_controller.py --before 174f4d1     (--ticks 10000, --cpu 1)
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ _root = Path(sys.argv[sys.argv.index("--root") + 1]) if "--root" in sys.argv els
 sys.path.insert(0, str(_root))
 
 import numpy as np  # noqa: E402
-from docsection import write_section  # noqa: E402
+from benchout import row, save  # noqa: E402
 
 HEADING = "## Controller tick"
-CMD_BASE = "/work/venv/bin/python benchmarks/bench_controller.py"
+CMD_BASE = ".venv/bin/python benchmarks/bench_controller.py"
 EKF_IDEAL = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
 CASES = [
     ("adaptive GSTA (Table 7.2) + EKF + SRMTP (2.13) + allocation",
@@ -234,7 +235,9 @@ def main(argv=None) -> int:
     print(text)
     print("reproduce:", CMD_BASE + (f" --before {args.before}" if args.before else ""))
     if not args.no_write:
-        write_section(HEADING, text)
+        results_rows = [row(f"controller tick p99 ({name})", w99, "µs", "the plant step p99", pw99,
+                            "p99 ≤ 1000 µs", CMD_BASE) for name, (_w50, w99), (_pw50, pw99), _c, _ in rows]
+        save(__file__, HEADING, text, results_rows)
     if tmp is not None:
         tmp.cleanup()
     return 0

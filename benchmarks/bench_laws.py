@@ -1,12 +1,13 @@
 """Per-call cost of the control laws and their supporting pieces (the law's share of the 1 ms tick).
 
-    /work/venv/bin/python benchmarks/bench_laws.py [--n 10000] [--no-write]
+    .venv/bin/python benchmarks/bench_laws.py [--n 10000] [--no-write]
 
 Each item is called `n` times on a fixed, realistic input (2020 robot, C-shape, 14 coordinates) after 500
 warm-up calls; p50 and p99 of the per-call wall time (perf_counter_ns). Baseline, measured in the same run:
 one numpy 14x14 `np.linalg.solve` (a fixed unit of small-matrix work on this machine), so the ratios travel
 between machines better than the microseconds. The model-based laws (SMC's g_hat, FL) call the vehicle
-package's mass_matrix / bias, so their figures include those. Figures go to docs/benchmarks.md under
+package's mass_matrix / bias, so their figures include those.
+Figures go to benchmarks/out/ (run_all: docs/benchmarks.md) under
 "Control laws".
 """
 
@@ -22,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from docsection import write_section  # noqa: E402
+from benchout import save  # noqa: E402
 
 from controller import laws, surfaces  # noqa: E402
 from controller.hosmo import Hosmo, HosmoParams  # noqa: E402
@@ -87,7 +88,7 @@ def main(argv=None) -> int:
              f"Per call, {args.n} calls each after 500 warm-up calls, 2020 robot in the C-shape, "
              "14 coordinates; 2 cores shared with the rest of the team's work. Baseline: one 14x14 "
              "`np.linalg.solve` in the same run. Reproduce: "
-             f"`/work/venv/bin/python benchmarks/bench_laws.py --n {args.n}`.", "",
+             f"`.venv/bin/python benchmarks/bench_laws.py --n {args.n}`.", "",
              "| item | p50 [µs] | p99 [µs] | p50 / baseline p50 | p99 / baseline p99 |",
              "|---|---|---|---|---|"]
     for label, t in results:
@@ -95,9 +96,9 @@ def main(argv=None) -> int:
         lines.append(f"| {label} | {p50:.1f} | {p99:.1f} | {p50 / base50:.1f} | {p99 / base99:.1f} |")
     text = "\n".join(lines) + "\n"
     print(text)
-    print(f"reproduce: /work/venv/bin/python benchmarks/bench_laws.py --n {args.n}")
+    print(f"reproduce: .venv/bin/python benchmarks/bench_laws.py --n {args.n}")
     if not args.no_write:
-        write_section(HEADING, text)
+        save(__file__, HEADING, text)
     return 0
 
 

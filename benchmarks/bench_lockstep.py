@@ -15,7 +15,7 @@ Baselines, same run, same machine:
   computation delay), not the bar's: it says what the sequential chain costs;
 - the offline loop (``controller.offline.run_offline``): the same plant and controller logic in one process,
   no bus: the compute floor of the lockstep tick;
-- the bus alone (``python -m bus.demo`` with the rig's topology: plant -> mocap -> controller -> driver ->
+- the bus alone (``tests/toy_chain.py`` with the rig's topology: plant -> mocap -> controller -> driver ->
   plant, 4 sequential hops, trivial on_ticks, a recorder-like subscriber): the transport floor.
 
 Breakdown per tick, from the runners' timeline traces (bus/perf.py, ``AIAUV_TRACE_DIR``; CLOCK_MONOTONIC
@@ -24,7 +24,7 @@ next node waits for), and the hop from the end of the upstream node's put to the
 met (Zenoh's transport plus the wake-up and decode on the receiving side); after_tick is the work each node
 does off the chain once its output is on the wire.
 
-Reproduce: /work/venv/bin/python benchmarks/bench_lockstep.py [--duration 60] [--rounds 3] [--no-doc]
+Reproduce: .venv/bin/python benchmarks/bench_lockstep.py [--duration 60] [--rounds 3] [--no-doc]
 """
 
 from __future__ import annotations
@@ -39,10 +39,11 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from docsection import write_section
+from benchout import row, save
 from hoststeal import cpu_times, describe, steal_share
 
 ROOT = Path(__file__).resolve().parents[1]
+TOY_CHAIN = str(ROOT / "tests" / "toy_chain.py")  # the bus-only baseline chain
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -80,7 +81,7 @@ def demo_per_tick(ticks: int) -> float:
     names = ["plant", "mocap", "controller", "driver"]
     with Control(run_id, hub) as ctl:
         rec = PassiveSubscriber(ctl.session, run_id)
-        procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", r, "--run-id", run_id, "--ticks",
+        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, "--run-id", run_id, "--ticks",
                                    str(ticks), "--with-mocap"], env=env, stdout=subprocess.DEVNULL)
                  for r in names]
         ctl.wait_for(names, 60)
@@ -151,7 +152,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="rig runs (the median one is reported)")
     ap.add_argument("--offline-duration", type=float, default=20.0, help="sim time of the offline loop [s]")
     ap.add_argument("--demo-ticks", type=int, default=2000)
-    ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
+    ap.add_argument("--no-doc", action="store_true", help="print only, write no benchmarks/out file")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     t0 = cpu_times()
@@ -175,13 +176,13 @@ def main(argv=None) -> int:
     steal = steal_share(t0, cpu_times())
     rtfs = sorted(r["rtf"] for r in runs)
     r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
-    cmd = "/work/venv/bin/python benchmarks/bench_lockstep.py" + (
+    cmd = ".venv/bin/python benchmarks/bench_lockstep.py" + (
         f" --duration {args.duration:g}" if args.duration != 60.0 else "") + (
         f" --rounds {args.rounds}" if args.rounds != 3 else "")
     rows = [
         f"| offline loop, one process, no bus (baseline) | {10.0 / off:.2f} | {off:.1f}x | "
         f"{r['rtf'] / off:.2f} |",
-        f"| bus alone: `bus.demo`, rig topology (baseline) | {demo * 1e3:.2f} | {0.01 / demo:.1f}x | "
+        f"| bus alone: toy chain, rig topology (baseline) | {demo * 1e3:.2f} | {0.01 / demo:.1f}x | "
         f"{r['rtf'] / (0.01 / demo):.2f} |",
         f"| the rig without its CPU wake-up latency request (`bus.cpu_latency_us = -1`), one run | "
         f"{nolat['per_tick'] * 1e3:.2f} | {nolat['rtf']:.1f}x | {r['rtf'] / nolat['rtf']:.2f} |",
@@ -226,7 +227,11 @@ def main(argv=None) -> int:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_section(HEADING, section)
+        save(__file__, HEADING, section, [
+            row(f"lockstep rig, {SCENARIO}, median of {len(runs)}", r["rtf"], "x real time",
+                "offline loop, no bus", off, f"≥ {BAR:g}x real time", cmd),
+            row("lockstep rig, pipelined (command_delay_ticks = 1)", piped["rtf"], "x real time",
+                "the sequential rig (median run)", r["rtf"], "", cmd)])
     return 0
 
 

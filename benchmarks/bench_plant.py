@@ -15,9 +15,9 @@ prepare() alone, the truth readout `Plant.link_poses()` against what the node di
 plant's whole on-chain tick both ways (step, state, link poses with quaternions). The real-time factor is
 given for whole steps only.
 
-    /work/venv/bin/python benchmarks/bench_plant.py [--steps 300] [--rounds 9] [--no-write]
+    .venv/bin/python benchmarks/bench_plant.py [--steps 300] [--rounds 9] [--no-write]
 
-Figures go to docs/benchmarks.md under "Plant physics step".
+Figures go to benchmarks/out/ (run_all: docs/benchmarks.md) under "Plant physics step".
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from docsection import write_section  # noqa: E402
+from benchout import row, save
 
 import vehicle
 from plant_emulator import Plant, PlantConfig
@@ -39,7 +39,7 @@ from vehicle.dynamics import solve_spd, terms_pin
 
 ROOT = Path(__file__).resolve().parent.parent
 HEADING = "## Plant physics step"
-COMMAND = "/work/venv/bin/python benchmarks/bench_plant.py"
+COMMAND = ".venv/bin/python benchmarks/bench_plant.py"
 
 
 def _pin_one_core() -> str:
@@ -185,16 +185,24 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300, help="plant steps per round")
     ap.add_argument("--rounds", type=int, default=9)
-    ap.add_argument("--no-write", action="store_true", help="print only, leave docs/benchmarks.md alone")
+    ap.add_argument("--no-write", action="store_true", help="print only, write no benchmarks/out file")
+    ap.add_argument("--quick", action="store_true", help="a short run (60 steps, 3 rounds), for a check")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.rounds = 60, 3
     if args.steps < 1 or args.rounds < 1:
         ap.error("--steps and --rounds must be >= 1")
     where = _pin_one_core()
-    text = report(measure(args.steps, args.rounds), where)
+    r = measure(args.steps, args.rounds)
+    text = report(r, where)
     print(text)
     print(f"reproduce: {COMMAND}")
     if not args.no_write:
-        write_section(HEADING, text)
+        us, aba = r["ideal"][0], r["aba"][0]
+        figure = f"Plant.step, ideal profile ({r['dt'] / (us * 1e-6):.1f}x real time on one core)"
+        rows = [row(figure, us, "µs", "pinocchio.aba", aba, f"≥ 20x real time ({r['dt'] * 1e6 / 20:.0f} µs)",
+                    COMMAND)]
+        save(__file__, HEADING, text, rows, quick=args.quick)
     return 0
 
 

@@ -10,12 +10,12 @@ with the EKF) for ``--duration`` s (the doc figure: 300 s). From the MCAP log:
 - deadline-miss ratio: the controller runner's ``deadline_misses`` (a tick's work ended after the next
   deadline) over its ticks, from its shutdown counters in the log; skipped ticks likewise.
 
-Baseline, same run: ``python -m bus.demo`` in real time (plant -> controller -> driver, trivial on_ticks;
+Baseline, same run: ``tests/toy_chain.py`` in real time (plant -> controller -> driver, trivial on_ticks;
 the demo's mocap role fails in real time, see the module's report) for ``--baseline-duration`` s, the same
 figures on its ``controller/desired``: what the OS, the runner and RealTimeClock give without the rig's
 compute.
 
-Reproduce: /work/venv/bin/python benchmarks/bench_realtime.py [--duration 300] [--no-doc]
+Reproduce: .venv/bin/python benchmarks/bench_realtime.py [--duration 300] [--no-doc]
 """
 
 from __future__ import annotations
@@ -30,10 +30,12 @@ import uuid
 from pathlib import Path
 
 import numpy as np
-from docsection import write_section
+from benchout import row as result_row
+from benchout import save
 from hoststeal import cpu_times, describe, steal_share
 
 ROOT = Path(__file__).resolve().parents[1]
+TOY_CHAIN = str(ROOT / "tests" / "toy_chain.py")  # the bus-only baseline chain
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -82,7 +84,7 @@ def baseline(duration_s: float) -> dict:
     with Control(run_id, hub) as ctl:
         sub = PassiveSubscriber(ctl.session, run_id)
         argv = ["--run-id", run_id, "--mode", "realtime", "--ticks", str(ticks)]
-        procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", r, *argv], env=env,
+        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, *argv], env=env,
                                   stdout=subprocess.DEVNULL) for r in names]
         ctl.wait_for(names, 60)
         start_ns = ctl.start(names)
@@ -132,7 +134,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=300.0, help="wall time of the rig run [s]")
     ap.add_argument("--baseline-duration", type=float, default=60.0)
-    ap.add_argument("--no-doc", action="store_true", help="print only, leave docs/benchmarks.md alone")
+    ap.add_argument("--no-doc", action="store_true", help="print only, write no benchmarks/out file")
     args = ap.parse_args(argv)
     load = os.getloadavg()[0]
     t0 = cpu_times()
@@ -141,14 +143,14 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         r = rig(args.duration, Path(tmp))
     steal = (steal_share(t0, t1), steal_share(t1, cpu_times()))
-    cmd = "/work/venv/bin/python benchmarks/bench_realtime.py" + (
+    cmd = ".venv/bin/python benchmarks/bench_realtime.py" + (
         f" --duration {args.duration:g}" if args.duration != 300.0 else "")
     ok_j = r["jitter_p99"] <= BAR_JITTER_P99_MS
     ok_m = r["miss_ratio"] <= BAR_MISS_RATIO
     section = "\n".join([
         HEADING, "",
         f"`{SCENARIO}` (real time at 100 Hz, lab profiles, adaptive GSTA with the EKF), {args.duration:g} s "
-        f"of wall time; baseline in the same run: the `bus.demo` chain plant -> controller -> driver in real "
+        f"of wall time; baseline in the same run: the toy chain plant -> controller -> driver in real "
         f"time ({args.baseline_duration:g} s). Jitter: |Δ stamp − Δtick · 10 ms| between consecutive "
         f"`controller/desired` messages (stamped at publication, CLOCK_MONOTONIC); lateness: stamp − "
         f"deadline (the tick's compute included); misses: the controller runner's count (work ended after "
@@ -158,7 +160,7 @@ def main(argv=None) -> int:
         "| chain | ticks | jitter p50 [ms] | jitter p99 [ms] | jitter max [ms] | lateness p50 [ms] | "
         "lateness p99 [ms] | deadline misses | skipped | jitter p99 / baseline |",
         "|---|---|---|---|---|---|---|---|---|---|",
-        row("`bus.demo` chain (baseline)", base, None), row("**the rig (`ops run`)**", r, base), "",
+        row("`tests/toy_chain.py` chain (baseline)", base, None), row("**the rig (`ops run`)**", r, base), "",
         f"Bars: jitter p99 ≤ {BAR_JITTER_P99_MS:g} ms: {'met' if ok_j else 'MISSED'} "
         f"({r['jitter_p99']:.2f} ms); deadline misses ≤ {100 * BAR_MISS_RATIO:g} %: "
         f"{'met' if ok_m else 'MISSED'} ({100 * r['miss_ratio']:.3f} %). Controller compute per tick: "
@@ -167,7 +169,11 @@ def main(argv=None) -> int:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_section(HEADING, section)
+        save(__file__, HEADING, section, [
+            result_row("real time 100 Hz: controller jitter p99", r["jitter_p99"], "ms", "toy chain",
+                       base["jitter_p99"], f"≤ {BAR_JITTER_P99_MS:g} ms", cmd),
+            result_row("real time 100 Hz: deadline misses", 100 * r["miss_ratio"], "%", "toy chain",
+                       100 * base["miss_ratio"], f"≤ {100 * BAR_MISS_RATIO:g} %", cmd)])
     return 0
 
 

@@ -1,7 +1,7 @@
 """The five-process lockstep rig, before and after a change of the bus and node wiring, in the same run:
 real-time factor, wall time per tick and CPU per tick of every process.
 
-    /work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref REF [--owned PATH ...] [--duration 20]
+    .venv/bin/python benchmarks/bench_rig_cpu.py --base-ref REF [--owned PATH ...] [--duration 20]
         [--rounds 3] [--label TEXT] [--no-doc]
 
 Two source trees are built from ``HEAD`` (``git archive``): "before" with the files of this work (``--owned``;
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -31,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from benchout import save
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADING = "## Rig performance work"
@@ -172,20 +172,6 @@ def summarize(rounds: list[dict]) -> dict:
                                for n in rounds[0]["compute_p50_us"]}}
 
 
-def write_doc(block: str, label: str) -> None:
-    """Add (or replace) the sub-section `label` under HEADING in docs/benchmarks.md."""
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    m = re.search(rf"{re.escape(HEADING)}\n.*?(?=\n## |\Z)", text, re.S)
-    section = m.group(0) if m else HEADING + "\n"
-    sub = re.compile(rf"\n### {re.escape(label)}\n.*?(?=\n### |\Z)", re.S)
-    new_sub = f"\n### {label}\n\n{block.rstrip()}\n"
-    section = sub.sub(lambda _m: new_sub.rstrip("\n"), section) if sub.search(section) else \
-        section.rstrip("\n") + "\n" + new_sub
-    text = text.replace(m.group(0), section.rstrip("\n")) if m else text.rstrip("\n") + "\n\n" + section
-    doc.write_text(text.rstrip("\n") + "\n")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base-ref", default="HEAD", help="git ref of the 'before' versions of the owned files")
@@ -231,7 +217,7 @@ def main(argv=None) -> int:
         rows.append(f"| {v} | {s[v]['rtf_recorder']:.2f}x | "
                     + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values()) + " |")
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
-    cmd = (f"/work/venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
+    cmd = (f".venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
            f"{args.duration:g} --rounds {args.rounds}"
            + ("" if list(args.owned) == list(OWNED) else " --owned " + " ".join(args.owned))
            + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else ""))
@@ -251,7 +237,7 @@ def main(argv=None) -> int:
     block = "\n".join([text, "", *rows, ""])
     print(block)
     if args.label and not args.no_doc:
-        write_doc(block, args.label)
+        save(__file__, HEADING, f"### {args.label}\n\n{block}")
     return 0
 
 

@@ -2,7 +2,7 @@
 chain measured in the same run; and the bridge's and the driver's on_tick in one process, against the floor
 of building their output message.
 
-Chain. Baseline: ``python -m bus.demo`` plant -> controller -> driver (three processes, trivial on_ticks).
+Chain. Baseline: ``tests/toy_chain.py`` plant -> controller -> driver (three processes, trivial on_ticks).
 Measured: ``python -m plant_emulator``, ``python -m mocap_bridge``, ``python -m thruster_driver`` with this
 script as the controller (it answers robot/sensors + mocap/pose of tick k with a zero controller/desired k),
 2020 robot, ideal profiles (the inspection_2020 scenario's) and lab profiles. Reports wall time per tick, the
@@ -14,9 +14,9 @@ ideal and lab), on_tick fed decoded Truth / Desired messages wrapped as the runn
 Baseline in the same run: a function that only copies the input into the output message (MocapPose from the
 truth's pose; DriverCommand from the desired lists), the floor of any bridge or driver.
 
-Both go to docs/benchmarks.md under "Sensing and actuation chain".
+Both go to benchmarks/out/ (benchmarks/run_all: docs/benchmarks.md) under "Sensing and actuation chain".
 
-Reproduce: /work/venv/bin/python benchmarks/bench_sensing_chain.py [--ticks 500]
+Reproduce: .venv/bin/python benchmarks/bench_sensing_chain.py [--ticks 500]
 """
 
 from __future__ import annotations
@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+TOY_CHAIN = str(ROOT / "tests" / "toy_chain.py")  # the bus-only baseline chain
 sys.path.insert(0, str(ROOT))
 
-from docsection import write_section  # noqa: E402
+from benchout import save  # noqa: E402
 
 from bus import keys  # noqa: E402
 from bus.codec import decode, encode  # noqa: E402
@@ -53,7 +54,7 @@ def run_baseline(ticks: int) -> float:
     hub, node_cfg = launcher_configs()
     env = {**os.environ, **env_for(node_cfg)}
     with Control(run_id, hub) as ctl:
-        procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", role, "--run-id", run_id, "--ticks",
+        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", run_id, "--ticks",
                                    str(ticks)], env=env, stdout=subprocess.DEVNULL)
                  for role in ("plant", "controller", "driver")]
         ctl.wait_for(["plant", "controller", "driver"], timeout_s=30)
@@ -213,9 +214,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for profile in ("ideal", "lab"):
             chains[profile] = run_chain(args.ticks, Path(tmp), profile)
-    cmd = "/work/venv/bin/python benchmarks/bench_sensing_chain.py" + (
+    cmd = ".venv/bin/python benchmarks/bench_sensing_chain.py" + (
         f" --ticks {args.ticks}" if args.ticks != 500 else "")
-    rows = [f"| `bus.demo` toy chain (baseline) | {base * 1e3:.2f} | {0.01 / base:.1f}x | 1.00 |"]
+    rows = [f"| `tests/toy_chain.py` toy chain (baseline) | {base * 1e3:.2f} | {0.01 / base:.1f}x | 1.00 |"]
     rows += [f"| plant + mocap bridge + driver, {p} profiles (+ this script as controller) | {w * 1e3:.2f} | "
              f"{0.01 / w:.1f}x | {w / base:.2f} |" for p, (w, _) in chains.items()]
     comp = [f"| {n} | {p} | {perf[n].get('on_tick_p50_ns', perf[n]['compute_p50_ns']) / 1e3:.0f} | "
@@ -244,7 +245,7 @@ def main() -> None:
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        write_section(HEADING, section)
+        save(__file__, HEADING, section)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ rest of the chain" (it holds the parent for `--wait-ms` of busy work, or of slee
 - block + CPU latency request: blocking, with `bus.clock.CpuLatencyRequest(0)` held (what every rig node
   holds while it runs), when /dev/cpu_dma_latency is writable.
 
-Reproduce: /work/venv/bin/python benchmarks/bench_wakeup.py [--steps 600] [--wait-ms 1.5] [--no-doc]
+Reproduce: .venv/bin/python benchmarks/bench_wakeup.py [--steps 600] [--wait-ms 1.5] [--no-doc]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from docsection import write_section
+from benchout import save
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
             us = measure(mode, args.steps, args.wait_ms * 1e-3, other)
             rows.append(f"| {mode} | {other} | {us:.0f} | {us / hot:.2f} |")
             print(rows[-1], flush=True)
-    cmd = "/work/venv/bin/python benchmarks/bench_wakeup.py"
+    cmd = ".venv/bin/python benchmarks/bench_wakeup.py"
     section = "\n".join([
         HEADING, "",
         f"One `Plant.step` (2020, ideal, 10 ms) right after the process wakes from a wait of "
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
         f"| hot loop, no wait (baseline) | | {hot:.0f} | 1.00 |", *rows, ""])
     print(section)
     if not args.no_doc:
-        write_section(HEADING, section)
+        save(__file__, HEADING, section)
     return 0
 
 

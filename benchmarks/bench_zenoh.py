@@ -1,6 +1,6 @@
 """One-way latency of one Zenoh hop between two processes, beside a raw loopback TCP socket (same run).
 
-    /work/venv/bin/python benchmarks/bench_zenoh.py [--n 2000] [--interval-s 0.001] [--no-write]
+    .venv/bin/python benchmarks/bench_zenoh.py [--n 2000] [--interval-s 0.001] [--no-write]
 
 A child process sends `n` messages, one every `interval_s`, each the 8-byte CLOCK_MONOTONIC send instant
 followed by a `plant/truth` message as the rig encodes it (about 600 bytes of JSON); the parent stamps each
@@ -12,8 +12,9 @@ no clock offset. Three paths, one after the other, in the same run:
   127.0.0.1 with the rig's session config;
 - ``zenoh+queue``: the same, measured where the bus runner's node thread takes it off its queue.
 
-It also runs the lockstep demo loop (``python -m bus.demo``, 3 and 4 nodes) for 1000 ticks and reports wall
-time per tick and the real-time factor at 100 Hz. Figures go to docs/benchmarks.md under "Zenoh hop latency".
+It also runs the lockstep demo loop (``tests/toy_chain.py``, 3 and 4 nodes) for 1000 ticks and reports wall
+time per tick and the real-time factor at 100 Hz.
+Figures go to benchmarks/out/ (run_all: docs/benchmarks.md) under "Zenoh hop latency".
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+TOY_CHAIN = str(ROOT / "tests" / "toy_chain.py")  # the bus-only baseline chain
 sys.path.insert(0, str(ROOT))
 
-from docsection import write_section  # noqa: E402
+from benchout import row, save  # noqa: E402
 
 from bus.codec import encode  # noqa: E402
 from bus.messages import Truth  # noqa: E402
@@ -137,7 +139,7 @@ def lockstep_chain(ticks: int = 1000, with_mocap: bool = False) -> float:
     extra = ["--with-mocap"] if with_mocap else []
     with Control("bench_chain", hub) as ctl:
         rec = PassiveSubscriber(ctl.session, "bench_chain") if with_mocap else None
-        procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", r, "--run-id", "bench_chain", "--ticks",
+        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, "--run-id", "bench_chain", "--ticks",
                                    str(ticks), *extra], env=env, stdout=subprocess.PIPE) for r in names]
         ctl.wait_for(names, 30)
         t0 = time.perf_counter()
@@ -162,11 +164,14 @@ def main(argv=None) -> int:
     ap.add_argument("--interval-s", type=float, default=0.001)
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument("--child", nargs=2, metavar=("KIND", "WHERE"), help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="a short run (--n 500), for a check")
     args = ap.parse_args(argv)
+    if args.quick and not args.child:
+        args.n = 500
     if args.child:
         child(args.child[0], args.child[1], args.n, args.interval_s)
         return 0
-    cmd = "/work/venv/bin/python benchmarks/bench_zenoh.py" + (f" --n {args.n}" if args.n != 2000 else "")
+    cmd = ".venv/bin/python benchmarks/bench_zenoh.py" + (f" --n {args.n}" if args.n != 2000 else "")
     print("reproduce with:", cmd, flush=True)
     warm = min(200, args.n // 10)
     tcp = _stats(measure_tcp(args.n, args.interval_s), warm)
@@ -188,7 +193,7 @@ def main(argv=None) -> int:
     for name, s in rows:
         lines.append(f"| {name} | {s['p50_us']:.0f} | {s['p99_us']:.0f} | {s['max_us']:.0f} | "
                      f"{s['p50_us'] / tcp['p50_us']:.2f} | {s['p99_us'] / tcp['p99_us']:.2f} |")
-    lines += ["", f"Lockstep demo chain (`python -m bus.demo`: plant -> controller -> driver -> plant, 3 "
+    lines += ["", f"Lockstep demo chain (`tests/toy_chain.py`: plant -> controller -> driver -> plant, 3 "
               f"hops and three small on_ticks per tick, 1000 ticks): {per_tick * 1e3:.2f} ms of wall time "
               f"per tick, {0.01 / per_tick:.1f}x real time at 100 Hz. With the rig's topology (plant -> "
               f"mocap -> controller -> driver -> plant, 4 sequential hops, `plant/truth` on the wire, a "
@@ -200,7 +205,11 @@ def main(argv=None) -> int:
     print(json.dumps({"tcp": tcp, "zenoh": zen, "zenoh_queue": zq, "chain_ms_per_tick": per_tick * 1e3,
                       "chain4_ms_per_tick": per_tick4 * 1e3}))
     if not args.no_write:
-        write_section(HEADING, text)
+        save(__file__, HEADING, text, [
+            row("one Zenoh hop between two processes, p50", zen["p50_us"], "µs", "raw loopback TCP",
+                tcp["p50_us"], "", cmd),
+            row("one Zenoh hop between two processes, p99", zen["p99_us"], "µs", "raw loopback TCP",
+                tcp["p99_us"], "", cmd)], quick=args.quick)
     return 0
 
 
