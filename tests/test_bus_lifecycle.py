@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from waiting import collect, subscribed
@@ -13,6 +14,8 @@ from bus.lifecycle import Control, Outlet, PassiveSubscriber, start_run
 from bus.messages import ClockTick, OpsEvent, RobotSensors
 from bus.session import env_for, launcher_configs, open_session
 
+TOY_CHAIN = str(Path(__file__).with_name("toy_chain.py"))
+"""The toy chain of the bus tests (python tests/toy_chain.py ROLE ...)."""
 
 def test_outlet_fills_headers_and_checks_types():
     hub, node = launcher_configs()
@@ -62,7 +65,7 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
     env = dict(os.environ, **env_for(node))
     with Control("barrier", hub) as ctl:
         sub = PassiveSubscriber(ctl.session, "barrier")
-        procs = [subprocess.Popen([sys.executable, "-m", "bus.demo", role, "--run-id", "barrier",
+        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", "barrier",
                                    "--ticks", "20"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
                  for role in ("plant", "controller", "driver")]
         try:

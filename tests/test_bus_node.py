@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,12 +21,13 @@ from bus.node import EXIT_STALL, Runner
 from bus.session import env_for, launcher_configs
 
 pytestmark = pytest.mark.slow
+TOY_CHAIN = str(Path(__file__).with_name("toy_chain.py"))
 NODES = ["plant", "controller", "driver"]
 
 
 def spawn(run_id, node_cfg, roles=NODES, *args):
     env = dict(os.environ, **env_for(node_cfg))
-    return [subprocess.Popen([sys.executable, "-m", "bus.demo", role, "--run-id", run_id, *args], env=env,
+    return [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", run_id, *args], env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for role in roles]
 
 

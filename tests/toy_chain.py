@@ -1,6 +1,7 @@
-"""A toy loop on the real bus, with the lockstep topology of the rig (for tests and the launcher).
+"""A toy loop on the real bus, with the lockstep topology of the rig (for the tests and the benchmarks; not
+part of the library).
 
-``python -m bus.demo ROLE --run-id ID [--mode lockstep|realtime] [--ticks N] [--rate-hz R] [--seed S]``
+``python tests/toy_chain.py ROLE --run-id ID [--mode lockstep|realtime] [--ticks N] [--rate-hz R] [--seed S]``
 
 - ``plant``: gates on ("driver/command", -1); integrates q' = joint torque (explicit Euler) plus seeded noise;
   publishes ``robot/sensors``, ``clock`` and ``plant/truth``.
@@ -139,7 +140,7 @@ ROLES = {"plant": Plant, "mocap": Mocap, "controller": Controller, "driver": Dri
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bus.demo", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python tests/toy_chain.py", description=__doc__.splitlines()[0])
     ap.add_argument("role", choices=sorted(ROLES))
     ap.add_argument("--run-id", required=True)
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
