@@ -8,7 +8,7 @@ reports as a trip); each trip is said once on ops/events.
 The scenario's watchdog timeout is 50 ms: the driver zeroes thrust when the last desired command is older than
 the timeout, checked on its own 100 Hz ticks, so on a quiet host the zero command comes about timeout + one
 driver period (+ the bus) after the controller's last message: 50 + 10 ms + a few ms, inside the issue's
-100 ms. That bound is a timing bar, measured by benchmarks/bench_watchdog.py."""
+100 ms. That bound is a timing bar, measured by benchmarks/bench_failover.py."""
 
 from __future__ import annotations
 
@@ -84,4 +84,4 @@ def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp
     stalls_before = _transitions(armed[first_fresh:])
     assert len(trips) == len(stalls_before) + 1, [e.text for e in log.events("info", "thruster_driver")]
     assert trips[-1].tick == zero.tick
-    # how soon after the kill is a timing bar (issue 4: within 100 ms): benchmarks/bench_watchdog.py
+    # how soon after the kill is a timing bar (issue 4: within 100 ms): benchmarks/bench_failover.py
