@@ -53,16 +53,16 @@ def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp
     commands = log.decoded("driver/command")
     last_desired_ns = max(m.header.stamp_ns for m in desired)
     assert last_desired_ns < kill_ns
-    before = [m for m in commands if m.header.stamp_ns < last_desired_ns]
+    before = [m for m in commands if m.header.stamp_ns < kill_ns]
     after = [m for m in commands if m.header.stamp_ns > kill_ns]
-    assert len(before) >= GOOD_BEFORE_KILL and len(after) > 50  # the driver ran on both sides of the kill
-    # before: the controller's commands went through, armed, real thrust (holding depth); the watchdog is set
-    # on exactly the commands whose desired was older than the timeout (a controller that stalled on a busy
-    # host), and only after the first desired arrived
+    assert len(after) > 50  # the driver ran on both sides of the kill
+    # before: the controller's commands went through, armed, real thrust (holding depth); all along the run
+    # the watchdog is set on exactly the commands whose desired was older than the timeout (a controller
+    # that stalled on a busy host, or the dead one), once the first desired has arrived
     armed = [m for m in before if m.armed]
-    assert len(armed) >= GOOD_BEFORE_KILL
-    first_fresh = next(i for i, m in enumerate(armed) if not m.watchdog)
-    for m in armed[first_fresh:]:
+    assert sum(not m.watchdog for m in armed) >= GOOD_BEFORE_KILL
+    first_fresh = next(i for i, m in enumerate(commands) if m.armed and not m.watchdog)
+    for m in commands[first_fresh:]:
         assert m.watchdog == (m.desired_age_ns * 1e-9 > WATCHDOG_S + 1e-9), m
     late_before = armed[len(armed) // 2:]
     assert np.median([np.abs(m.thruster_command).max() for m in late_before if not m.watchdog]) > 1.0
@@ -79,9 +79,10 @@ def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp
     assert all(not m.watchdog for m in tail[:first])
     # ... and zero to the end of the run
     assert all(m.watchdog and m.armed and not any(m.thruster_command) for m in tail[first:])
-    # the driver said so once per trip: the kill's, plus one for every stall it saw before the kill
+    # the driver said so once per trip: the kill's, plus one for every stall it saw before (each re-armed by a
+    # fresh desired: a trip is a clear -> set transition of the flag)
     trips = [e for e in log.events("info", "thruster_driver") if "watchdog tripped" in e.text]
-    stalls_before = _transitions(armed[first_fresh:])
-    assert len(trips) == len(stalls_before) + 1, [e.text for e in log.events("info", "thruster_driver")]
+    assert len(trips) == len(_transitions(commands[first_fresh:])), \
+        [e.text for e in log.events("info", "thruster_driver")]
     assert trips[-1].tick == zero.tick
     # how soon after the kill is a timing bar (issue 4: within 100 ms): benchmarks/bench_failover.py
