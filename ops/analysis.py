@@ -102,7 +102,7 @@ def read_mcap(path: str | Path) -> RunLog:
                     if record.name == "recorder.run":
                         log.run_id = log.run_id or record.metadata.get("run_id", "")
             log.complete = True
-        except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
+        except Exception as exc:  # noqa: BLE001 - a torn file ends in struct/EOF/decompression errors
             log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if log.messages_read == 0 and not log.complete:
         raise ValueError(f"{path}: no message could be read ({log.stop_reason})")
