@@ -28,9 +28,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from hoststeal import cpu_times, steal_share  # noqa: E402
+from hoststeal import cpu_times, steal_share
 
-from ops import campaign  # noqa: E402
+from ops import campaign
 
 TRANSPORT = "zenoh"
 FAILURES: list[str] = []

@@ -396,7 +396,7 @@ def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool 
         killed_recorder = outcome.failed_node == "recorder" and outcome.exit_codes.get("recorder") == -9
         lines = finish(rig, result)
         if killed_recorder:
-            log.write = lambda *a, **k: False  # noqa: E731 - a killed recorder records nothing more
+            log.write = lambda *a, **k: False
         with open(run_dir / "logs" / "inproc.log", "w") as f:
             for line in lines.values():
                 f.write(json.dumps(line) + "\n")

@@ -117,5 +117,6 @@ def test_lab_case_with_the_bound_stays_off_the_thruster_limit():
     later = r.t >= 60.0
     pos_cm = 100.0 * np.linalg.norm(r.position - r.position_d, axis=1)
     att = angle_deg(r.quaternion, r.quaternion_d)
-    assert pos_cm[r.t >= 10.0].max() < 8.0 and pos_cm[late].max() < 2.5 and pos_cm[later].max() < 1.2  # 6.0, 1.6, 0.7
-    assert att[r.t >= 10.0].max() < 12.0 and att[late].max() < 5.0 and att[later].max() < 3.5  # 9.3, 3.9, 2.2 deg
+    # measured: 6.0, 1.6, 0.7 cm and 9.3, 3.9, 2.2 deg after 10, 30, 60 s
+    assert pos_cm[r.t >= 10.0].max() < 8.0 and pos_cm[late].max() < 2.5 and pos_cm[later].max() < 1.2
+    assert att[r.t >= 10.0].max() < 12.0 and att[late].max() < 5.0 and att[later].max() < 3.5

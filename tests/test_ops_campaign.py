@@ -329,7 +329,7 @@ def test_the_report_puts_mean_std_ratio_and_ranking_beside_the_thesis(tmp_path):
     assert "| PID | position RMSE [m] | 0.001 | 1 | 0.002 | 0.5 |" in md
     assert "| position RMSE [m] | PID < AGSTA | AGSTA < PID | no |" in md
     assert "| thrust RMS [N] | PID < AGSTA | PID < AGSTA | yes |" in md
-    rows = list(__import__("csv").DictReader(open(tmp_path / "campaign.csv")))
+    rows = list(__import__("csv").DictReader((tmp_path / "campaign.csv").read_text().splitlines()))
     assert [r["run_id"] for r in rows] == ["a1", "p1", "a2", "p2"]
     assert {r["run_id"]: r["status"] for r in rows}["p2"] == "failed"
     assert float({r["run_id"]: r for r in rows}["a2"]["position_rmse"]) == 0.0016

@@ -105,7 +105,8 @@ def test_lab_profile_with_faults_records_the_zenoh_rigs_bytes(tmp_path):
     # the in-process run directory: what ops run writes, less the processes
     assert (run_dir / "logs" / "inproc.log").is_file() and not (run_dir / "processes.json").exists()
     summary = read_summary(run_dir / launcher.MCAP_NAME)
-    assert summary["gaps"] == 0 and summary["messages"] == sum(len(v) for k, v in i.items() if k not in FOXGLOVE)
+    bus_messages = sum(len(v) for k, v in i.items() if k not in FOXGLOVE)
+    assert summary["gaps"] == 0 and summary["messages"] == bus_messages
     kinds = [msgspec.json.decode(p)["kind"] for p in i["ops/events"]]
     assert kinds[:2] == ["arm", "start"] and kinds.count("fault") == 2 and kinds[-2:] == ["disarm", "stop"]
 
