@@ -114,7 +114,11 @@ def thrust_map(command, params: ThrusterParams | None = None) -> np.ndarray:
     u = np.asarray(command, dtype=float)
     if not np.all(np.isfinite(u)):
         raise ValueError(f"thruster command: non-finite value in {np.atleast_1d(u).tolist()}")
-    u = np.clip(u, -COMMAND_LIMIT, COMMAND_LIMIT)
+    return _steady_thrust(np.clip(u, -COMMAND_LIMIT, COMMAND_LIMIT), p)
+
+
+def _steady_thrust(u: np.ndarray, p: ThrusterParams) -> np.ndarray:
+    """thrust_map on commands already finite and within ±100 (the plant's step checked and clipped them)."""
     if p.ideal:
         return u / COMMAND_LIMIT * p.max_thrust_n
     # The map is written on the current i = a·u; in command units it reads the same (a cancels).
@@ -144,14 +148,18 @@ class ThrusterBank:
 
         Exact discretization of T ḟ = f_ss(u) − f for constant u over the step (module docstring)."""
         u = _finite_vector("thruster command", command, self.m)
-        dt = _positive_step(dt)
-        target = thrust_map(u, self.params)
+        return self.advance(np.clip(u, -COMMAND_LIMIT, COMMAND_LIMIT), _positive_step(dt)).copy()
+
+    def advance(self, u: np.ndarray, dt: float) -> np.ndarray:
+        """`step` for commands already finite, of shape (m,) and within ±100, and dt > 0 (the plant's step
+        checks them once); returns the thrust array itself (do not modify it)."""
+        target = _steady_thrust(u, self.params)
         tau = self.params.tau_s
         if self.params.ideal or tau <= 0.0:
             self.thrust = target
         else:
             self.thrust = target + (self.thrust - target) * math.exp(-dt / tau)
-        return self.thrust.copy()
+        return self.thrust
 
 
 @dataclass(frozen=True)
@@ -197,16 +205,25 @@ class JointTorqueActuator:
 
     def shape(self, torque_cmd) -> np.ndarray:
         """Dead zone then clamp, without delay (what the joint does to a command once it arrives)."""
-        tau = _finite_vector("joint torque command", torque_cmd, self.n)
+        return self._shape(_finite_vector("joint torque command", torque_cmd, self.n))
+
+    def _shape(self, tau: np.ndarray) -> np.ndarray:
         dz = self.params.dead_zone_nm
         out = np.sign(tau) * np.maximum(np.abs(tau) - dz, 0.0)
         lim = self.params.torque_limit_nm
-        return np.clip(out, -lim, lim)
+        return np.minimum(np.maximum(out, -lim), lim)
 
     def step(self, torque_cmd, dt: float) -> np.ndarray:
         """Applied torque (n,) [Nm] over [t, t+dt): the shaped command issued at or before t − delay."""
         shaped = self.shape(torque_cmd)
-        dt = _positive_step(dt)
+        return self._advance(shaped, _positive_step(dt)).copy()
+
+    def advance(self, torque_cmd: np.ndarray, dt: float) -> np.ndarray:
+        """`step` for a command already finite and of shape (n,), and dt > 0 (the plant's step checks them
+        once); returns the applied array itself (do not modify it)."""
+        return self._advance(self._shape(torque_cmd), dt)
+
+    def _advance(self, shaped: np.ndarray, dt: float) -> np.ndarray:
         delay = self.params.delay_s
         if delay <= 0.0:
             self.applied = shaped
@@ -218,7 +235,7 @@ class JointTorqueActuator:
             head_t, head = self._line[0]
             self.applied = head.copy() if head_t <= due else np.zeros(self.n)
         self.t += dt
-        return self.applied.copy()
+        return self.applied
 
 
 @dataclass(frozen=True)
@@ -256,5 +273,10 @@ def joint_servo_torque(q_ref, q, qdot, params: ServoParams) -> np.ndarray:
     qr = _finite_vector("joint reference", q_ref, n)
     q = _finite_vector("joint angle", q, qr.shape[0])
     qd = _finite_vector("joint rate", qdot, qr.shape[0])
+    return servo_torque(qr, q, qd, params)
+
+
+def servo_torque(q_ref: np.ndarray, q: np.ndarray, qdot: np.ndarray, params: ServoParams) -> np.ndarray:
+    """joint_servo_torque on arrays already finite and of one shape (the plant's right-hand side)."""
     lim = params.torque_limit_nm
-    return np.clip(params.kp * (qr - q) - params.kd * qd, -lim, lim)
+    return np.minimum(np.maximum(params.kp * (q_ref - q) - params.kd * qdot, -lim), lim)

@@ -28,24 +28,27 @@ Integrate = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 def dexpinv_free_flyer(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """dexp⁻¹ on the first 6 entries (SE(3) twist [v; ω], Pinocchio LOCAL) truncated after ad_θ², identity on
-    the rest (joints): ξ + ½[θ, ξ] + ¹⁄₁₂[θ, [θ, ξ]], with [(ρ, φ), (v, ω)] = (φ × v + ρ × ω, φ × ω)."""
+    the rest (joints): ξ + ½[θ, ξ] + ¹⁄₁₂[θ, [θ, ξ]], with [(ρ, φ), (v, ω)] = (φ × v + ρ × ω, φ × ω).
+    On Python floats (six-vectors: cheaper than numpy calls)."""
     r0, r1, r2, p0, p1, p2 = theta[:6].tolist()
     v0, v1, v2, w0, w1, w2 = xi[:6].tolist()
-
-    def bracket(a0, a1, a2, b0, b1, b2):
-        return (
-            p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1,
-            p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
-            p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
-            p1 * b2 - p2 * b1,
-            p2 * b0 - p0 * b2,
-            p0 * b1 - p1 * b0,
-        )
-
-    c1 = bracket(v0, v1, v2, w0, w1, w2)
-    c2 = bracket(*c1)
+    # c1 = [θ, ξ]
+    a0 = p1 * v2 - p2 * v1 + r1 * w2 - r2 * w1
+    a1 = p2 * v0 - p0 * v2 + r2 * w0 - r0 * w2
+    a2 = p0 * v1 - p1 * v0 + r0 * w1 - r1 * w0
+    b0 = p1 * w2 - p2 * w1
+    b1 = p2 * w0 - p0 * w2
+    b2 = p0 * w1 - p1 * w0
+    # c2 = [θ, c1]
+    c0 = p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1
+    c1 = p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2
+    c2 = p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0
+    d0 = p1 * b2 - p2 * b1
+    d1 = p2 * b0 - p0 * b2
+    d2 = p0 * b1 - p1 * b0
     out = xi.copy()
-    out[:6] += [0.5 * a + b / 12.0 for a, b in zip(c1, c2, strict=True)]
+    out[:6] = (v0 + (0.5 * a0 + c0 / 12.0), v1 + (0.5 * a1 + c1 / 12.0), v2 + (0.5 * a2 + c2 / 12.0),
+               w0 + (0.5 * b0 + d0 / 12.0), w1 + (0.5 * b1 + d1 / 12.0), w2 + (0.5 * b2 + d2 / 12.0))
     return out
 
 

@@ -25,6 +25,7 @@ the second part; only the first integrator substep of a step can use the prepare
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -38,7 +39,9 @@ from vehicle.dynamics import solve_spd, terms_pin
 from vehicle.kinematics import link_velocities_world, update
 from vehicle.model import NV
 
-from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque
+from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque, servo_torque
+
+_add_reduce = np.add.reduce
 from .config import PlantConfig
 from .integrator import INTEGRATORS, substeps
 
@@ -92,7 +95,7 @@ def _input(name: str, value, n: int) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{name}: expected shape ({n},), got {np.shape(value)}")
-    if not np.all(np.isfinite(a)):
+    if not math.isfinite(_add_reduce(a)):  # one C call; a NaN or inf anywhere makes the sum non-finite
         raise ValueError(f"{name}: non-finite value in {a.tolist()}")
     return a
 
@@ -119,7 +122,7 @@ class Plant:
         self._step = INTEGRATORS[config.integrator]
         self._current = np.array(config.current_m_s, dtype=float) if any(config.current_m_s) else None
         self._jperm = self.model.v_perm[6:] - 6  # joint (thesis index) for each Pinocchio joint dof
-        self._integrate = lambda x, dx: pin.integrate(self.model.pin, x, dx)
+        self._integrate = functools.partial(pin.integrate, self.model.pin)
         # B(q) = Σ J_linkᵀ wrench: (14, 54) stacked body Jacobians times this (54, m) map (link, wrench row)
         tmap = self.model.thruster_select[:, None, :] * self.model.thruster_wrench.T[None, :, :]
         self._thrust_map = tmap.reshape(-1, self.m)
@@ -233,8 +236,8 @@ class Plant:
         joint_in = _input("joint_inputs", joint_inputs, self.n_joints)
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt: expected a finite step > 0 s, got {dt!r}")
-        over = np.abs(u) > COMMAND_LIMIT
-        if over.any():
+        if u.max() > COMMAND_LIMIT or u.min() < -COMMAND_LIMIT:
+            over = np.abs(u) > COMMAND_LIMIT
             self.saturation_count += int(over.sum())
             u = np.clip(u, -COMMAND_LIMIT, COMMAND_LIMIT)
         if self.position_joints:
@@ -247,8 +250,8 @@ class Plant:
         """(f0, target, T or None): the thrust over the coming step, f(s) = target + (f0 − target)e^{−s/T},
         the first-order lag's exact solution, with `target` solved from the actuator's own start and end
         values (f1 = target + (f0 − target) e^{−h/T}), so the profile meets the actuator at both ends."""
-        f0 = self.thrusters.thrust.copy()
-        f1 = self.thrusters.step(u, h)
+        f0 = self.thrusters.thrust
+        f1 = self.thrusters.advance(u, h)
         p = self.thruster_params
         if p.ideal or p.tau_s <= 0.0:
             return f1, f1, None
@@ -258,29 +261,30 @@ class Plant:
     def _substep(self, u: np.ndarray, joint_in: np.ndarray, h: float) -> None:
         f0, target, tau = self._thrust_profile(u, h)
         if not self.position_joints:
-            self._tau_pin[6:] = self.joints.step(joint_in, h)[self._jperm]
+            self._tau_pin[6:] = self.joints.advance(joint_in, h)[self._jperm]
         t0 = self.t
-
-        def thrust_at(s: float) -> np.ndarray:
-            if tau is None:
-                return target
-            return target + (f0 - target) * math.exp(-s / tau)
-
         model, data, current, servo = self.model, self.data, self._current, self.servo_params
         tau_pin, q_ref = self._tau_pin, self._q_ref_pin
         position_joints = self.position_joints
+        if tau is None:
+            thrust_at = None
+        else:
+            diff, exp = f0 - target, math.exp
+
+            def thrust_at(s: float) -> np.ndarray:
+                return target + diff * exp(-s / tau)
 
         def acc(t, xp, vp):
-            M, hb = terms_pin(model, data, xp, vp, current, thrust=thrust_at(t - t0))
+            M, hb = terms_pin(model, data, xp, vp, current, True, target if tau is None else thrust_at(t - t0))
             if position_joints:
-                tau_pin[6:] = joint_servo_torque(q_ref, xp[7:], vp[6:], servo)
+                tau_pin[6:] = servo_torque(q_ref, xp[7:], vp[6:], servo)
             return solve_spd(M, tau_pin - hb)
 
         # first stage: the command-free terms (prepared, or now), then only the command's part
         chol, h0, B = self._start_terms()
         if position_joints:
-            tau_pin[6:] = joint_servo_torque(q_ref, self._xp[7:], self._vp[6:], servo)
-        a0, info = dpotrs(chol, tau_pin + B @ thrust_at(0.0) - h0)
+            tau_pin[6:] = servo_torque(q_ref, self._xp[7:], self._vp[6:], servo)
+        a0, info = dpotrs(chol, tau_pin + B @ (target if tau is None else thrust_at(0.0)) - h0)
         if info != 0:
             raise ValueError(f"first stage: LAPACK dpotrs failed (info {info})")
         self._xp, self._vp = self._step(acc, self._integrate, t0, self._xp, self._vp, h, a0=a0)

@@ -47,15 +47,16 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
     """(9, 6) per-link body wrench whose Jacobian-transpose sum is h (module docstring); needs `update` with
     velocities first (data.nu, a)."""
     nu, inertia = data.nu, model.inertia
-    n = len(nu)
-    f = (inertia @ a[:, :, None] + (nu @ _ADSTAR).reshape(n, 6, 6) @ (inertia @ nu[:, :, None]))[:, :, 0]
+    f = inertia @ a[:, :, None]
+    f += (nu @ _ADSTAR).reshape(-1, 6, 6) @ (inertia @ nu[:, :, None])
+    f = f[:, :, 0]
     hydro = model.hydro
     if hydro.drag:
         if current is None:
             nu_r = nu
         else:
             nu_r = nu.copy()
-            nu_r[:, :3] -= np.einsum("nji,j->ni", data.R, current)
+            nu_r[:, :3] -= (current @ data.R)  # Rᵢᵀ v_c for every link
         f -= drag_wrenches(nu_r, model.drag)
     if hydro.restoring:
         # world up in each link frame, ez = Rᵀ e_z: force (B − W) ez, moment cg × (−W ez)
@@ -67,15 +68,15 @@ def terms_pin(model: Model, data: Data, xp, vp, current=None, mass: bool = True,
     """(M, h) in Pinocchio order in one kinematic pass; M is None when mass=False. Fills data (kinematics).
     With `thrust` (m,) [N], h also carries minus the thrusters' generalized force: h − B(q) thrust."""
     a = update(model, data, xp, vp)
-    f = link_wrenches(model, data, a, current)
+    f = link_wrenches(model, data, a, current).reshape(-1)
     if thrust is not None:
-        f -= model.thruster_select @ (model.thruster_wrench * thrust[:, None])
+        f -= model.thrust_map @ thrust
     Jf = data.J.reshape(-1, NV)
-    h = Jf.T @ f.reshape(-1)
+    JfT = Jf.T
+    h = JfT @ f
     if not mass:
         return None, h
-    M = Jf.T @ (model.inertia @ data.J).reshape(-1, NV)
-    return M, h
+    return JfT @ (model.inertia @ data.J).reshape(-1, NV), h
 
 
 def solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:

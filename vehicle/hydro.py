@@ -83,6 +83,8 @@ class DragCoefficients:
     quadratic: np.ndarray  # (n, 6) ½ρ C_dx π r² (surge), ½ρ C_dφ 2π r L r³ (roll), zeros elsewhere
     strip_x: np.ndarray  # (n, 2, K) strip positions x along the link for the y flow, −x for the z flow
     strip_w: np.ndarray  # (n, 2, 2, K) weights giving (f_y, m_z) and (f_z, m_y) from |s|s at the strips
+    strip_s: np.ndarray  # (n, 6, 2K) ν_r -> the strips' flow s = [v + x r; w − x q] (one matmul per link)
+    strip_map: np.ndarray  # (n, 2K, 6) |s|s at the strips -> the cross-flow wrench (strip_w, scattered)
 
 
 def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
@@ -103,8 +105,17 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
     # m_y = −∫ x f_z = +Σ w x|s|s
     strip_x = np.stack([x, -x], axis=1)
     strip_w = np.stack([np.stack([-w, -w * x], axis=1), np.stack([-w, w * x], axis=1)], axis=1)
-    out = DragCoefficients(linear, quadratic, strip_x, strip_w)
-    for a in (linear, quadratic, strip_x, strip_w):
+    n, K = x.shape
+    strip_s = np.zeros((n, 6, 2 * K))
+    strip_s[:, 1, :K] = 1.0
+    strip_s[:, 5, :K] = strip_x[:, 0]
+    strip_s[:, 2, K:] = 1.0
+    strip_s[:, 4, K:] = strip_x[:, 1]
+    strip_map = np.zeros((n, 2 * K, 6))
+    strip_map[:, :K, 1], strip_map[:, :K, 5] = strip_w[:, 0, 0], strip_w[:, 0, 1]
+    strip_map[:, K:, 2], strip_map[:, K:, 4] = strip_w[:, 1, 0], strip_w[:, 1, 1]
+    out = DragCoefficients(linear, quadratic, strip_x, strip_w, strip_s, strip_map)
+    for a in (linear, quadratic, strip_x, strip_w, strip_s, strip_map):
         a.setflags(write=False)
     return out
 
@@ -112,10 +123,6 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
 def drag_wrenches(nu_r: np.ndarray, c: DragCoefficients) -> np.ndarray:
     """(n, 6) drag wrench [force; moment] on each link at its centre, body frame, for relative velocities
     ν_r (n, 6) (DESIGN §4, module docstring). The drag power ν_rᵀ w is never positive."""
-    f = -(c.linear + c.quadratic * np.abs(nu_r)) * nu_r  # linear, and quadratic in surge and roll
-    # cross-flow at the strips: (v, w) + (r, q) × (x, −x)
-    s = nu_r[:, 1:3, None] + nu_r[:, 5:3:-1, None] * c.strip_x
-    cf = (c.strip_w @ (np.abs(s) * s)[..., None])[..., 0]  # (n, 2, 2): (f_y, m_z), (f_z, m_y)
-    f[:, 1::4] += cf[:, 0]
-    f[:, 2:5:2] += cf[:, 1]
-    return f
+    s = nu_r[:, None, :] @ c.strip_s  # (n, 1, 2K): cross-flow at the strips, (v, w) + (r, q) × (x, −x)
+    f = (np.abs(s) * s) @ c.strip_map  # (n, 1, 6): (f_y, m_z) and (f_z, m_y)
+    return f[:, 0] - (c.linear + c.quadratic * np.abs(nu_r)) * nu_r  # + linear, quadratic surge and roll

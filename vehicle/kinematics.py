@@ -24,6 +24,9 @@ for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1
     _E3[(2, 1, 0, 2, 1, 0)[_k], 3 * _i + _j] = _sgn
 
 
+_E3N = -_E3  # S(−p) = (p @ _E3N).reshape(..., 3, 3)
+
+
 def _skew(p: np.ndarray) -> np.ndarray:
     return (p @ _E3).reshape(p.shape[:-1] + (3, 3))
 
@@ -38,7 +41,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = None):
     """Kinematics in Pinocchio order (x_pin, ζ_pin). Fills data.R, data.p (link centres, world), data.J
     (9,6,14 body Jacobians, Pinocchio columns) and, when vp is given, data.nu (9,6) twists; returns
-    a (9,6) = J̇ζ when vp is given, else None."""
+    a (9,6) = J̇ζ when vp is given, else None. About twenty numpy calls on the 9 links at once: the
+    per-call overhead, not the arithmetic, is what this costs (docs/performance.md)."""
     pm, pd = model.pin, data.pin
     if vp is None:
         pin.computeJointJacobians(pm, pd, xp)
@@ -52,14 +56,15 @@ def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = Non
     X = data.X  # its lower-left block stays zero
     X[:, :3, :3] = RT
     X[:, 3:, 3:] = RT
-    X[:, :3, 3:] = RT @ _skew(-p)
-    J = (X @ pd.J) * model.support_b
+    np.matmul(RT, (p @ _E3N).reshape(-1, 3, 3), out=X[:, :3, 3:])  # Rᵀ S(−p)
+    J = np.matmul(X, pd.J)
+    J *= model.support_b
     data.R, data.p, data.J = R, p, J
     if vp is None:
         return None
     data.nu = J @ vp
-    accel_world = ((pd.dJ * vp) @ model.support_T).T  # (9, 6): Σ_j∈support J̇_j ζ_j, world frame
-    return np.einsum("nij,nj->ni", X, accel_world)
+    accel_world = (pd.dJ * vp) @ model.support_T  # (6, 9): Σ_j∈support J̇_j ζ_j, world frame
+    return np.matmul(X, accel_world.T[:, :, None])[:, :, 0]
 
 
 def _columns(model: Model, J: np.ndarray) -> np.ndarray:

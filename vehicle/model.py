@@ -46,6 +46,7 @@ class Model:
     thruster_link: np.ndarray  # (m,) 0-based link index
     thruster_wrench: np.ndarray  # (m, 6) wrench per newton at the link centre, link frame
     thruster_select: np.ndarray  # (9, m) 1 where thruster k is on link i
+    thrust_map: np.ndarray  # (54, m): stacked link wrenches (link, wrench row) per newton of each thruster
     x_perm: np.ndarray  # (15,) x_pin = x[x_perm]
     x_inv: np.ndarray  # (15,) x = x_pin[x_inv]
     v_perm: np.ndarray  # (14,) zeta_pin = zeta[v_perm]
@@ -176,7 +177,8 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
         joint_ids=joint_ids, centre_offset=offset, support=support, inertia_rb=inertia_rb, inertia=inertia,
         weight=weight, buoyancy=buoyancy, cg=cg, restoring_map=restoring_map, thruster_link=t_link,
         thruster_wrench=t_wrench,
-        thruster_select=t_select, x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
+        thruster_select=t_select, thrust_map=(t_select[:, None, :] * t_wrench.T[None, :, :]).reshape(-1, m),
+        x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
         centre_offset_col=offset[:, None].copy(), support_b=support[:, None, :].copy(),
         support_T=np.ascontiguousarray(support.T),
     )  # fmt: skip
