@@ -36,6 +36,7 @@ from controller.hosmo import Hosmo, HosmoParams
 from controller.laws.base import params_from
 from controller.so3 import euler_zyx, quat_to_matrix
 from controller.srmtp import ReferenceRate, centre_jacobian, pitch_yaw_task, pose_task, srmtp
+from vehicle.kinematics import centre_jacobians, centre_poses
 from controller.surfaces import (
     euler_from_quaternion,
     je_inverse,
@@ -140,11 +141,16 @@ class Controller:
         if config.reference == "srmtp" and config.tasks == "centre_pitch_yaw" and description.base_link != 5:
             raise ValueError("controller.tasks: 'centre_pitch_yaw' (7.29) needs the centre link 5 as base")
         self._ends_d_cache: tuple[Any, Any] | None = None
-        from vehicle.kinematics import update as kin_update
         from vehicle.model import x_to_pin
 
-        self._kin_update, self._x_to_pin = kin_update, x_to_pin
+        self._x_to_pin = x_to_pin
         self._thr_w = np.ascontiguousarray(self.model.thruster_wrench[:, None, :])  # (m, 1, 6)
+        n_links = self.model.n_links
+        links = sorted({0, n_links - 1, *(int(k) for k in self.model.thruster_link)})
+        self._kin_links = tuple(links)
+        self._thr_rows = np.array([links.index(int(k)) for k in self.model.thruster_link])
+        self._end_rows = [links.index(0), links.index(n_links - 1)]
+        self._end_links = (0, n_links - 1)
         lf = self._l_front = description.links[-1].length_m / 2
         lb = self._l_back = description.links[0].length_m / 2
         self._S_front = np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]], dtype=float)
@@ -269,31 +275,32 @@ class Controller:
     # ---------------------------------------------------------------------------------------------------
 
     def _kinematics(self, x: np.ndarray) -> None:
-        """One vehicle pass per tick (vehicle.kinematics.update: one Pinocchio call): link poses data.p /
-        data.R, the link body Jacobians (Pinocchio's columns), and from them B(q) (14 x m) = sum over
-        thrusters of J_link^T [d; s x d] (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two
-        end links' Jacobians in the thesis's columns (tests/test_controller_offline.py checks all against
-        the vehicle functions). x is the estimator's (finite by construction; tracking_error checks it)."""
+        """One vehicle pass per tick: pin.computeJointJacobians, then the body Jacobians (pin.getFrameJacobian,
+        LOCAL, Pinocchio's columns) of only the link centres this tick uses (the thrusters' links and the two
+        end links), from them B(q) (14 x m) = sum over thrusters of J_link^T [d; s x d]
+        (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two end links' Jacobians in the thesis's
+        columns and poses (tests/test_controller_offline.py checks all against the vehicle functions). x is
+        the estimator's (finite by construction; tracking_error checks it)."""
         m = self.model
-        self._kin_update(m, self.data, self._x_to_pin(m, x))
-        Jp = self.data.J  # (9, 6, 14), Pinocchio column order
-        B = (self._thr_w @ Jp[m.thruster_link])[:, 0, :].T  # column k: J_{link k}^T w_k (batched matmul)
+        Js = centre_jacobians(m, self.data, self._x_to_pin(m, x), self._kin_links)  # (k, 6, 14), Pinocchio
+        B = (self._thr_w @ Js[self._thr_rows])[:, 0, :].T  # column k: J_{link k}^T w_k (batched matmul)
         if m.identity_order:
-            self._B, self._J_ends = B, Jp[[0, -1]]
+            self._B, self._J_ends = B, Js[self._end_rows]
         else:
-            self._B, self._J_ends = B[m.v_inv], Jp[[0, -1]][:, :, m.v_inv]
-        self._p, self._R = self.data.p, self.data.R
+            self._B, self._J_ends = B[m.v_inv], Js[self._end_rows][:, :, m.v_inv]
+        if self.config.reference == "srmtp":
+            self._p_ends, self._R_ends = centre_poses(m, self.data, self._end_links)  # link 1, link 9
 
     def _end_poses(self):
         """((p_front, R_front), (p_back, R_back), J_front, J_back) from this tick's kinematics (2.13)."""
         lf, lb = self._l_front, self._l_back
-        Rf, Rb = self._R[-1], self._R[0]
+        (pb, pf), (Rb, Rf) = self._p_ends, self._R_ends
         Jb, Jf = self._J_ends
         Jf = Jf.copy()
         Jb = Jb.copy()
         Jf[:3] -= self._S_front @ Jf[3:]  # v' = v - S(s) w, s = [lf, 0, 0]
         Jb[:3] -= self._S_back @ Jb[3:]  # s = [-lb, 0, 0]
-        return (self._p[-1] + lf * Rf[:, 0], Rf), (self._p[0] - lb * Rb[:, 0], Rb), Jf, Jb
+        return (pf + lf * Rf[:, 0], Rf), (pb - lb * Rb[:, 0], Rb), Jf, Jb
 
     def _reference_poses(self, ref):
         """Set-points of the tasks from the reference configuration x_d (cached while x_d is unchanged)."""

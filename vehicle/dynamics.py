@@ -58,7 +58,7 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
             nu_r = nu.copy()
             nu_r[:, :3] -= (current @ data.R)  # Rᵢᵀ v_c for every link
         f -= drag_wrenches(nu_r, model.drag)
-    if hydro.restoring:
+    if model.restoring_active:
         # world up in each link frame, ez = Rᵀ e_z: force (B − W) ez, moment cg × (−W ez)
         f -= (model.restoring_map @ data.R[:, 2, :, None])[:, :, 0]
     return f
@@ -67,7 +67,7 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
 def terms_pin(model: Model, data: Data, xp, vp, current=None, mass: bool = True, thrust=None):
     """(M, h) in Pinocchio order in one kinematic pass; M is None when mass=False. Fills data (kinematics).
     With `thrust` (m,) [N], h also carries minus the thrusters' generalized force: h − B(q) thrust."""
-    a = update(model, data, xp, vp)
+    a = update(model, data, xp, vp, poses=model.restoring_active or current is not None)
     f = link_wrenches(model, data, a, current).reshape(-1)
     if thrust is not None:
         f -= model.thrust_map @ thrust

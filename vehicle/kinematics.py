@@ -24,7 +24,7 @@ for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1
     _E3[(2, 1, 0, 2, 1, 0)[_k], 3 * _i + _j] = _sgn
 
 
-_E3N = -_E3  # S(−p) = (p @ _E3N).reshape(..., 3, 3)
+_frame_jacobian, _frame_jacobian_dot, _LOCAL = pin.getFrameJacobian, pin.getFrameJacobianTimeVariation, pin.LOCAL
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -38,33 +38,48 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = None):
-    """Kinematics in Pinocchio order (x_pin, ζ_pin). Fills data.R, data.p (link centres, world), data.J
-    (9,6,14 body Jacobians, Pinocchio columns) and, when vp is given, data.nu (9,6) twists; returns
-    a (9,6) = J̇ζ when vp is given, else None. About twenty numpy calls on the 9 links at once: the
-    per-call overhead, not the arithmetic, is what this costs (docs/performance.md)."""
+def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = None, poses: bool = True):
+    """Kinematics in Pinocchio order (x_pin, ζ_pin). Fills data.J (9,6,14 body Jacobians of the link centres,
+    Pinocchio columns: pin.getFrameJacobian LOCAL at the centre frames), data.R, data.p (link centres, world;
+    None when poses=False) and, when vp is given, data.nu (9,6) twists; returns a (9,6) = J̇ζ (LOCAL spatial
+    acceleration at ζ̇ = 0, pin.getFrameJacobianTimeVariation) when vp is given, else None."""
     pm, pd = model.pin, data.pin
+    frames = model.centre_frames
     if vp is None:
         pin.computeJointJacobians(pm, pd, xp)
     else:
         pin.computeJointJacobiansTimeVariation(pm, pd, xp, vp)
-    oMi = pd.oMi
-    H = np.array([oMi[j].homogeneous for j in model.joint_list])
-    R = H[:, :3, :3]
-    p = H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
-    RT = R.transpose(0, 2, 1)
-    X = data.X  # its lower-left block stays zero
-    X[:, :3, :3] = RT
-    X[:, 3:, 3:] = RT
-    np.matmul(RT, (p @ _E3N).reshape(-1, 3, 3), out=X[:, :3, 3:])  # Rᵀ S(−p)
-    J = np.matmul(X, pd.J)
-    J *= model.support_b
-    data.R, data.p, data.J = R, p, J
+    J = np.array([_frame_jacobian(pm, pd, f, _LOCAL) for f in frames])
+    data.J = J
+    if poses:
+        oMi = pd.oMi
+        H = np.array([oMi[j].homogeneous for j in model.joint_list])
+        R = H[:, :3, :3]
+        data.R, data.p = R, H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
+    else:
+        data.R = data.p = None
     if vp is None:
         return None
     data.nu = J @ vp
-    accel_world = (pd.dJ * vp) @ model.support_T  # (6, 9): Σ_j∈support J̇_j ζ_j, world frame
-    return np.matmul(X, accel_world.T[:, :, None])[:, :, 0]
+    return np.array([_frame_jacobian_dot(pm, pd, f, _LOCAL) for f in frames]) @ vp
+
+
+def centre_jacobians(model: Model, data: Data, xp: np.ndarray, links: tuple[int, ...]) -> np.ndarray:
+    """(k, 6, 14) body Jacobians (LOCAL, Pinocchio columns) of the centres of `links` (0-based) only: one
+    pin.computeJointJacobians and k pin.getFrameJacobian (what a caller needing a few links pays)."""
+    pm, pd = model.pin, data.pin
+    pin.computeJointJacobians(pm, pd, xp)
+    frames = model.centre_frames
+    return np.array([_frame_jacobian(pm, pd, frames[i], _LOCAL) for i in links])
+
+
+def centre_poses(model: Model, data: Data, links: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (k, 3) and rotations (k, 3, 3) of the centres of `links` (0-based) from the last
+    `update` or `centre_jacobians`."""
+    oMi, joints = data.pin.oMi, model.joint_list
+    H = np.array([oMi[joints[i]].homogeneous for i in links])
+    R = H[:, :3, :3]
+    return H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col[list(links)], R
 
 
 def _columns(model: Model, J: np.ndarray) -> np.ndarray:

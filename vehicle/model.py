@@ -56,6 +56,8 @@ class Model:
     support_b: np.ndarray  # (9, 1, 14)
     support_T: np.ndarray  # (14, 9)
     joint_list: tuple[int, ...]  # joint_ids as Python ints (Pinocchio's vectors refuse numpy integers)
+    centre_frames: tuple[int, ...]  # Pinocchio frame id of each link centre (link 1 first)
+    restoring_active: bool  # some link's restoring wrench can be non-zero (not the neutral ideal profile)
 
     @property
     def n_links(self) -> int:
@@ -80,7 +82,6 @@ class Data:
         self.p = np.zeros((model.n_links, 3))
         self.J = np.zeros((model.n_links, 6, NV))  # Pinocchio column order
         self.nu = np.zeros((model.n_links, 6))
-        self.X = np.zeros((model.n_links, 6, 6))  # scratch: link-centre body transforms of the last update
 
 
 def _cylinder(link, cg_offset_m: float, centre_offset: float) -> pin.Inertia:
@@ -185,9 +186,16 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
     for a in arrays.values():
         a.setflags(write=False)
     drag = drag_coefficients(lengths, radii, hydro)
+    # one operational frame at each link centre: pin.getFrameJacobian gives the body Jacobians of (2.1)
+    frames = tuple(
+        model.addFrame(pin.Frame(f"link{i + 1}_centre", int(j), pin.SE3(np.eye(3), np.array([off, 0.0, 0.0])),
+                                 pin.FrameType.OP_FRAME))
+        for i, (j, off) in enumerate(zip(joint_ids, offset, strict=True))
+    )
     return Model(
         description=description, hydro=hydro, pin=model, drag=drag,
         identity_order=bool(np.all(v_perm == np.arange(NV))), joint_list=tuple(int(j) for j in joint_ids),
+        centre_frames=frames, restoring_active=bool(hydro.restoring and np.any(restoring_map)),
         **arrays,
     )  # fmt: skip
 
