@@ -4,7 +4,7 @@ tau = [T(q) tau_thr ; tau_q] (2.2): the base wrench (first 6 entries, base body 
 the m thrusters through the thruster configuration matrix T(q) (6 x m, vehicle.thrust_matrix); the joint
 torques are passed through and limited to +-torque_limit.
 
-Method: a damped least-squares inverse of T from its SVD (T^T (T T^T)^-1 from an eigen-decomposition of
+Method: a damped least-squares inverse of T from its SVD (T^T (T T^T)^-1 from Cholesky factorisations of
 T T^T when no singular value is below `sigma_eps`: the same result, cheaper), with the damping switched on
 only for singular values below `sigma_eps` (the roll direction of the straight robot, whose thrusters all
 act through the link axis, has a zero singular value: that part of the request is not distributed, which
@@ -97,14 +97,20 @@ def _inverse_gains(s: np.ndarray, params: AllocationParams) -> np.ndarray:
     return np.where((s > params.rank_tol) & (den > 0), s / np.where(den > 0, den, 1.0), 0.0)
 
 
+_EYE6 = np.eye(6)
+
+
 def _full_rank_solve(T: np.ndarray, w: np.ndarray, params: AllocationParams) -> np.ndarray | None:
     """T^+ w = T^T (T T^T)^-1 w when every singular value of T is >= sigma_eps (no damping: the C-shape's
-    common case), from one LAPACK eigen-decomposition of the 6x6 T T^T (~3x cheaper than the SVD here);
-    None when damping applies (the SVD path then)."""
-    ev, U, info = lapack.dsyevd(T @ T.T)  # ascending: s_i^2
-    if info != 0 or ev[0] < max(params.sigma_eps, params.rank_tol) ** 2 or ev[0] <= 0.0:
+    common case): a Cholesky factorisation of T T^T - sigma_eps^2 I decides (it exists exactly when the
+    smallest singular value is above sigma_eps) and one Cholesky solve gives the result (two small LAPACK
+    calls, cheaper than the eigen-decomposition and the SVD); None when damping applies (the SVD path then)."""
+    A = T @ T.T
+    floor = max(params.sigma_eps, params.rank_tol) ** 2
+    if floor <= 0.0 or lapack.dpotrf(A - floor * _EYE6)[1] != 0:
         return None
-    return T.T @ (U @ ((U.T @ w) / ev))
+    _, y, info = lapack.dposv(A, w)
+    return T.T @ y if info == 0 else None
 
 
 def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None,

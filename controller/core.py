@@ -144,17 +144,22 @@ class Controller:
         from vehicle.model import x_to_pin
 
         self._x_to_pin = x_to_pin
-        self._thr_w = np.ascontiguousarray(self.model.thruster_wrench[:, None, :])  # (m, 1, 6)
         n_links = self.model.n_links
         links = sorted({0, n_links - 1, *(int(k) for k in self.model.thruster_link)})
         self._kin_links = tuple(links)
-        self._thr_rows = np.array([links.index(int(k)) for k in self.model.thruster_link])
+        tw = self.model.thruster_wrench
+        self._thr_map = np.zeros((len(links) * 6, len(tw)))  # stacked Jacobian rows -> B(q) columns
+        for k, link in enumerate(self.model.thruster_link):
+            self._thr_map[6 * links.index(int(link)) : 6 * links.index(int(link)) + 6, k] = tw[k]
         self._end_rows = [links.index(0), links.index(n_links - 1)]
         self._end_links = (0, n_links - 1)
         lf = self._l_front = description.links[-1].length_m / 2
         lb = self._l_back = description.links[0].length_m / 2
         self._S_front = np.array([[0, 0, 0], [0, 0, -lf], [0, lf, 0]], dtype=float)
         self._S_back = np.array([[0, 0, 0], [0, 0, lb], [0, -lb, 0]], dtype=float)
+        self._X_front, self._X_back = np.eye(6), np.eye(6)  # [I, -S(s); 0, I]: the end frames' shift
+        self._X_front[:3, 3:] = -self._S_front
+        self._X_back[:3, 3:] = -self._S_back
         self._predicted_s, self._prepared_ref = 0.0, None  # see prepare()
 
     def reset(self, x0: np.ndarray, zeta0: np.ndarray | None = None, t: float = 0.0):
@@ -283,7 +288,7 @@ class Controller:
         the estimator's (finite by construction; tracking_error checks it)."""
         m = self.model
         Js = centre_jacobians(m, self.data, self._x_to_pin(m, x), self._kin_links)  # (k, 6, 14), Pinocchio
-        B = (self._thr_w @ Js[self._thr_rows])[:, 0, :].T  # column k: J_{link k}^T w_k (batched matmul)
+        B = Js.reshape(-1, Js.shape[2]).T @ self._thr_map  # column k: J_{link k}^T w_k
         if m.identity_order:
             self._B, self._J_ends = B, Js[self._end_rows]
         else:
@@ -296,10 +301,8 @@ class Controller:
         lf, lb = self._l_front, self._l_back
         (pb, pf), (Rb, Rf) = self._p_ends, self._R_ends
         Jb, Jf = self._J_ends
-        Jf = Jf.copy()
-        Jb = Jb.copy()
-        Jf[:3] -= self._S_front @ Jf[3:]  # v' = v - S(s) w, s = [lf, 0, 0]
-        Jb[:3] -= self._S_back @ Jb[3:]  # s = [-lb, 0, 0]
+        Jf = self._X_front @ Jf  # v' = v - S(s) w, s = [lf, 0, 0]
+        Jb = self._X_back @ Jb  # s = [-lb, 0, 0]
         return (pf + lf * Rf[:, 0], Rf), (pb - lb * Rb[:, 0], Rb), Jf, Jb
 
     def _reference_poses(self, ref):

@@ -15,8 +15,8 @@ Choices (documented because the thesis leaves them open):
   J^+ = V diag(s / (s^2 + lambda^2)) U^T with lambda^2 = (1 - (s_min/eps)^2) lambda_max^2 when the smallest
   singular value s_min < eps, else 0 (the exact right pseudo-inverse J^T (J J^T)^-1 of (7.5) away from
   singularities, bounded near them).
-- Away from singularities (s_min >= max(eps, 1e-3)) the same J^+ and N are computed in closed form from an
-  eigen-decomposition of J J^T (cheaper than the SVD; `_pinv_rowspace`), near them from the SVD.
+- Away from singularities (s_min >= max(eps, 1e-3)) the same J^+ and N are computed in closed form from a
+  Cholesky factorisation of J J^T (cheaper than the SVD; `_pinv_rowspace`), near them from the SVD.
 - N = I - V_r V_r^T from the same SVD (V_r: right singular vectors with s > rank_tol): an exact orthogonal
   projector, so J N = 0 up to the dropped singular values, even where J^+ is damped.
 - Orientation task errors are rotation vectors in the task frame, Log(R^T R_d), so that with the body
@@ -167,21 +167,34 @@ def _projector(rowspace):
     return lambda v: v - rowspace @ v
 
 
+_EYES = {k: np.eye(k) for k in range(1, 13)}
+
+
+def _eye(m: int) -> np.ndarray:
+    e = _EYES.get(m)
+    return np.eye(m) if e is None else e
+
+
 def _pinv_rowspace(J: np.ndarray, params: SrmtpParams):
     """(J^+, V_r V_r^T) of damped_pinv / null_projector (N = I - V_r V_r^T); V_r V_r^T as the pair (J^+, J)
     in the closed-form case (see _projector).
 
     A wide J whose smallest singular value is at least max(eps, 1e-3) (no damping, full row rank: the
     common case, e.g. the end-pose Jacobians of (2.13), which the free base keeps at full rank) takes the
-    exact closed forms J^+ = J^T (J J^T)^-1 and V_r V_r^T = J^+ J from one LAPACK eigen-decomposition of
-    the small J J^T (~4x cheaper than the SVD here); anything else takes the SVD path."""
+    exact closed forms J^+ = J^T (J J^T)^-1 and V_r V_r^T = J^+ J: a Cholesky factorisation of
+    J J^T - max(eps, 1e-3)^2 I decides (it exists exactly when every singular value is above that floor) and
+    one Cholesky solve gives J^+ (two small LAPACK calls, cheaper than an eigen-decomposition and far cheaper
+    than the SVD); anything else takes the SVD path."""
     m, n = J.shape
     if m <= n:
         A = J @ J.T
-        w, U, info = lapack.dsyevd(A)  # ascending eigenvalues s_i^2
-        if info == 0 and w[0] >= max(params.eps, 1e-3) ** 2:
-            pinv = J.T @ ((U / w) @ U.T)
-            return pinv, (pinv, J)
+        floor = max(params.eps, 1e-3) ** 2
+        # smallest eigenvalue s_min^2 of A above the floor <=> A - floor I is positive definite (Cholesky)
+        if lapack.dpotrf(A - floor * _eye(m))[1] == 0:
+            _, Y, info = lapack.dposv(A, J)  # (J J^T)^-1 J = (J^+)^T
+            if info == 0:
+                pinv = Y.T
+                return pinv, (pinv, J)
     svd = np.linalg.svd(J, full_matrices=False)
     _, s, Vt = svd
     Vr = Vt[s > params.rank_tol]

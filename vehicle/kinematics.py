@@ -76,10 +76,10 @@ def centre_jacobians(model: Model, data: Data, xp: np.ndarray, links: tuple[int,
 def centre_poses(model: Model, data: Data, links: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """World positions (k, 3) and rotations (k, 3, 3) of the centres of `links` (0-based) from the last
     `update` or `centre_jacobians`."""
-    oMi, joints = data.pin.oMi, model.joint_list
+    oMi, joints, off = data.pin.oMi, model.joint_list, model.centre_offset
     H = np.array([oMi[joints[i]].homogeneous for i in links])
     R = H[:, :3, :3]
-    return H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col[list(links)], R
+    return H[:, :3, 3] + R[:, :, 0] * np.array([[off[i]] for i in links]), R
 
 
 def _columns(model: Model, J: np.ndarray) -> np.ndarray:
