@@ -122,6 +122,72 @@ def child_controller(case: str, ticks: int) -> dict:
     return {"cpu": c, "wall": w, "end": plant.state.x.tolist()}
 
 
+def child_stages(ticks: int) -> dict:
+    """Mean CPU µs per tick of each stage (the same functions exist in both trees): the controller's
+    (adaptive GSTA + EKF + SRMTP + allocation) and the plant's, in the closed loop of child_controller. Each
+    stage is timed by a wrapper around its function (a wrapper's own cost, ~0.3 µs, falls on both trees)."""
+    import math
+
+    import numpy as np
+
+    import plant_emulator.plant as plant_module
+    import vehicle
+    from controller import core
+    from controller.allocation import thrust_to_command
+    from controller.config import ControllerConfig
+    from controller.core import Controller, Measurements
+    from controller.references import Schedule, shape_joints
+    from plant_emulator import Plant, PlantConfig
+
+    config = ControllerConfig.from_mapping(CONTROLLERS["srmtp"])
+    q = shape_joints("c_shape", 8, math.radians(55.0))
+    sched = Schedule.constant([0.05, 0.0, -0.98], np.radians([0.0, 0.0, 3.0]), q)
+    desc = vehicle.eelume_2020()
+    ctrl = Controller(desc, config, sched)
+    plant = Plant(desc, PlantConfig.profile("ideal"))
+    plant.reset(position=(0.0, 0.0, -1.0), quaternion=(0, 0, 0, 1.0), q=q)
+    s = plant.state
+    ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]))
+    acc: dict = {}
+    clock = time.thread_time_ns
+
+    def wrap(owner, name, label):
+        f = getattr(owner, name)
+
+        def timed(*a, **k):
+            t0 = clock()
+            r = f(*a, **k)
+            acc[label] = acc.get(label, 0) + clock() - t0
+            return r
+
+        setattr(owner, name, timed)
+
+    for owner, name, label in (
+        (ctrl.ekf, "predict", "controller: EKF time update (2.6)"),
+        (ctrl.ekf, "update", "controller: EKF measurement update"),
+        (ctrl, "_kinematics", "controller: kinematics (B(q), end Jacobians and poses)"),
+        (ctrl, "_sample", "controller: reference filter"),
+        (ctrl, "_tasks", "controller: SRMTP task errors (2.13)"),
+        (core, "srmtp", "controller: SRMTP reference velocity (7.6)"),
+        (core, "tracking_error", "controller: tracking error (2.9)"),
+        (ctrl.law, "update", "controller: adaptive GSTA law (6.7)-(6.9), (6.51)"),
+        (core, "allocate", "controller: thrust allocation (2.2)"),
+        (ctrl, "tick", "controller: whole tick"),
+        (plant_module, "terms_pin", "plant: M, h of the right-hand side (4 per step)"),
+        (plant_module, "solve_spd", "plant: the 14x14 solves"),
+        (plant, "step", "plant: whole step"),
+    ):  # fmt: skip
+        wrap(owner, name, label)
+    dt = 0.01
+    for k in range(ticks + 200):
+        if k == 200:
+            acc.clear()
+        s = plant.state
+        out = ctrl.tick(k * dt, dt, Measurements(s.quaternion, s.q, s.position))
+        plant.step(thrust_to_command(out.thrust, ctrl.f_max), out.joint_torque, dt)
+    return {k: v / ticks / 1e3 for k, v in acc.items()}
+
+
 def child_rig(root: str, duration_s: float) -> dict:
     """One lockstep `ops run` of inspection_2020 (as tests/rig_helpers.launch makes it): real-time factor."""
     sys.path.insert(0, str(Path(root) / "tests"))
@@ -172,6 +238,8 @@ def main(argv=None) -> int:
             r = child_plant(int(args.child[1]))
         elif kind == "controller":
             r = child_controller(args.child[1], int(args.child[2]))
+        elif kind == "stages":
+            r = child_stages(int(args.child[1]))
         else:
             r = child_rig(args.root, float(args.child[1]))
         print(json.dumps(r))
@@ -185,7 +253,9 @@ def main(argv=None) -> int:
     subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
                    check=True, capture_output=True)  # fmt: skip
     trees = {"baseline": base, "this": ROOT}
-    samples: dict = {}  # (item, tree) -> list of per-round statistics
+    samples: dict = {}  # (item, clock, percentile, tree) -> list of per-round statistics
+    stages: dict = {}  # (stage, tree) -> list of per-round mean CPU µs per tick
+    end_diff: dict = {}  # item -> largest difference of the two trees' end states
     load0 = os.getloadavg()[0]
     t_start = time.time()
     try:
@@ -194,11 +264,21 @@ def main(argv=None) -> int:
         for rnd in range(args.rounds):
             order = list(trees.items()) if rnd % 2 == 0 else list(reversed(trees.items()))
             for item, what in items:
+                ends = []
                 for label, root in order:
                     r = run_child(root, what)
+                    ends.append(r["end"])
                     for clock in ("cpu", "wall"):
                         for q in (50, 99):
                             samples.setdefault((item, clock, q, label), []).append(pct(r[clock], q) / 1e3)
+                # both trees ran the same motion: their end states agree (docs/performance.md's tolerance)
+                diff = max(abs(a - b) for a, b in zip(*ends, strict=True))
+                end_diff[item] = max(end_diff.get(item, 0.0), diff)
+                if diff > 1e-6:
+                    print(f"warning: {item}: the two trees' end states differ by {diff:.3g}", flush=True)
+            for label, root in order:
+                for stage, us in run_child(root, ["stages", str(args.ticks)]).items():
+                    stages.setdefault((stage, label), []).append(us)
             print(f"round {rnd + 1}/{args.rounds}: " + ", ".join(
                 f"{item} cpu p50 {samples[(item, 'cpu', 50, 'baseline')][-1]:.0f} -> "
                 f"{samples[(item, 'cpu', 50, 'this')][-1]:.0f} us" for item, _ in items), flush=True)
@@ -219,7 +299,8 @@ def main(argv=None) -> int:
     bars = {("plant", 50): 1.5, ("controller_srmtp", 50): 2.0, ("controller_srmtp", 99): 2.0}
     names = {"plant": "plant step (inspection_2020, RKMK4 10 ms)",
              "controller_srmtp": "controller tick (adaptive GSTA + EKF + SRMTP + allocation)",
-             "controller_inspection": "controller tick (inspection_2020: adaptive GSTA 6.1 + EKF + allocation)"}
+             "controller_inspection":
+             "controller tick (inspection_2020: adaptive GSTA 6.1 + EKF + allocation)"}
     figures = []
     for item, _ in items:
         for clock in ("cpu", "wall"):
@@ -235,19 +316,27 @@ def main(argv=None) -> int:
     if args.rig:
         b, t = statistics.median(rig["baseline"]), statistics.median(rig["this"])
         figures.append({"figure": f"lockstep rig real-time factor (inspection_2020, d = 0, "
-                                  f"{args.rig_duration:g} s sim)", "value": round(t, 2), "baseline": round(b, 2),
+                                  f"{args.rig_duration:g} s sim)", "value": round(t, 2),
+                        "baseline": round(b, 2),
                         "ratio": round(t / b, 3), "unit": "x real time", "bar": None, "met": None,
                         "command": command})  # fmt: skip
     doc = {"benchmark": "bench_speed", "baseline_commit": args.baseline, "rounds": args.rounds,
            "date": time.strftime("%Y-%m-%d", time.gmtime(t_start)), "machine": os.uname().nodename,
            "cpus": os.cpu_count(), "load_average_start": round(load0, 2),
-           "load_average_end": round(os.getloadavg()[0], 2), "figures": figures}  # fmt: skip
+           "load_average_end": round(os.getloadavg()[0], 2), "figures": figures,
+           "end_state_difference": {k: float(f"{v:.3g}") for k, v in end_diff.items()},
+           "stages_cpu_us": [{"stage": st, "baseline": round(statistics.median(stages[(st, "baseline")]), 1),
+                              "this": round(statistics.median(stages[(st, "this")]), 1)}
+                             for st in dict.fromkeys(k[0] for k in stages)]}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     w = max(len(f["figure"]) for f in figures)
     for f in figures:
         print(f"{f['figure']:<{w}}  {f['baseline']:>8} -> {f['value']:>8} {f['unit']}  ratio {f['ratio']:.2f}"
               + (f"  (bar {f['bar']}: {'met' if f['met'] else 'MISSED'})" if f["bar"] else ""))
+    for st in doc["stages_cpu_us"]:
+        print(f"  {st['stage']:<60} {st['baseline']:>8} -> {st['this']:>8} us per tick")
+    print(f"end states of the two trees agree within {doc['end_state_difference']}")
     print(f"wrote {args.out}; reproduce: {command}")
     return 0
 

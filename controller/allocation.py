@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 
-from controller.so3 import is_finite
+from vehicle.so3 import is_finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +104,7 @@ def _full_rank_solve(T: np.ndarray, w: np.ndarray, params: AllocationParams) -> 
     """T^+ w = T^T (T T^T)^-1 w when every singular value of T is >= sigma_eps (no damping: the C-shape's
     common case): a Cholesky factorisation of T T^T - sigma_eps^2 I decides (it exists exactly when the
     smallest singular value is above sigma_eps) and one Cholesky solve gives the result (two small LAPACK
-    calls, cheaper than the eigen-decomposition and the SVD); None when damping applies (the SVD path then)."""
+    calls, cheaper than an eigen-decomposition or the SVD); None when damping applies (the SVD path then)."""
     A = T @ T.T
     floor = max(params.sigma_eps, params.rank_tol) ** 2
     if floor <= 0.0 or lapack.dpotrf(A - floor * _EYE6)[1] != 0:

@@ -34,16 +34,10 @@ from controller.config import ControllerConfig
 from controller.ekf import Ekf
 from controller.hosmo import Hosmo, HosmoParams
 from controller.laws.base import params_from
-from controller.so3 import euler_zyx, quat_to_matrix
 from controller.srmtp import ReferenceRate, centre_jacobian, pitch_yaw_task, pose_task, srmtp
+from controller.surfaces import je_inverse, je_matrix, tracking_error
 from vehicle.kinematics import centre_jacobians, centre_poses
-from controller.surfaces import (
-    euler_from_quaternion,
-    je_inverse,
-    je_matrix,
-    quaternion_from_euler,
-    tracking_error,
-)
+from vehicle.so3 import euler_from_quaternion, euler_zyx, quat_to_matrix, quaternion_from_euler
 
 
 @dataclasses.dataclass(frozen=True)
@@ -280,12 +274,13 @@ class Controller:
     # ---------------------------------------------------------------------------------------------------
 
     def _kinematics(self, x: np.ndarray) -> None:
-        """One vehicle pass per tick: pin.computeJointJacobians, then the body Jacobians (pin.getFrameJacobian,
-        LOCAL, Pinocchio's columns) of only the link centres this tick uses (the thrusters' links and the two
-        end links), from them B(q) (14 x m) = sum over thrusters of J_link^T [d; s x d]
-        (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two end links' Jacobians in the thesis's
-        columns and poses (tests/test_controller_offline.py checks all against the vehicle functions). x is
-        the estimator's (finite by construction; tracking_error checks it)."""
+        """One vehicle pass per tick: pin.computeJointJacobians, then the body Jacobians
+        (pin.getFrameJacobian, LOCAL, Pinocchio's columns) of only the link centres this tick uses (the
+        thrusters' links and the two end links), from them B(q) (14 x m) = sum over thrusters of
+        J_link^T [d; s x d] (vehicle.thruster_jacobian's formula) and, in SRMTP mode, the two end links'
+        Jacobians in the thesis's columns and poses (tests/test_controller_offline.py and
+        tests/test_speed_equivalence.py check them against the vehicle functions). x is the estimator's
+        (finite by construction; tracking_error checks it)."""
         m = self.model
         Js = centre_jacobians(m, self.data, self._x_to_pin(m, x), self._kin_links)  # (k, 6, 14), Pinocchio
         B = Js.reshape(-1, Js.shape[2]).T @ self._thr_map  # column k: J_{link k}^T w_k

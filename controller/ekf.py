@@ -38,7 +38,7 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from scipy.linalg import lapack
 
-from controller.so3 import exp3, is_finite, quat_exp_step, quat_log_error, quat_to_matrix, skew
+from vehicle.so3 import exp3, is_finite, quat_exp_step, quat_log_error, quat_to_matrix, skew
 
 GROUPS = ("position", "orientation", "joints")
 

@@ -125,7 +125,7 @@ class Hosmo:
 
 def measurement(x: np.ndarray) -> np.ndarray:
     """xi_e = [eta1, eta2 (zyx Euler of the base quaternion), q] of a configuration x = [eta1, p, q]."""
-    from controller.surfaces import euler_from_quaternion
+    from vehicle.so3 import euler_from_quaternion
 
     x = np.asarray(x, dtype=float)
     return np.concatenate([x[0:3], euler_from_quaternion(x[3:7] / np.linalg.norm(x[3:7])), x[7:]])

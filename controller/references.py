@@ -40,7 +40,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from bus.config import ConfigError, field, from_mapping
-from controller.surfaces import euler_rate_inverse, euler_rate_inverse_dot, quaternion_from_euler
+from vehicle.so3 import euler_rate_inverse, euler_rate_inverse_dot, quaternion_from_euler
 
 Values = float | tuple[float, ...]
 
@@ -285,7 +285,7 @@ class ReferenceSample(NamedTuple):
     @property
     def zeta_d(self) -> np.ndarray:
         """[R_d^T v, omega_d, qdot_d]: the desired velocity (2.4) in the desired body frame."""
-        from controller.surfaces import quat_to_matrix
+        from vehicle.so3 import unit_quat_to_matrix as quat_to_matrix
 
         return np.concatenate([quat_to_matrix(self.quaternion).T @ self.velocity, self.omega, self.qdot])
 

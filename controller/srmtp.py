@@ -33,7 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.linalg import lapack
 
-from controller.so3 import euler_rate_matrix, euler_zyx, is_finite, log3
+from vehicle.so3 import euler_rate_matrix, euler_zyx, is_finite, log3
 
 
 @dataclasses.dataclass(frozen=True)

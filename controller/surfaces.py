@@ -24,96 +24,18 @@ import math
 import numpy as np
 
 from controller.laws.base import HosmoTerms, TrackingError, check_vector
-from controller.so3 import is_finite
-
-# ------------------------------------------------------------------------------------------- SO(3) helpers
-
-
-def skew(a: np.ndarray) -> np.ndarray:
-    """S(a): skew(a) @ b == cross(a, b) (Definition A.1)."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def cross3(a, b) -> np.ndarray:
-    """a x b for 3-vectors (np.cross costs ~20 us per call here, this ~1 us)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a (x) b of [x, y, z, w] quaternions."""
-    ea, wa, eb, wb = a[:3], a[3], b[:3], b[3]
-    out = np.empty(4)
-    out[:3] = wa * eb + wb * ea + cross3(ea, eb)
-    out[3] = wa * wb - ea @ eb
-    return out
-
-
-def quat_to_matrix(p: np.ndarray) -> np.ndarray:
-    """R_B^I(p) of a unit quaternion [x, y, z, w] (Fossen (2.72))."""
-    x, y, z, w = p.tolist() if isinstance(p, np.ndarray) else p  # Python floats: cheaper than numpy scalars
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def quaternion_from_euler(euler: np.ndarray) -> np.ndarray:
-    """[x, y, z, w] of R = Rz(psi) Ry(theta) Rx(phi), euler = [phi, theta, psi] in rad (zyx, Fossen)."""
-    cr, sr = math.cos(euler[0] / 2), math.sin(euler[0] / 2)
-    cp, sp = math.cos(euler[1] / 2), math.sin(euler[1] / 2)
-    cy, sy = math.cos(euler[2] / 2), math.sin(euler[2] / 2)
-    return np.array(
-        [
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-            cr * cp * cy + sr * sp * sy,
-        ]
-    )
-
-
-def euler_from_quaternion(p: np.ndarray) -> np.ndarray:
-    """[phi, theta, psi] (zyx) of a unit quaternion [x, y, z, w]; theta in [-pi/2, pi/2]."""
-    x, y, z, w = p
-    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([phi, theta, psi])
-
-
-def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
-    """T(Theta) with Theta_dot = T omega (zyx); J_k,o^-1 of (2.11). Singular at theta = +-pi/2."""
-    sphi, cphi = math.sin(euler[0]), math.cos(euler[0])
-    cth, tth = math.cos(euler[1]), math.tan(euler[1])
-    if abs(cth) < 1e-9:
-        raise ValueError(f"euler: pitch {euler[1]!r} rad is at the Euler-angle singularity (2.11)")
-    return np.array([[1.0, sphi * tth, cphi * tth], [0.0, cphi, -sphi], [0.0, sphi / cth, cphi / cth]])
-
-
-def euler_rate_inverse(euler: np.ndarray) -> np.ndarray:
-    """E(Theta) = T(Theta)^-1: omega = E Theta_dot."""
-    sphi, cphi = math.sin(euler[0]), math.cos(euler[0])
-    sth, cth = math.sin(euler[1]), math.cos(euler[1])
-    return np.array([[1.0, 0.0, -sth], [0.0, cphi, cth * sphi], [0.0, -sphi, cth * cphi]])
-
-
-def euler_rate_inverse_dot(euler: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
-    """d/dt E(Theta) for omega_dot = E Theta_ddot + E_dot Theta_dot."""
-    sphi, cphi = math.sin(euler[0]), math.cos(euler[0])
-    sth, cth = math.sin(euler[1]), math.cos(euler[1])
-    dphi, dth = euler_dot[0], euler_dot[1]
-    return np.array(
-        [
-            [0.0, 0.0, -cth * dth],
-            [0.0, -sphi * dphi, -sth * sphi * dth + cth * cphi * dphi],
-            [0.0, -cphi * dphi, -sth * cphi * dth - cth * sphi * dphi],
-        ]
-    )
+from vehicle.so3 import (  # noqa: F401 (re-exported: the surfaces' SO(3) names)
+    cross3,
+    euler_from_quaternion,
+    euler_rate_inverse,
+    euler_rate_inverse_dot,
+    euler_rate_matrix,
+    is_finite,
+    quat_multiply,
+    quaternion_from_euler,
+    skew,
+)
+from vehicle.so3 import unit_quat_to_matrix as quat_to_matrix
 
 
 def je_inverse(euler: np.ndarray, n: int = 14) -> np.ndarray:

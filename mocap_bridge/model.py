@@ -37,107 +37,22 @@ from __future__ import annotations
 
 import bisect
 import math
-import struct
 from typing import NamedTuple
 
 import numpy as np
+
+from vehicle.so3 import norm3 as _norm3
+from vehicle.so3 import norm4 as _norm4
+from vehicle.so3 import qexp as _exp
+from vehicle.so3 import qmul as _mul
+from vehicle.so3 import qslerp as _slerp
+from vehicle.so3 import quat_conj, quat_exp, quat_log, quat_multiply, slerp  # noqa: F401 (re-exported)
 
 from .config import MocapConfig
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 BATCH = 1024
 """Frames per batch of the jitter, noise and dropout streams."""
-
-_B3, _B4 = np.empty(3), np.empty(4)
-_DOT3, _DOT4 = _B3.dot, _B4.dot
-_PACK3, _PACK4 = struct.Struct("3d").pack_into, struct.Struct("4d").pack_into  # fill the buffers in one call
-_SMALL = 1e-12  # below this rotation angle / vector norm the exp and log use their first-order forms
-_SMALL_SQ = 1e-24 * (1.0 - 1e-9)  # squared norms below this are below _SMALL whichever way they are summed
-
-
-def _norm3(x: float, y: float, z: float) -> float:
-    """‖(x, y, z)‖ exactly as ``np.linalg.norm`` computes it (module docstring)."""
-    if x == 0.0 and y == 0.0 and z == 0.0:
-        return 0.0
-    _PACK3(_B3, 0, x, y, z)
-    return math.sqrt(_DOT3(_B3))
-
-
-def _norm4(x: float, y: float, z: float, w: float) -> float:
-    """‖(x, y, z, w)‖ exactly as ``np.linalg.norm`` computes it."""
-    _PACK4(_B4, 0, x, y, z, w)
-    return math.sqrt(_DOT4(_B4))
-
-
-def _mul(ax, ay, az, aw, bx, by, bz, bw) -> tuple[float, float, float, float]:
-    """Hamilton product (ax, ay, az, aw) ⊗ (bx, by, bz, bw)."""
-    return (aw * bx + bw * ax + ay * bz - az * by,
-            aw * by + bw * ay + az * bx - ax * bz,
-            aw * bz + bw * az + ax * by - ay * bx,
-            aw * bw - ax * bx - ay * by - az * bz)
-
-
-def _exp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
-    """Unit quaternion of the rotation vector (x, y, z)."""
-    if x * x + y * y + z * z < _SMALL_SQ:  # first order; the divisor sqrt(1 + angle²/4) is then exactly 1
-        return (0.5 * x, 0.5 * y, 0.5 * z, 1.0)
-    angle = _norm3(x, y, z)
-    if angle < _SMALL:
-        d = math.sqrt(1.0 + 0.25 * angle * angle)
-        return (0.5 * x / d, 0.5 * y / d, 0.5 * z / d, 1.0 / d)
-    k = math.sin(0.5 * angle) / angle
-    return (k * x, k * y, k * z, math.cos(0.5 * angle))
-
-
-def _log(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
-    """Rotation vector of the unit quaternion (x, y, z, w), angle in [0, π]."""
-    if not w >= 0.0:
-        x, y, z, w = -x, -y, -z, -w
-    if x * x + y * y + z * z < _SMALL_SQ:
-        return (2.0 * x, 2.0 * y, 2.0 * z)
-    s = _norm3(x, y, z)
-    if s < _SMALL:
-        return (2.0 * x, 2.0 * y, 2.0 * z)
-    k = 2.0 * float(np.arctan2(s, w)) / s
-    return (k * x, k * y, k * z)
-
-
-def _slerp(q0: tuple, q1: tuple, s: float) -> tuple[float, float, float, float]:
-    """Spherical linear interpolation from q0 (s = 0) to q1 (s = 1) along the shorter arc."""
-    x0, y0, z0, w0 = q0
-    x1, y1, z1, w1 = q1
-    d = x0 * x1 + y0 * y1 + z0 * z1 + w0 * w1
-    if abs(d) < 1e-9:  # the sign could depend on the summation: numpy's own
-        d = float(np.array(q0) @ np.array(q1))
-    if d < 0.0:
-        x1, y1, z1, w1 = -x1, -y1, -z1, -w1
-    lx, ly, lz = _log(*_mul(-x0, -y0, -z0, w0, x1, y1, z1, w1))
-    return _mul(x0, y0, z0, w0, *_exp(s * lx, s * ly, s * lz))
-
-
-def quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product a ⊗ b of quaternions [x, y, z, w]."""
-    return np.array(_mul(*a, *b))
-
-
-def quat_exp(rotvec) -> np.ndarray:
-    """Unit quaternion of a rotation vector (angle · axis)."""
-    return np.array(_exp(*rotvec))
-
-
-def quat_log(q) -> np.ndarray:
-    """Rotation vector of a unit quaternion, angle in [0, π]."""
-    return np.array(_log(*q))
-
-
-def quat_conj(q) -> np.ndarray:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
-
-
-def slerp(q0, q1, s: float) -> np.ndarray:
-    """Spherical linear interpolation from q0 (s = 0) to q1 (s = 1) along the shorter arc."""
-    return np.array(_slerp(tuple(q0), tuple(q1), float(s)))
-
 
 class Frame(NamedTuple):
     """One delivered mocap frame. `position`/`quaternion` are zeros/identity when `valid` is False. Plain

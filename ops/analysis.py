@@ -33,7 +33,8 @@ import msgspec
 import numpy as np
 from mcap.records import Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
-from scipy.spatial.transform import Rotation
+
+from vehicle.so3 import euler_zyx_of_quaternions as euler_zyx
 
 TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
 MOCAP, DRIVER, CLOCK, EVENTS = "mocap/pose", "driver/command", "clock", "ops/events"
@@ -118,16 +119,6 @@ rms = rmse
 def wrap(a: np.ndarray) -> np.ndarray:
     """Angles wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def euler_zyx(quaternion: np.ndarray) -> np.ndarray:
-    """(N, 4) quaternions [x, y, z, w] -> (N, 3) zyx Euler angles [phi, theta, psi]:
-    R = Rz(psi) Ry(theta) Rx(phi)."""
-    quaternion = np.atleast_2d(np.asarray(quaternion, dtype=float))
-    bad = ~(np.linalg.norm(quaternion, axis=1) > 1e-9)  # zero (or NaN) quaternions give NaN angles
-    euler = Rotation.from_quat(np.where(bad[:, None], [0.0, 0.0, 0.0, 1.0], quaternion)).as_euler("ZYX")
-    euler[bad] = np.nan
-    return euler[:, ::-1]
 
 
 def finite_rate(values: np.ndarray, stamps_s: np.ndarray) -> np.ndarray:

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
 
 import msgspec
 import numpy as np
+
+from vehicle.so3 import quaternion_angle
 
 
 class _Clock(msgspec.Struct):
@@ -41,12 +42,6 @@ _dec_clock = msgspec.json.Decoder(_Clock)
 _dec_event = msgspec.json.Decoder(_Event)
 _dec_truth = msgspec.json.Decoder(_Truth)
 _dec_tele = msgspec.json.Decoder(_Tele)
-
-
-def quaternion_angle(q1: Sequence[float], q2: Sequence[float]) -> float:
-    """The rotation angle [rad] between two unit quaternions [x, y, z, w]: 2 acos |<q1, q2>|."""
-    d = abs(float(np.dot(np.asarray(q1, float), np.asarray(q2, float))))
-    return 2.0 * math.acos(min(1.0, d))
 
 
 class Progress:

@@ -36,36 +36,15 @@ import numpy as np
 from bus import process
 from bus.clock import period_s
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
+from vehicle.so3 import euler_to_quaternion
+from vehicle.so3 import quat_exp as _quat_exp
+from vehicle.so3 import quat_multiply as _quat_mul
 
 NAME = "plant_emulator"
 
 
 def node_seed(seed: int, name: str = NAME) -> np.random.SeedSequence:
     return np.random.SeedSequence([int(seed), zlib.crc32(name.encode())])
-
-
-def _quat_exp(rv: np.ndarray) -> np.ndarray:
-    a = float(np.linalg.norm(rv))
-    if a < 1e-12:
-        return np.array([0.5 * rv[0], 0.5 * rv[1], 0.5 * rv[2], 1.0])
-    s = math.sin(0.5 * a) / a
-    return np.array([s * rv[0], s * rv[1], s * rv[2], math.cos(0.5 * a)])
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + bw * ax + ay * bz - az * by, aw * by + bw * ay + az * bx - ax * bz,
-                     aw * bz + bw * az + ax * by - ay * bx, aw * bw - ax * bx - ay * by - az * bz])
-
-
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """[x, y, z, w] of R = Rz(yaw) Ry(pitch) Rx(roll) (Fossen's zyx convention)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
 
 
 def _first(value, default=0.0) -> float:

@@ -40,10 +40,10 @@ from vehicle.kinematics import link_velocities_world, update
 from vehicle.model import NV
 
 from .actuators import COMMAND_LIMIT, JointTorqueActuator, ThrusterBank, joint_servo_torque, servo_torque
-
-_add_reduce = np.add.reduce
 from .config import PlantConfig
 from .integrator import INTEGRATORS, substeps
+
+_add_reduce = np.add.reduce
 
 
 @dataclass(frozen=True)
@@ -275,7 +275,8 @@ class Plant:
                 return target + diff * exp(-s / tau)
 
         def acc(t, xp, vp):
-            M, hb = terms_pin(model, data, xp, vp, current, True, target if tau is None else thrust_at(t - t0))
+            thrust = target if tau is None else thrust_at(t - t0)
+            M, hb = terms_pin(model, data, xp, vp, current, True, thrust)
             if position_joints:
                 tau_pin[6:] = servo_torque(q_ref, xp[7:], vp[6:], servo)
             return solve_spd(M, tau_pin - hb)

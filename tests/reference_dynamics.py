@@ -14,13 +14,14 @@ from scipy.linalg.lapack import dposv
 
 NV = 14
 
+_PAIRS = [(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1), (2, 0, -1), (2, 1, 1)]
 _E3 = np.zeros((3, 9))
 for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1), (2, 0, -1), (2, 1, 1)]):
     _E3[(2, 1, 0, 2, 1, 0)[_k], 3 * _i + _j] = _sgn
 
 _ADSTAR = np.zeros((6, 36))
 for _r, _c, _off in ((0, 0, 3), (3, 3, 3), (3, 0, 0)):
-    for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1), (2, 0, -1), (2, 1, 1)]):
+    for _k, (_i, _j, _sgn) in enumerate(_PAIRS):
         _ADSTAR[_off + (2, 1, 0, 2, 1, 0)[_k], 6 * (_r + _i) + _c + _j] = _sgn
 
 
@@ -92,7 +93,8 @@ def dexpinv_free_flyer(theta, xi):
 
     def bracket(a0, a1, a2, b0, b1, b2):
         return (p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1, p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
-                p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0, p1 * b2 - p2 * b1, p2 * b0 - p0 * b2, p0 * b1 - p1 * b0)
+                p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
+                p1 * b2 - p2 * b1, p2 * b0 - p0 * b2, p0 * b1 - p1 * b0)
 
     c1 = bracket(v0, v1, v2, w0, w1, w2)
     c2 = bracket(*c1)
@@ -125,4 +127,5 @@ def rk4_step(model, pd, xp, vp, tau, thrust, h, current=None):
     th4 = h * k3
     a4 = acc(integrate(xp, th4), v4)
     k4 = dexpinv_free_flyer(th4, v4)
-    return integrate(xp, (h / 6.0) * (vp + 2.0 * (k2 + k3) + k4)), vp + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+    x_new = integrate(xp, (h / 6.0) * (vp + 2.0 * (k2 + k3) + k4))
+    return x_new, vp + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)

@@ -1,13 +1,15 @@
 """Kinematics on Pinocchio: link-centre poses, body Jacobians, end Jacobians, thruster Jacobians (thesis 2.1).
 
-The core, `update`, makes one Pinocchio call (computeJointJacobians, or its time-variation sibling when
-velocities are given), reads the 9 joint placements, and turns Pinocchio's world-frame Jacobian into the stack
-of the 9 link-centre body Jacobians with one batched numpy product:
+The core, `update`, makes one Pinocchio pass (computeJointJacobians, or its time-variation sibling when
+velocities are given) and reads the body Jacobian of each link centre from Pinocchio (getFrameJacobian at the
+centre frames `vehicle.build` adds, LOCAL):
 
     J_i = [Rᵢᵀ, −Rᵢᵀ S(pᵢ); 0, Rᵢᵀ] · J_world · diag(support_i)     (Pinocchio LOCAL at the link centre)
 
 and, with velocities, the link twists ν_i = J_i ζ and the body-frame derivatives of those twists at ζ̇ = 0,
-a_i = J̇_i ζ (Pinocchio's LOCAL spatial acceleration, not the classical one: DESIGN §4, §11).
+a_i = J̇_i ζ (getFrameJacobianTimeVariation, LOCAL: Pinocchio's LOCAL spatial acceleration, not the classical
+one). Nine small Pinocchio calls cost less than the numpy products that build the same stack from the world
+Jacobian (docs/performance.md).
 Public functions take and return the thesis's order (ζ = [v, ω, q̇], q₁..q₈); Pinocchio's order stays inside.
 """
 
@@ -24,7 +26,8 @@ for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1
     _E3[(2, 1, 0, 2, 1, 0)[_k], 3 * _i + _j] = _sgn
 
 
-_frame_jacobian, _frame_jacobian_dot, _LOCAL = pin.getFrameJacobian, pin.getFrameJacobianTimeVariation, pin.LOCAL
+_frame_jacobian, _frame_jacobian_dot = pin.getFrameJacobian, pin.getFrameJacobianTimeVariation
+_LOCAL, _frame_placement = pin.LOCAL, pin.updateFramePlacement
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
@@ -75,11 +78,10 @@ def centre_jacobians(model: Model, data: Data, xp: np.ndarray, links: tuple[int,
 
 def centre_poses(model: Model, data: Data, links: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """World positions (k, 3) and rotations (k, 3, 3) of the centres of `links` (0-based) from the last
-    `update` or `centre_jacobians`."""
-    oMi, joints, off = data.pin.oMi, model.joint_list, model.centre_offset
-    H = np.array([oMi[joints[i]].homogeneous for i in links])
-    R = H[:, :3, :3]
-    return H[:, :3, 3] + R[:, :, 0] * np.array([[off[i]] for i in links]), R
+    `update` or `centre_jacobians` (pin.updateFramePlacement of the centre frames)."""
+    pm, pd, frames = model.pin, data.pin, model.centre_frames
+    H = np.array([_frame_placement(pm, pd, frames[i]).homogeneous for i in links])
+    return H[:, :3, 3], H[:, :3, :3]
 
 
 def _columns(model: Model, J: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from controller.so3 import is_finite
+from vehicle.so3 import is_finite
 
 NAMES = ("sta_adaptive", "gsta", "gsta_adaptive", "smc", "pid", "fl")
 SURFACES = ("quaternion", "hosmo", "virtual", "srmtp")
