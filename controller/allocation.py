@@ -83,7 +83,16 @@ class Allocation(NamedTuple):
 
 
 def damped_inverse(T: np.ndarray, params: AllocationParams) -> np.ndarray:
-    """T^+ (m x 6) = V diag(s/(s^2 + l_i^2)) U^T, l_i^2 = (1 - (s_i/eps)^2) lambda_max^2 for s_i < eps."""
+    """T^+ (m x 6) = V diag(s/(s^2 + l_i^2)) U^T, l_i^2 = (1 - (s_i/eps)^2) lambda_max^2 for s_i < eps.
+    With m >= 6 and every s_i >= sigma_eps this is T^T (T T^T)^-1, taken in that closed form (as
+    `_full_rank_solve`); otherwise from the SVD."""
+    if T.shape[1] >= T.shape[0]:
+        A = T @ T.T
+        floor = max(params.sigma_eps, params.rank_tol) ** 2
+        if floor > 0.0 and lapack.dpotrf(A - floor * np.eye(A.shape[0]))[1] == 0:
+            _, Y, info = lapack.dposv(A, T)
+            if info == 0:
+                return Y.T
     U, s, Vt = np.linalg.svd(T, full_matrices=False)
     return (Vt.T * _inverse_gains(s, params)) @ U.T
 
