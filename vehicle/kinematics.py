@@ -1,13 +1,15 @@
 """Kinematics on Pinocchio: link-centre poses, body Jacobians, end Jacobians, thruster Jacobians (thesis 2.1).
 
-The core, `update`, makes one Pinocchio call (computeJointJacobians, or its time-variation sibling when
-velocities are given), reads the 9 joint placements, and turns Pinocchio's world-frame Jacobian into the stack
-of the 9 link-centre body Jacobians with one batched numpy product:
+The core, `update`, makes one Pinocchio pass (computeJointJacobians, or its time-variation sibling when
+velocities are given) and reads the body Jacobian of each link centre from Pinocchio (getFrameJacobian at the
+centre frames `vehicle.build` adds, LOCAL):
 
     J_i = [Rᵢᵀ, −Rᵢᵀ S(pᵢ); 0, Rᵢᵀ] · J_world · diag(support_i)     (Pinocchio LOCAL at the link centre)
 
 and, with velocities, the link twists ν_i = J_i ζ and the body-frame derivatives of those twists at ζ̇ = 0,
-a_i = J̇_i ζ (Pinocchio's LOCAL spatial acceleration, not the classical one: DESIGN §4, §11).
+a_i = J̇_i ζ (getFrameJacobianTimeVariation, LOCAL: Pinocchio's LOCAL spatial acceleration, not the classical
+one). Nine small Pinocchio calls cost less than the numpy products that build the same stack from the world
+Jacobian (docs/performance.md).
 Public functions take and return the thesis's order (ζ = [v, ω, q̇], q₁..q₈); Pinocchio's order stays inside.
 """
 
@@ -24,6 +26,10 @@ for _k, (_i, _j, _sgn) in enumerate([(0, 1, -1), (0, 2, 1), (1, 2, -1), (1, 0, 1
     _E3[(2, 1, 0, 2, 1, 0)[_k], 3 * _i + _j] = _sgn
 
 
+_frame_jacobian, _frame_jacobian_dot = pin.getFrameJacobian, pin.getFrameJacobianTimeVariation
+_LOCAL, _frame_placement = pin.LOCAL, pin.updateFramePlacement
+
+
 def _skew(p: np.ndarray) -> np.ndarray:
     return (p @ _E3).reshape(p.shape[:-1] + (3, 3))
 
@@ -35,31 +41,47 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = None):
-    """Kinematics in Pinocchio order (x_pin, ζ_pin). Fills data.R, data.p (link centres, world), data.J
-    (9,6,14 body Jacobians, Pinocchio columns) and, when vp is given, data.nu (9,6) twists; returns
-    a (9,6) = J̇ζ when vp is given, else None."""
+def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = None, poses: bool = True):
+    """Kinematics in Pinocchio order (x_pin, ζ_pin). Fills data.J (9,6,14 body Jacobians of the link centres,
+    Pinocchio columns: pin.getFrameJacobian LOCAL at the centre frames), data.R, data.p (link centres, world;
+    None when poses=False) and, when vp is given, data.nu (9,6) twists; returns a (9,6) = J̇ζ (LOCAL spatial
+    acceleration at ζ̇ = 0, pin.getFrameJacobianTimeVariation) when vp is given, else None."""
     pm, pd = model.pin, data.pin
+    frames = model.centre_frames
     if vp is None:
         pin.computeJointJacobians(pm, pd, xp)
     else:
         pin.computeJointJacobiansTimeVariation(pm, pd, xp, vp)
-    oMi = pd.oMi
-    H = np.array([oMi[j].homogeneous for j in model.joint_list])
-    R = H[:, :3, :3]
-    p = H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
-    RT = R.transpose(0, 2, 1)
-    X = data.X  # its lower-left block stays zero
-    X[:, :3, :3] = RT
-    X[:, 3:, 3:] = RT
-    X[:, :3, 3:] = RT @ _skew(-p)
-    J = (X @ pd.J) * model.support_b
-    data.R, data.p, data.J = R, p, J
+    J = np.array([_frame_jacobian(pm, pd, f, _LOCAL) for f in frames])
+    data.J = J
+    if poses:
+        oMi = pd.oMi
+        H = np.array([oMi[j].homogeneous for j in model.joint_list])
+        R = H[:, :3, :3]
+        data.R, data.p = R, H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
+    else:
+        data.R = data.p = None
     if vp is None:
         return None
     data.nu = J @ vp
-    accel_world = ((pd.dJ * vp) @ model.support_T).T  # (9, 6): Σ_j∈support J̇_j ζ_j, world frame
-    return np.einsum("nij,nj->ni", X, accel_world)
+    return np.array([_frame_jacobian_dot(pm, pd, f, _LOCAL) for f in frames]) @ vp
+
+
+def centre_jacobians(model: Model, data: Data, xp: np.ndarray, links: tuple[int, ...]) -> np.ndarray:
+    """(k, 6, 14) body Jacobians (LOCAL, Pinocchio columns) of the centres of `links` (0-based) only: one
+    pin.computeJointJacobians and k pin.getFrameJacobian (what a caller needing a few links pays)."""
+    pm, pd = model.pin, data.pin
+    pin.computeJointJacobians(pm, pd, xp)
+    frames = model.centre_frames
+    return np.array([_frame_jacobian(pm, pd, frames[i], _LOCAL) for i in links])
+
+
+def centre_poses(model: Model, data: Data, links: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (k, 3) and rotations (k, 3, 3) of the centres of `links` (0-based) from the last
+    `update` or `centre_jacobians` (pin.updateFramePlacement of the centre frames)."""
+    pm, pd, frames = model.pin, data.pin, model.centre_frames
+    H = np.array([_frame_placement(pm, pd, frames[i]).homogeneous for i in links])
+    return H[:, :3, 3], H[:, :3, :3]
 
 
 def _columns(model: Model, J: np.ndarray) -> np.ndarray:

@@ -46,6 +46,7 @@ class Model:
     thruster_link: np.ndarray  # (m,) 0-based link index
     thruster_wrench: np.ndarray  # (m, 6) wrench per newton at the link centre, link frame
     thruster_select: np.ndarray  # (9, m) 1 where thruster k is on link i
+    thrust_map: np.ndarray  # (54, m): stacked link wrenches (link, wrench row) per newton of each thruster
     x_perm: np.ndarray  # (15,) x_pin = x[x_perm]
     x_inv: np.ndarray  # (15,) x = x_pin[x_inv]
     v_perm: np.ndarray  # (14,) zeta_pin = zeta[v_perm]
@@ -55,6 +56,8 @@ class Model:
     support_b: np.ndarray  # (9, 1, 14)
     support_T: np.ndarray  # (14, 9)
     joint_list: tuple[int, ...]  # joint_ids as Python ints (Pinocchio's vectors refuse numpy integers)
+    centre_frames: tuple[int, ...]  # Pinocchio frame id of each link centre (link 1 first)
+    restoring_active: bool  # some link's restoring wrench can be non-zero (not the neutral ideal profile)
 
     @property
     def n_links(self) -> int:
@@ -79,7 +82,6 @@ class Data:
         self.p = np.zeros((model.n_links, 3))
         self.J = np.zeros((model.n_links, 6, NV))  # Pinocchio column order
         self.nu = np.zeros((model.n_links, 6))
-        self.X = np.zeros((model.n_links, 6, 6))  # scratch: link-centre body transforms of the last update
 
 
 def _cylinder(link, cg_offset_m: float, centre_offset: float) -> pin.Inertia:
@@ -176,16 +178,24 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
         joint_ids=joint_ids, centre_offset=offset, support=support, inertia_rb=inertia_rb, inertia=inertia,
         weight=weight, buoyancy=buoyancy, cg=cg, restoring_map=restoring_map, thruster_link=t_link,
         thruster_wrench=t_wrench,
-        thruster_select=t_select, x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
+        thruster_select=t_select, thrust_map=(t_select[:, None, :] * t_wrench.T[None, :, :]).reshape(-1, m),
+        x_perm=x_perm, x_inv=x_inv, v_perm=v_perm, v_inv=v_inv,
         centre_offset_col=offset[:, None].copy(), support_b=support[:, None, :].copy(),
         support_T=np.ascontiguousarray(support.T),
     )  # fmt: skip
     for a in arrays.values():
         a.setflags(write=False)
     drag = drag_coefficients(lengths, radii, hydro)
+    # one operational frame at each link centre: pin.getFrameJacobian gives the body Jacobians of (2.1)
+    frames = tuple(
+        model.addFrame(pin.Frame(f"link{i + 1}_centre", int(j), pin.SE3(np.eye(3), np.array([off, 0.0, 0.0])),
+                                 pin.FrameType.OP_FRAME))
+        for i, (j, off) in enumerate(zip(joint_ids, offset, strict=True))
+    )
     return Model(
         description=description, hydro=hydro, pin=model, drag=drag,
         identity_order=bool(np.all(v_perm == np.arange(NV))), joint_list=tuple(int(j) for j in joint_ids),
+        centre_frames=frames, restoring_active=bool(hydro.restoring and np.any(restoring_map)),
         **arrays,
     )  # fmt: skip
 
