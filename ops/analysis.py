@@ -39,6 +39,7 @@ import msgspec
 import numpy as np
 from mcap.records import Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
+from scipy.spatial.transform import Rotation
 
 from vehicle.so3 import euler_zyx_of_quaternions as euler_zyx
 

@@ -58,7 +58,7 @@ def _write(path, plant_name, base_link, wrong_task_error):
             task_error=wrong_task_error, compute_ns=1000, budget_ns=10_000_000, deadline_misses=0,
             input_age_ns={})
         for suffix, msg in (("plant/truth", truth), ("controller/telemetry", tel)):
-            log.write(keys.key("tasks", suffix), codec.encode(msg), log_ns=k)
+            log.write(keys.key("tasks", suffix), codec.encode(msg), recv_ns=k)
     log.finish()
 
 
