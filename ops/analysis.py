@@ -14,9 +14,9 @@ Definitions, stated once (docs/analysis.md repeats them):
 - SRMTP task errors (chapter 7) come from the controller's ``task_error`` (the log carries no task reference):
   a 6-vector per task is read as [position (3); orientation (3)].
 
-Reading copes with a log whose writer was killed (no summary, a torn last chunk): records are read in order
-with the non-seeking `mcap.stream_reader.StreamReader`; reading stops at the first damaged record, and the
-count of messages read and the reason are reported. Angles are radians in the code; the metrics'
+Reading copes with a log whose writer was killed (no summary, a torn last chunk) and with damage: records
+are read in order by `ops.mcapfile.scan` (CRCs checked); a damaged chunk is skipped, reading goes on after it,
+and the lost log-time ranges are reported (``integrity.damage``). Angles are radians in the code; the metrics'
 ``*_deg`` fields are for reports.
 """
 
@@ -31,8 +31,6 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
-from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 from scipy.spatial.transform import Rotation
 
 TRUTH, TELEMETRY, DESIRED = "plant/truth", "controller/telemetry", "controller/desired"
@@ -50,8 +48,16 @@ class RunLog:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     messages_read: int = 0
     decode_errors: int = 0
+    """Messages left out: not JSON, or no ``header`` with integer ``stamp_ns`` and ``seq``."""
     complete: bool = False
     stop_reason: str = ""
+    damage: list[dict] = field(default_factory=list)
+    """Damaged parts skipped (ops.mcapfile.Damage): offset, bytes, reason, from_s/to_s (log time from the
+    first message; None when unknown)."""
+    orphans: int = 0
+    """Messages whose channel record was lost with a damaged chunk."""
+    foreign: int = 0
+    """Messages on topics outside ``aiauv/<run>/``."""
 
     def get(self, suffix: str) -> list[dict]:
         return self.topics.get(suffix, [])
@@ -64,37 +70,63 @@ def _split_topic(topic: str) -> tuple[str, str]:
     return "", topic
 
 
+def _has_header(msg) -> bool:
+    h = msg.get("header") if isinstance(msg, dict) else None
+    return (isinstance(h, dict) and isinstance(h.get("stamp_ns"), int) and isinstance(h.get("seq"), int)
+            and isinstance(h.get("source", ""), str))
+
+
 def read_mcap(path: str | Path) -> RunLog:
-    """Read every message of an MCAP file in order, without seeking (works on a killed writer's file)."""
+    """Read every message of an MCAP file in order, without seeking (works on a killed writer's file), with
+    `ops.mcapfile.scan`: CRCs checked, damaged chunks skipped (``damage``: their log-time ranges, seconds
+    from the first message). A message that is not JSON or has no ``header`` (stamp_ns, seq) is counted in
+    ``decode_errors`` and left out. ValueError (`ops.mcapfile.McapFileError`) naming the file when it is
+    missing, not MCAP, foreign (no ``aiauv/<run>/`` topic) or holds no readable message."""
+    from ops import mcapfile
+
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"MCAP file {str(path)!r} does not exist")
+    found = mcapfile.scan(path)
     log = RunLog(path=path)
-    channels: dict[int, tuple[str, str]] = {}
     decoder = msgspec.json.Decoder()
-    with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=False)
+    topics = {ch.topic for ch in found.channels.values()}
+    ours = {t for t in topics if _split_topic(t)[0]}
+    if found.messages and not ours and found.orphans < len(found.messages):
+        shown = ", ".join(sorted(topics)[:5]) or "none"
+        raise mcapfile.McapFileError(f"{str(path)!r} is not a log of this rig: no aiauv/<run>/ topic "
+                                     f"(its topics: {shown})")
+    for channel, record in found.messages:
+        if channel is None:
+            log.orphans += 1
+            continue
+        run_id, suffix = _split_topic(channel.topic)
+        if not run_id:
+            log.foreign += 1
+            continue
+        log.run_id = log.run_id or run_id
         try:
-            for record in reader.records:
-                if isinstance(record, Channel):
-                    channels[record.id] = _split_topic(record.topic)
-                elif isinstance(record, Message):
-                    run_id, suffix = channels.get(record.channel_id, ("", f"channel{record.channel_id}"))
-                    log.run_id = log.run_id or run_id
-                    try:
-                        msg = decoder.decode(record.data)
-                    except msgspec.DecodeError:
-                        log.decode_errors += 1
-                        continue
-                    log.topics.setdefault(suffix, []).append(msg)
-                    log.messages_read += 1
-                elif isinstance(record, Metadata):
-                    log.metadata[record.name] = dict(record.metadata)
-            log.complete = True
-        except Exception as exc:  # a torn file ends in any of struct/EOF/decompression errors
-            log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    if log.messages_read == 0 and not log.complete:
-        raise ValueError(f"{path}: no message could be read ({log.stop_reason})")
+            msg = decoder.decode(record.data)
+        except msgspec.DecodeError:
+            msg = None
+        if not _has_header(msg):
+            log.decode_errors += 1
+            continue
+        log.topics.setdefault(suffix, []).append(msg)
+        log.messages_read += 1
+    log.metadata = found.metadata
+    log.complete = found.complete
+    first = min((m.log_time for _, m in found.messages), default=0)
+    log.damage = [{"offset": d.offset, "bytes": d.length, "reason": d.reason,
+                   "from_s": None if d.start_ns is None else max(0.0, (d.start_ns - first) / 1e9),
+                   "to_s": None if d.end_ns is None else max(0.0, (d.end_ns - first) / 1e9)}
+                  for d in found.damage]
+    if not found.complete:
+        log.stop_reason = "torn last record (the writer was stopped mid-file)" if found.torn_tail \
+            else "no footer"
+    if log.messages_read == 0:
+        why = f"{log.decode_errors} without a readable header" if log.decode_errors else "none at all"
+        if found.damage:
+            why += f", {len(found.damage)} damaged part(s)"
+        raise mcapfile.McapFileError(f"{str(path)!r}: no readable message of this rig ({why})")
     return log
 
 
@@ -304,7 +336,8 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
                    for m in msgs), default=t0)  # ops/events may be stamped on another clock
     return {
         "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
-                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors},
+                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors,
+                   "damage": log.damage, "orphans": log.orphans, "foreign": log.foreign},
         "run": {"run_id": log.run_id, "law": first.get("law", ""), "observer": first.get("observer", ""),
                 "scenario": {k.removeprefix("scenario."): v for k, v in
                              log.metadata.get("recorder.run", {}).items() if k.startswith("scenario.")},
@@ -410,6 +443,8 @@ def find_mcap(run: str | Path) -> Path:
         if len(found) != 1:
             raise ValueError(f"run directory {str(run)!r} holds {len(found)} .mcap files, expected one")
         return found[0]
+    if not run.exists():
+        raise ValueError(f"{str(run)!r}: no such file or run directory")
     if run.suffix != ".mcap" or not run.is_file():
         raise ValueError(f"{str(run)!r} is neither a run directory nor an .mcap file")
     return run

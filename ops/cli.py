@@ -2,7 +2,7 @@
 
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
             [--profile ideal|lab] [--mode lockstep|realtime] [--duration S] [--seed N] [--out DIR]
-            [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
+            [--rerun spawn|connect[=URL]|save[=FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
     ops scenarios                 one line per scenario file
     ops check SCENARIO            validate; print the resolved summary or the error naming the key (exit 2)
     ops analyze RUN... [--thesis TABLE]      (ops.analysis)
@@ -54,26 +54,31 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _rerun(values: list[str] | None) -> tuple[str, str]:
-    """(mode, target) from ``--rerun spawn | connect URL | save [FILE] | off``."""
-    if not values:
+def _rerun(value: str | list[str] | None) -> tuple[str, str]:
+    """(mode, target) from ``--rerun spawn | connect[=URL] | save[=FILE.rrd] | off``: one word, so a scenario
+    after it is never taken for its file (``--rerun save inspection_2020`` saves to the default file)."""
+    if not value:
         return "off", ""
-    mode, rest = values[0], values[1:]
+    if isinstance(value, list):  # a caller's list of words (the old spelling)
+        value = "=".join(value)
+    mode, sep, rest = value.partition("=")
     if mode not in ("spawn", "connect", "save", "off"):
-        raise ConfigError("--rerun", f"must be spawn, connect [URL], save [FILE.rrd] or off, got {mode!r}")
-    if mode == "connect" and len(rest) > 1:
+        raise ConfigError("--rerun", f"must be spawn, connect[=URL], save[=FILE.rrd] or off, got {value!r}")
+    if mode == "connect" and "=" in rest:
         raise ConfigError("--rerun", "connect takes one URL (default: the local viewer)")
-    if mode in ("spawn", "off") and rest or mode == "save" and len(rest) > 1:
-        raise ConfigError("--rerun", f"unexpected {' '.join(rest)!r} after {mode!r}")
-    return mode, rest[0] if rest else ""
+    if mode in ("spawn", "off") and sep:
+        raise ConfigError("--rerun", f"unexpected {rest!r} after {mode!r}")
+    if sep and not rest:
+        raise ConfigError("--rerun", f"{mode}= needs a value")
+    return mode, rest
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from ops import launcher, scenario
 
     try:
-        sc = scenario.load(args.scenario, overrides_from(args))
         rerun, target = _rerun(args.rerun)
+        sc = scenario.load(args.scenario, overrides_from(args))
     except ConfigError as exc:
         print(f"ops run: {exc}", file=sys.stderr)
         return 2
@@ -81,11 +86,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         why = "; ".join(f"[{k}] {v}" for k, v in sc.unchecked.items())
         print(f"ops run: cannot run {sc.name}: sections not validated: {why}", file=sys.stderr)
         return 2
+    try:
+        _check_out_dir(Path(args.out))
+    except ConfigError as exc:
+        print(f"ops run: {exc}", file=sys.stderr)
+        return 2
     print(sc.summary(), file=sys.stderr)
     outcome, run_dir = launcher.run_scenario(
         sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet
     )
     mcap = run_dir / launcher.MCAP_NAME
+    analysis_failed = False
     if not args.no_report and mcap.exists():
         try:
             from ops import analysis
@@ -93,6 +104,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             analysis.analyze(run_dir, report=True)
             print(f"report: {run_dir / 'report'}  metrics: {run_dir / 'metrics.json'}", file=sys.stderr)
         except Exception as exc:  # noqa: BLE001 - a failed analysis must not hide the run's own outcome
+            analysis_failed = True
             print(f"ops run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     verdict = "completed" if outcome.ok else ("INTERRUPTED" if outcome.interrupted else "FAILED")
     print(
@@ -101,7 +113,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     print(run_dir)
+    if outcome.exit_code == 0 and analysis_failed:
+        return 1  # the run went well, but what it measured could not be read: not a success
     return outcome.exit_code
+
+
+def _check_out_dir(out: Path) -> None:
+    """`--out` exists (or can be made) and takes a file; else a ConfigError naming it (nothing started)."""
+    import tempfile
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".ops-probe-"):
+            pass
+    except OSError as exc:
+        raise ConfigError("--out", f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -131,7 +157,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sink(values: list[str] | None) -> dict[str, Any]:
+def _sink(values: str | None) -> dict[str, Any]:
     """ops.monitor's sink arguments; none given: the monitor's default (a viewer, or an .rrd headless)."""
     if not values:
         return {"sink": None}
@@ -169,21 +195,39 @@ def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
     return run_id, scenario, bus
 
 
+MONITOR_LIVE_TIMEOUT_S = 3.0
+"""`ops monitor` gives up (exit 2) when no node of the run holds its liveliness token within this time."""
+
+
 def cmd_monitor(args: argparse.Namespace) -> int:
     from ops import monitor
 
     run_id, scenario, bus = find_live_run(args.run_id, args.runs)
+    run_dir = Path(args.run_id) if Path(args.run_id).is_dir() else Path(args.runs) / run_id
+    if (run_dir / "status.json").is_file():
+        print(f"ops monitor: run {run_id} has finished ({run_dir / 'status.json'}); "
+              f"to see it: ops replay {run_dir / 'run.mcap'}", file=sys.stderr)
+        return 2
     if bus is None:
         print(f"ops monitor: no {args.runs}/{run_id}/bus.json; joining with the environment's endpoints",
               file=sys.stderr)
-    monitor.attach(run_id, scenario=scenario, bus_config=bus, **_sink(args.rerun))
+    try:
+        monitor.attach(run_id, scenario=scenario, bus_config=bus, live_timeout_s=MONITOR_LIVE_TIMEOUT_S,
+                       **_sink(args.rerun))
+    except ValueError as exc:
+        print(f"ops monitor: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from ops import monitor
 
-    print(monitor.replay(args.file, **_sink(args.rerun)))
+    try:
+        print(monitor.replay(args.file, **_sink(args.rerun)))
+    except ValueError as exc:  # ops.mcapfile.McapFileError: missing, foreign, damaged beyond reading
+        print(f"ops replay: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -206,9 +250,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="runs", metavar="DIR", help="parent of the run directory (default: runs)")
     r.add_argument(
         "--rerun",
-        nargs="+",
         metavar="MODE",
-        help="spawn | connect [URL] | save [FILE.rrd] | off (default off)",
+        help="spawn | connect[=URL] | save[=FILE.rrd] | off (default off)",
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -217,12 +260,10 @@ def parser() -> argparse.ArgumentParser:
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
     m.add_argument("run_id", help="run id (looked up under --runs) or run directory")
     m.add_argument("--runs", default="runs", metavar="DIR", help="where `ops run` put it (default: runs)")
-    m.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd")
+    m.add_argument("--rerun", metavar="MODE", help="spawn (default) | connect=URL | save=FILE.rrd")
     rp = sub.add_parser("replay", help="send a finished MCAP log to Rerun")
     rp.add_argument("file")
-    rp.add_argument(
-        "--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd"
-    )
+    rp.add_argument("--rerun", metavar="MODE", help="spawn (default) | connect=URL | save=FILE.rrd")
     return p
 
 

@@ -315,13 +315,17 @@ def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometr
 def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = None, *,
            duration_s: float | None = None,
            stop: threading.Event | None = None, bus_config=None, rrd_default: str | Path | None = None,
-           **monitor_kw) -> Stats:
+           live_timeout_s: float | None = None, **monitor_kw) -> Stats:
     """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
     `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues. The token
     ``alive/monitor`` is declared once subscribed (so a start barrier that waits for it guarantees the monitor
-    misses nothing, as for the recorder: DESIGN §8) and undeclared when it stops listening."""
+    misses nothing, as for the recorder: DESIGN §8) and undeclared when it stops listening.
+
+    With `live_timeout_s` (`ops monitor` from outside): ValueError when no node of the run holds a liveliness
+    token within that time (a mistyped or finished run), and the monitor stops once every node's token is gone
+    (a run that ended without its stop event, e.g. its launcher was killed)."""
     from bus import keys
-    from bus.lifecycle import PassiveSubscriber
+    from bus.lifecycle import Liveliness, PassiveSubscriber
     from bus.session import open_session, resolve
 
     keys.check_run_id(run_id)
@@ -336,11 +340,20 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     end = time.monotonic() + duration_s if duration_s is not None else None
     config = bus_config or resolve(scenario.get("bus"))
     with open_session(config) as session:
+        others = (lambda alive: bool(alive - {NODE}))
+        live = Liveliness(session, run_id) if live_timeout_s is not None else None
+        if live is not None and not live.wait(others, live_timeout_s):
+            live.close()
+            close_recording(rec)
+            raise ValueError(f"run {run_id!r} is not live: no node of it answered within {live_timeout_s:g} s "
+                             "(a mistyped run id, or a run that has finished: `ops replay RUN/run.mcap`)")
         sub = PassiveSubscriber(session, run_id)
         token = None
         try:
             token = session.liveliness().declare_token(keys.alive_key(run_id, NODE))
             while not stop.is_set() and not mon.stopped and (end is None or time.monotonic() < end):
+                if live is not None and not others(live.alive()):
+                    break  # every node of the run is gone
                 first = sub.get(0.05)
                 if first is None:
                     continue
@@ -349,6 +362,8 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
         finally:
             if token is not None:
                 token.undeclare()
+            if live is not None:
+                live.close()
             sub.close()
     close_recording(rec)
     return mon.stats

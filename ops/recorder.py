@@ -26,7 +26,6 @@ once subscribed (so the start barrier guarantees nothing is missed), and finishe
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import signal
@@ -39,7 +38,6 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
 
 from bus import keys
@@ -283,36 +281,23 @@ class LoggedMessage:
 
 
 def read_messages(path: str | Path) -> Iterator[LoggedMessage]:
-    """Every message of an MCAP file in file order, with the non-seeking reader: works on a complete file and
-    one whose writer was killed (no summary, no footer, a torn last record), stopping at the last complete
-    chunk."""
-    with open(path, "rb") as f:
-        data = f.read()
-    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
-    it = reader.iter_messages(log_time_order=False)
-    while True:
-        try:
-            _schema, channel, message = next(it)
-        except StopIteration:
-            return
-        except Exception:  # a torn record at the end of a killed writer's file  # noqa: BLE001
-            return
-        yield LoggedMessage(
-            channel.topic, message.log_time, message.publish_time, message.sequence, bytes(message.data)
-        )
+    """Every message of an MCAP file in file order (`ops.mcapfile.scan`: CRCs checked, works on a complete
+    file and one whose writer was killed, a damaged chunk skipped and reading going on after it)."""
+    from ops.mcapfile import scan
+
+    for channel, message in scan(path).messages:
+        if channel is not None:
+            yield LoggedMessage(
+                channel.topic, message.log_time, message.publish_time, message.sequence, bytes(message.data)
+            )
 
 
 def read_summary(path: str | Path) -> dict[str, Any] | None:
     """The recorder's summary metadata, or None (e.g. the recorder was killed before finish())."""
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(io.BytesIO(f.read()))
-        try:
-            for meta in reader.iter_metadata():
-                if meta.name == SUMMARY_NAME:
-                    return json.loads(meta.metadata["json"])
-        except Exception:  # noqa: BLE001 - torn file: no summary
-            return None
-    return None
+    from ops.mcapfile import scan
+
+    meta = scan(path).metadata.get(SUMMARY_NAME)
+    return json.loads(meta["json"]) if meta and "json" in meta else None
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:

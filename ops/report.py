@@ -207,6 +207,21 @@ def _shown(group: dict) -> tuple[float, float, str]:
     return group["rmse"], group["max"], group.get("unit", "")
 
 
+def _damage_lines(src: dict, prefix: str) -> list[str]:
+    """What of the log could not be read: damaged parts (with their time ranges), headerless messages."""
+    out = []
+    for d in src.get("damage") or []:
+        span = "?" if d["from_s"] is None else f"{d['from_s']:.2f}"
+        span += " - " + ("?" if d["to_s"] is None else f"{d['to_s']:.2f}")
+        out.append(f"{prefix}**damaged log**: {d['bytes']} bytes at offset {d['offset']} skipped "
+                   f"(log time {span} s lost): {d['reason']}")
+    lost = {k: src.get(k) or 0 for k in ("decode_errors", "orphans", "foreign")}
+    if any(lost.values()):
+        out.append(f"{prefix}messages left out: {lost['decode_errors']} not JSON or without a header, "
+                   f"{lost['orphans']} whose channel was lost, {lost['foreign']} on foreign topics")
+    return out
+
+
 def terminal_summary(metrics: dict, title: str = "") -> str:
     """The table printed by ``ops analyze``."""
     src, run = metrics["source"], metrics["run"]
@@ -217,6 +232,7 @@ def terminal_summary(metrics: dict, title: str = "") -> str:
         f"{src['messages_read']} messages read "
         f"({state}), {run['duration_s']:.2f} s, {metrics['integrity']['matched_samples']} matched samples",
         *_scenario_lines(run.get("scenario") or {}, "   "),
+        *_damage_lines(src, "   "),
         f"   {'group':<22}{'RMSE':>12}{'max error':>12}  unit",
     ]
     for name, g in _group_rows(metrics):
@@ -270,6 +286,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         f"- law `{run['law']}`, observer `{run['observer']}`, period {_fmt(run['period_s'], 4)} s, "
         f"duration {run['duration_s']:.2f} s",
         *_scenario_lines(run.get("scenario") or {}, "- "),
+        *_damage_lines(src, "- "),
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

@@ -226,11 +226,13 @@ def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_rep
     env = {**os.environ, "XDG_CONFIG_HOME": str(cfg)}
     rerun = str(Path(sys.executable).with_name("rerun"))
     subprocess.run([rerun, "analytics", "disable"], env=env, check=True, capture_output=True, timeout=60)
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "inspection_2020_short", "--duration", "2",
-                        "--rerun", "save", "--out", str(tmp_path / "runs"), "--quiet"],
+    # the scenario after `--rerun save` is the scenario, not the .rrd's name (issue 11)
+    r = subprocess.run([sys.executable, "-m", "ops", "run", "--duration", "2", "--out", str(tmp_path / "runs"),
+                        "--quiet", "--rerun", "save", "inspection_2020_short"],
                        env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next((tmp_path / "runs").iterdir())
+    assert run_dir.name.startswith("inspection_2020_short-") and not Path("inspection_2020_short").exists()
     assert (run_dir / "run.mcap").stat().st_size > 0
     v = subprocess.run([rerun, "rrd", "verify", str(run_dir / "run.rrd")], env=env, capture_output=True,
                        text=True, timeout=120)

@@ -63,8 +63,10 @@ def test_bad_scenario_is_refused_before_any_process_starts(tmp_path, edit, key):
 
 
 def test_bad_option_values_are_refused():
-    r = ops("run", "--rerun", "connect", "a", "b", timeout=60)
+    r = ops("run", "--rerun", "connect=a=b", timeout=60)
     assert r.returncode == 2 and "--rerun" in r.stderr and "one URL" in r.stderr
+    r = ops("run", "--rerun", "spawn=x", timeout=60)
+    assert r.returncode == 2 and "--rerun" in r.stderr
     r = ops("run", "--set", "scenario.seed=-1", "--out", "/nonexistent/never", timeout=60)
     assert r.returncode == 2 and "scenario.seed" in r.stderr
     r = ops("check", "no_such_case", timeout=60)

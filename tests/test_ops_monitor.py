@@ -187,6 +187,6 @@ def test_ops_replay_cli_and_default_save_path(tmp_path):
     assert int(stats) == 0 and stats.by_topic["controller/telemetry"] == 25
     assert rrd_rows(tmp_path / "run.rrd")[("/plots/error/position", "Scalars")] == 25
     rrd = tmp_path / "cli.rrd"
-    assert cli.main(["replay", str(tmp_path / "run.mcap"), "--rerun", "save", str(rrd)]) == 0
+    assert cli.main(["replay", str(tmp_path / "run.mcap"), "--rerun", f"save={rrd}"]) == 0
     assert rrd_rows(rrd)[("/world/links", "Capsules3D")] == 10
     assert mon.main(["--replay", str(tmp_path / "missing.mcap"), "--rerun", "save", str(rrd)]) == 2

@@ -25,7 +25,7 @@ def test_monitor_attaches_to_a_live_run_by_its_directory(tmp_path):
             time.sleep(0.05)
         run_dir = next((tmp_path / "runs").glob("*/bus.json")).parent
         rrd = tmp_path / "live.rrd"
-        mon = subprocess.run([OPS, "monitor", str(run_dir), "--rerun", "save", str(rrd)], capture_output=True,
+        mon = subprocess.run([OPS, "monitor", str(run_dir), "--rerun", f"save={rrd}"], capture_output=True,
                              text=True, timeout=90)
         assert mon.returncode == 0, mon.stderr
         assert run.wait(timeout=60) == 0, run.stdout.read()
