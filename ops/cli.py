@@ -79,6 +79,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         rerun, target = _rerun(args.rerun)
         sc = scenario.load(args.scenario, overrides_from(args))
+        if not sc.unchecked:
+            scenario.check_processes(sc)  # what each process checks at start, before anything starts
     except ConfigError as exc:
         print(f"ops run: {exc}", file=sys.stderr)
         return 2
@@ -146,6 +148,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     try:
         sc = scenario.load(args.scenario, overrides_from(args))
+        if not sc.unchecked:
+            scenario.check_processes(sc)
     except ConfigError as exc:
         print(f"ops check: {exc}", file=sys.stderr)
         return 2

@@ -115,6 +115,8 @@ class Scenario:
     importable here: see `unchecked`)."""
     unchecked: Mapping[str, str]
     """Delegated section -> why it could not be validated (owner package missing). Empty when complete."""
+    notes: tuple[str, ...] = ()
+    """What loading changed beyond the overrides asked for (e.g. gains a law override could not carry)."""
 
     @property
     def name(self) -> str:
@@ -178,6 +180,8 @@ class Scenario:
             lines.append(f"  thesis      {s.thesis}")
         for section, why in self.unchecked.items():
             lines.append(f"  UNCHECKED   [{section}]: {why}")
+        for note in self.notes:
+            lines.append(f"  note        {note}")
         return "\n".join(lines)
 
 
@@ -415,12 +419,60 @@ def load(name_or_path: str | Path | None = None, overrides: Mapping[str, Any] | 
     path = find(name_or_path)
     overrides = dict(overrides or {})
     raw = read(path)
+    notes: list[str] = []
     if "controller.law" in overrides and "controller.preset" not in overrides:
         model = str(overrides.get("vehicle.model", raw.get("vehicle", {}).get("model", "eelume_2020")))
         like = str(raw.get("controller", {}).get("preset", ""))
         overrides["controller.preset"] = preset_for(str(overrides["controller.law"]), model, like)
+        if "controller.gains" not in overrides:
+            raw, notes = _carry_gains(raw, str(overrides["controller.law"]))
     raw = apply_overrides(raw, overrides)
-    return validate(raw, path)
+    return dataclasses.replace(validate(raw, path), notes=tuple(notes))
+
+
+def _carry_gains(raw: Mapping[str, Any], law: str) -> tuple[dict[str, Any], list[str]]:
+    """A law override keeps the file's ``controller.gains`` that are gains of the new law and drops the
+    others, each dropped one named in a note (the file's gains belong to its own law: a k1_max of the
+    adaptive GSTA means nothing to STA-adaptive). An unknown law is left for validation to name."""
+    gains = raw.get("controller", {}).get("gains")
+    if not isinstance(gains, Mapping) or not gains:
+        return dict(raw), []
+    try:
+        from controller import laws
+
+        names = {f.name for f in dataclasses.fields(laws.params_type(law))}
+    except Exception:  # noqa: BLE001 - no controller package here, or an unknown law: validation says so
+        return dict(raw), []
+    out = copy.deepcopy(dict(raw))
+    kept = {k: v for k, v in gains.items() if k in names}
+    out["controller"]["gains"] = kept
+    dropped = sorted(set(gains) - set(kept))
+    return out, [f"controller.gains.{k} dropped: not a gain of {law}" for k in dropped]
+
+
+PROCESS_PACKAGES = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+
+
+def check_processes(sc: Scenario) -> None:
+    """Build every rig process's node from the resolved scenario exactly as the process does at start
+    (``<package>.node.build``, no bus), so what would stop a process a few seconds into `ops run` (a gain
+    the law does not have, a fault that cannot act, ...) is a ConfigError now, naming the key."""
+    resolved = json.loads(json.dumps(sc.resolved(), default=_json_default))  # what the processes read
+    for package in PROCESS_PACKAGES:
+        try:
+            module = importlib.import_module(f"{package}.node")
+        except ImportError as exc:
+            raise ConfigError(package, f"cannot be imported: {exc}") from None
+        try:
+            module.build(resolved)
+        except ConfigError:
+            raise
+        except (ValueError, TypeError, KeyError) as exc:
+            text = str(exc)
+            key, sep, rest = text.partition(": ")
+            if sep and " " not in key and "." in key:
+                raise ConfigError(key, rest) from None
+            raise ConfigError(package, f"{type(exc).__name__}: {text}") from None
 
 
 def list_scenarios(directory: Path = SCENARIO_DIR) -> list[tuple[str, str, str]]:

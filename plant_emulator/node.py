@@ -123,6 +123,17 @@ class PlantNode:
         self.m = len(np.atleast_1d(plant.state.thrust))
         self.nq = len(plant.state.q)
         self.faults = [f for f in faults if f.get("kind") in ("thruster_failure", "joint_failure")]
+        for i, f in enumerate(faults):  # a fault that cannot act is refused by name, not ignored
+            kind, index = f.get("kind"), int(f.get("index", -1))
+            if kind == "thruster_failure" and not 0 <= index < self.m:
+                raise ValueError(f"faults.events[{i}].index: thruster {index} does not exist "
+                                 f"(the vehicle has {self.m} thrusters: 0..{self.m - 1})")
+            if kind == "joint_failure" and self.position_mode:
+                raise ValueError(f"faults.events[{i}].kind: joint_failure cannot act on position-mode joints "
+                                 f"(the 2016 servos take angle references, not torques)")
+            if kind == "joint_failure" and not 0 <= index < self.nq:
+                raise ValueError(f"faults.events[{i}].index: joint {index} does not exist "
+                                 f"(the vehicle has {self.nq} joints: 0..{self.nq - 1})")
         self.start_ns = 0
         self.last_tick = 0
         self.steps = 0
