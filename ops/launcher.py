@@ -191,7 +191,8 @@ class Supervisor:
                 continue
             if rc != 0:
                 how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
-                return spec.name, f"{spec.name} {how} (log: logs/{spec.name}.log)"
+                said = _last_line(self.run_dir / "logs" / f"{spec.name}.log") if rc > 0 else ""
+                return spec.name, f"{spec.name} {how}{': ' + said if said else ''} (log: logs/{spec.name}.log)"
             near_end = started and self.progress.sim_s >= self.duration_s - 1.5 * self.period_s
             if not (spec.exits_at_end and near_end):
                 return spec.name, f"{spec.name} exited early (code 0) at sim time {self.progress.sim_s:.2f} s"
@@ -367,6 +368,17 @@ class Supervisor:
             finally:
                 if old is not None:
                     signal.signal(signal.SIGINT, old)
+
+
+def _last_line(path: Path, limit: int = 300) -> str:
+    """The last non-empty line of a child's log (what it said as it exited), at most `limit` characters."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, f.seek(0, 2) - 4096))
+            lines = [ln.strip() for ln in f.read().decode(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1][:limit] if lines else ""
 
 
 def _die_with_parent() -> None:

@@ -240,6 +240,16 @@ class McapLog:
             "topics": {k: v.as_dict() for k, v in sorted(self.stats.items())},
         }
 
+    def abandon(self) -> None:
+        """Close the file without writing anything more (after a write error: a disk full). The file reads
+        up to its last complete chunk, as a killed writer's does."""
+        if not self.finished:
+            self.finished = True
+            try:
+                self._file.close()
+            except OSError:
+                pass
+
     def finish(self) -> dict[str, Any]:
         """Write the summary metadata, the MCAP summary section and footer; close the file. Idempotent."""
         if self.finished:
@@ -311,6 +321,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+WRITE_ERROR_EXIT = 3
+"""The recorder's exit code when it cannot write its file (disk full, ...): the launcher fails the run on it,
+naming the file (the recorder's last log line), and stops every node in its safe order."""
 QUIET_S, DRAIN_MAX_S = 0.1, 1.0
 """After SIGTERM the recorder keeps recording until nothing has arrived for QUIET_S (DRAIN_MAX_S at most)."""
 
@@ -332,15 +345,20 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    log = McapLog(
-        args.out,
-        args.run_id,
-        chunk_size=args.chunk_size,
-        max_chunk_age_s=args.max_chunk_age,
-        compression=args.compression,
-        metadata={"pid": str(os.getpid()), **run_meta},
-    )
+    try:
+        log = McapLog(
+            args.out,
+            args.run_id,
+            chunk_size=args.chunk_size,
+            max_chunk_age_s=args.max_chunk_age,
+            compression=args.compression,
+            metadata={"pid": str(os.getpid()), **run_meta},
+        )
+    except OSError as exc:
+        print(f"recorder: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr, flush=True)
+        return WRITE_ERROR_EXIT
     session = open_session(resolve(section))
+    write_error = ""
     try:
         sub = PassiveSubscriber(session, args.run_id)
         _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))  # noqa: F841
@@ -357,14 +375,27 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + DRAIN_MAX_S
         while time.monotonic() < end and (item := sub.get(timeout_s=QUIET_S)) is not None:
             log.write(item[0], item[1], item[2])
+    except OSError as exc:  # disk full, file too large, I/O error: stop, naming the file
+        write_error = (f"recorder: cannot write {args.out}: {exc.strerror or exc} (errno {exc.errno}); "
+                       f"recording stopped, the file reads up to its last complete chunk")
     finally:
-        summary = log.finish()  # the file is complete before any Zenoh teardown
-        print(format_summary(summary), flush=True)
+        if write_error:
+            log.abandon()
+            print(write_error, file=sys.stderr, flush=True)
+        else:
+            try:
+                summary = log.finish()  # the file is complete before any Zenoh teardown
+                print(format_summary(summary), flush=True)
+            except OSError as exc:
+                write_error = f"recorder: cannot finish {args.out}: {exc.strerror or exc} (errno {exc.errno})"
+                log.abandon()
+                print(write_error, file=sys.stderr, flush=True)
         # Closing a Zenoh session was seen to hang (once in ~20 runs, while peers closed at the same time);
         # the log is finished by now, so a close that takes more than CLOSE_TIMEOUT_S ends the process.
-        threading.Timer(CLOSE_TIMEOUT_S, lambda: os._exit(0)).start()
+        code = WRITE_ERROR_EXIT if write_error else 0
+        threading.Timer(CLOSE_TIMEOUT_S, lambda: os._exit(code)).start()
         session.close()
-    os._exit(0)
+    os._exit(code)
 
 
 if __name__ == "__main__":
