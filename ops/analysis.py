@@ -348,7 +348,114 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
         "timing": _timing(tel_all),
         "integrity": integrity,
         "recorder": log.metadata,
+        "health": health(log, t0),
     }
+
+
+HEALTH = {"diverged_position_m": 1.0, "diverged_orientation_rad": math.radians(45.0),
+          "saturated_share": 0.2, "thruster_limit": 100.0, "saturated_fraction_of_limit": 0.995}
+"""When a run is "degraded" (`health`): the position error |p - p_d| above 1 m or an orientation error
+component above 45 deg (diverged: the inspection case's set-points are 0.5 m and 10 deg apart); a thruster
+command at |u| >= 99.5 (of 100) or a joint torque at its limit on more than 20 % of the driver's ticks
+(saturated); a mocap frame lost because the base left the tracked volume or surfaced; any input refused as
+malformed by a node or the recorder; any part of the log lost."""
+
+
+def _joint_limit(log: RunLog) -> float | None:
+    """The vehicle's joint torque limit [Nm], from the run directory's scenario.json (None without it)."""
+    path = log.path.parent / "scenario.json"
+    try:
+        import vehicle
+
+        veh = json.loads(path.read_text()).get("vehicle", {})
+        desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+        return None if desc.joint_mode == "position" else float(desc.joint_torque_limit_nm)
+    except Exception:  # noqa: BLE001 - a bare MCAP: no joint limit known
+        return None
+
+
+def _refused_inputs(log: RunLog) -> dict[str, int]:
+    """Inputs refused as malformed, per node (each runner's closing perf report on ops/events) and by the
+    recorder (its summary), only the non-zero ones."""
+    out: dict[str, int] = {}
+    for m in log.get(EVENTS):
+        if m.get("kind") != "info" or not str(m.get("text", "")).startswith("{"):
+            continue
+        try:
+            n = int(json.loads(m["text"]).get("malformed", 0))
+        except (ValueError, TypeError, AttributeError):
+            continue
+        if n:
+            out[m.get("node") or "?"] = out.get(m.get("node") or "?", 0) + n
+    summary = log.metadata.get("recorder.summary", {}).get("json")
+    if summary:
+        try:
+            n = sum(int(t.get("malformed", 0)) for t in json.loads(summary).get("topics", {}).values())
+        except (ValueError, TypeError, AttributeError):
+            n = 0
+        if n:
+            out["recorder"] = n
+    return out
+
+
+def health(log: RunLog, t0: int | None = None) -> dict:
+    """How the run went (thresholds in `HEALTH`): ``status`` "completed" or "degraded", and ``findings``, each
+    {kind, first_s (seconds from the run's start, None when not a moment), share, text}."""
+    t0 = start_ns(log) if t0 is None else t0
+    findings: list[dict] = []
+
+    def add(kind: str, first_ns: int | None, text: str, share: float | None = None) -> None:
+        first_s = None if first_ns is None else (int(first_ns) - t0) * 1e-9
+        findings.append({"kind": kind, "first_s": first_s, "share": share,
+                         "text": text + ("" if first_s is None else f", first at {first_s:.2f} s")})
+
+    truth, tel, _ = match(log.get(TRUTH), log.get(TELEMETRY))
+    truth, tel = usable(truth, tel)
+    if truth:
+        e = tracking_errors(truth, tel)
+        stamps = _stamps(truth)
+        pos = np.linalg.norm(e["position"], axis=1)
+        ori = np.max(np.abs(e["orientation"]), axis=1)
+        bad = ~np.isfinite(pos) | (pos > HEALTH["diverged_position_m"]) | \
+            (ori > HEALTH["diverged_orientation_rad"])
+        if bad.any():
+            i = int(np.argmax(bad))
+            add("diverged", stamps[i], f"diverged: position error {pos[i]:.2f} m, orientation error "
+                f"{math.degrees(ori[i]):.1f} deg (bounds {HEALTH['diverged_position_m']:g} m, "
+                f"{math.degrees(HEALTH['diverged_orientation_rad']):g} deg)", float(bad.mean()))
+    mocap = log.get(MOCAP)
+    for reason, what in (("volume", "left the tracked volume"), ("surface", "surfaced (markers lost)")):
+        lost = [m for m in mocap if not m.get("valid") and m.get("reason") == reason]
+        if lost:
+            add(f"mocap_{reason}", min(m["header"]["stamp_ns"] for m in lost),
+                f"{what}: {len(lost)} of {len(mocap)} mocap frames", len(lost) / len(mocap))
+    driver = _by_tick(log.get(DRIVER))
+    if driver:
+        stamps = _stamps(driver)
+        limit = HEALTH["thruster_limit"] * HEALTH["saturated_fraction_of_limit"]
+        thr = np.asarray([max((abs(u) for u in m.get("thruster_command") or [0.0]), default=0.0) >= limit
+                          for m in driver])
+        jl = _joint_limit(log)
+        rows = [("thrusters", thr)]
+        if jl:
+            jl *= HEALTH["saturated_fraction_of_limit"]
+            rows.append(("joints", np.asarray([max((abs(u) for u in m.get("joint_torque") or [0.0]),
+                                                   default=0.0) >= jl for m in driver])))
+        for name, sat in rows:
+            if sat.mean() > HEALTH["saturated_share"]:
+                add(f"saturated_{name}", stamps[int(np.argmax(sat))],
+                    f"{name} saturated on {100 * sat.mean():.0f} % of the driver's ticks", float(sat.mean()))
+    refused = _refused_inputs(log)
+    if log.decode_errors and "recorder" not in refused:  # no recorder summary (killed): the log's own count
+        refused["log"] = log.decode_errors
+    if refused:
+        add("refused_inputs", None, "inputs refused as malformed: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(refused.items())))
+    if log.damage or log.orphans:
+        add("log_damaged", None, f"log: {len(log.damage)} damaged part(s) skipped, {log.orphans} messages "
+            "whose channel was lost")
+    return {"status": "degraded" if findings else "completed", "findings": findings,
+            "refused_inputs": refused, "thresholds": dict(HEALTH)}
 
 
 def _inputs(desired: list[dict]) -> dict:

@@ -99,16 +99,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     mcap = run_dir / launcher.MCAP_NAME
     analysis_failed = False
+    health = None
     if not args.no_report and mcap.exists():
         try:
             from ops import analysis
 
-            analysis.analyze(run_dir, report=True)
+            health = analysis.analyze(run_dir, report=True).get("health")
             print(f"report: {run_dir / 'report'}  metrics: {run_dir / 'metrics.json'}", file=sys.stderr)
         except Exception as exc:  # noqa: BLE001 - a failed analysis must not hide the run's own outcome
             analysis_failed = True
             print(f"ops run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     verdict = "completed" if outcome.ok else ("INTERRUPTED" if outcome.interrupted else "FAILED")
+    if outcome.ok and health and health["status"] != "completed":
+        verdict = "DEGRADED (" + "; ".join(f["text"] for f in health["findings"]) + ")"
+    _write_status(run_dir, outcome, health, analysis_failed)
     print(
         f"run {run_dir.name}: {verdict}: {outcome.reason} (sim {outcome.sim_time_s:.2f} s, "
         f"wall {outcome.wall_time_s:.1f} s)",
@@ -117,7 +121,31 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(run_dir)
     if outcome.exit_code == 0 and analysis_failed:
         return 1  # the run went well, but what it measured could not be read: not a success
+    if outcome.exit_code == 0 and args.strict and health and health["status"] != "completed":
+        return 1
     return outcome.exit_code
+
+
+def _write_status(run_dir: Path, outcome, health: dict | None, analysis_failed: bool) -> None:
+    """Add ``status`` (completed | degraded | failed | interrupted) and the analysis's findings to
+    RUN/status.json (the launcher wrote the rest)."""
+    import json
+
+    path = run_dir / "status.json"
+    try:
+        status = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    if not outcome.ok:
+        status["status"] = "interrupted" if outcome.interrupted else "failed"
+    elif analysis_failed:
+        status["status"] = "completed"
+        status["analysis"] = "failed"
+    else:
+        status["status"] = health["status"] if health else "completed"
+    if health:
+        status["findings"] = health["findings"]
+    path.write_text(json.dumps(status, indent=2) + "\n")
 
 
 def _check_out_dir(out: Path) -> None:
@@ -258,6 +286,8 @@ def parser() -> argparse.ArgumentParser:
         help="spawn | connect[=URL] | save[=FILE.rrd] | off (default off)",
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
+    r.add_argument("--strict", action="store_true",
+                   help="exit 1 when the run is degraded (diverged, left the volume, saturated, refused input)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("scenarios", help="list the scenarios")
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)

@@ -207,6 +207,16 @@ def _shown(group: dict) -> tuple[float, float, str]:
     return group["rmse"], group["max"], group.get("unit", "")
 
 
+def _health_lines(metrics: dict, prefix: str) -> list[str]:
+    """The run's status (ops.analysis.health) and each finding with its first instant."""
+    h = metrics.get("health")
+    if not h:
+        return []
+    if h["status"] == "completed":
+        return [f"{prefix}status: completed (no divergence, volume exit, saturation or refused input)"]
+    return [f"{prefix}status: **DEGRADED**"] + [f"{prefix}{f['text']}" for f in h["findings"]]
+
+
 def _damage_lines(src: dict, prefix: str) -> list[str]:
     """What of the log could not be read: damaged parts (with their time ranges), headerless messages."""
     out = []
@@ -233,6 +243,7 @@ def terminal_summary(metrics: dict, title: str = "") -> str:
         f"({state}), {run['duration_s']:.2f} s, {metrics['integrity']['matched_samples']} matched samples",
         *_scenario_lines(run.get("scenario") or {}, "   "),
         *_damage_lines(src, "   "),
+        *_health_lines(metrics, "   "),
         f"   {'group':<22}{'RMSE':>12}{'max error':>12}  unit",
     ]
     for name, g in _group_rows(metrics):
@@ -287,6 +298,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         f"duration {run['duration_s']:.2f} s",
         *_scenario_lines(run.get("scenario") or {}, "- "),
         *_damage_lines(src, "- "),
+        *_health_lines(metrics, "- "),
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

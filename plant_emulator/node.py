@@ -140,6 +140,7 @@ class PlantNode:
         self.commands_used: list[int] = []
         self.last_command: DriverCommand | None = None
         self.commands_held = 0  # steps that held the last good command instead of an unusable one
+        self.duplicates = 0  # lockstep: commands of a tick already received (or already used), ignored
         self.said_misfit = False
 
     def on_start(self, start_ns: int) -> None:
@@ -170,6 +171,9 @@ class PlantNode:
         log). The last good command is held instead, and `commands_held` counts the step."""
         if self.lockstep:
             for r in inputs.new.get("driver/command", ()):  # what arrived since the previous tick
+                if r.msg.tick in self.pending or r.msg.tick < tick - 1 - self.delay:
+                    self.duplicates += 1  # a duplicate tick: the first received is used (as ops.analysis)
+                    continue
                 self.pending[r.msg.tick] = r.msg
             want = tick - 1 - self.delay
             for j in [j for j in self.pending if j < want]:
@@ -279,7 +283,7 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
 def report(node, runner) -> dict:
     s = node.plant.state
     return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position)),
-            "commands_held": node.commands_held}
+            "commands_held": node.commands_held, "duplicate_commands": node.duplicates}
 
 
 def main(argv=None) -> int:
