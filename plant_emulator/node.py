@@ -104,7 +104,8 @@ class PlantNode:
 
     def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
                  sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
-                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0):
+                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0,
+                 command_timeout_s: float = 0.0):
         d = command_delay_ticks
         if isinstance(d, bool) or not isinstance(d, int) or d < 0 or (d and not lockstep):
             raise ValueError(f"scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
@@ -141,6 +142,9 @@ class PlantNode:
         self.last_command: DriverCommand | None = None
         self.commands_held = 0  # steps that held the last good command instead of an unusable one
         self.duplicates = 0  # lockstep: commands of a tick already received (or already used), ignored
+        self.command_timeout_s = float(command_timeout_s)  # real time only (see PlantConfig)
+        self.timeouts = 0  # times the command timeout zeroed the output
+        self.timed_out = False
         self.said_misfit = False
 
     def on_start(self, start_ns: int) -> None:
@@ -164,7 +168,8 @@ class PlantNode:
 
     def _command(self, tick: int, inputs) -> DriverCommand | None:
         """The command for the step into tick k. Lockstep: driver/command k-1-d (None while k-1-d < 0); the
-        runner starts tick k only once it has arrived. Real time: the latest (None before the first).
+        runner starts tick k only once it has arrived. Real time: the latest (None before the first, and None
+        when none has arrived for `command_timeout_s` of wall time: the ESCs' own timeout, zero output).
 
         An unusable command is not applied: one that arrived malformed (the runner met the gate, counted it
         and reported it once) or one whose arrays do not fit this robot (said once on stderr, i.e. the node's
@@ -182,9 +187,19 @@ class PlantNode:
                 return None
             cmd = self.pending.pop(want, None)
         else:
-            cmd = inputs["driver/command"]
-            if cmd is None:
+            r = inputs.latest.get("driver/command")
+            if r is None:
                 return None
+            silent_s = (time.monotonic_ns() - r.recv_ns) * 1e-9
+            if self.command_timeout_s and silent_s > self.command_timeout_s:
+                if not self.timed_out:
+                    self.timeouts += 1  # the ESCs' own timeout: no command for too long -> zero output
+                    print(f"{NAME}: no driver/command for {silent_s:.2f} s (timeout {self.command_timeout_s:g} "
+                          "s): thrust and joint torque zero until commands return", file=sys.stderr, flush=True)
+                self.timed_out = True
+                return None
+            self.timed_out = False
+            cmd = r.msg
         if cmd is None or not self._fits(cmd):
             self.commands_held += 1
             return self.last_command
@@ -273,7 +288,7 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
         noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
         noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
         faults=scenario.get("faults", {}).get("events", ()),
-        command_delay_ticks=sc.get("command_delay_ticks", 0))
+        command_delay_ticks=sc.get("command_delay_ticks", 0), command_timeout_s=cfg.command_timeout_s)
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
                   duration_ticks=round(duration * tick_hz) + 1)
@@ -283,7 +298,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
 def report(node, runner) -> dict:
     s = node.plant.state
     return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position)),
-            "commands_held": node.commands_held, "duplicate_commands": node.duplicates}
+            "commands_held": node.commands_held, "duplicate_commands": node.duplicates,
+            "command_timeouts": node.timeouts}
 
 
 def main(argv=None) -> int:

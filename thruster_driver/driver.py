@@ -5,8 +5,8 @@ the robot is sent:
 
 - thrust → command in ±100 by the linear map (`mapping.force_to_command`), joint torques clamped to the limit,
   joint references passed through (position-mode joints of the 2016 robot);
-- a desired message with a non-finite value or a wrong length is rejected and counted; the last good desired
-  is held (and keeps ageing, so the watchdog still runs);
+- a desired message with a non-finite value, a wrong length or a stamp in the future is rejected and
+  counted; the last good desired is held (and keeps ageing, so the watchdog still runs);
 - the watchdog zeroes thrust and joint torque when the latest good desired is older than the timeout, and
   re-arms when fresh desired commands return (joint references are held: the 2016 joints keep their shape);
 - disarmed → zero thrust and zero joint torque (references held as well).
@@ -26,6 +26,9 @@ from .config import DriverConfig
 from .mapping import F_MAX_2020_N, TORQUE_LIMIT_2020_NM, clamped, commands, positive
 from .watchdog import Watchdog
 
+FUTURE_TOLERANCE_S = 1e-6
+"""A desired stamped later than the driver's now by more than this is rejected (lockstep stamps equal the
+tick's time up to float rounding; real-time stamps are the publisher's CLOCK_MONOTONIC, never ahead)."""
 _ALL_FLOATS = {float}  # the set of element types of a list of plain floats (the fast path's check)
 
 
@@ -94,8 +97,14 @@ class Driver:
             arrays.append(a.tolist())
         return tuple(arrays)
 
-    def accept(self, t: float, thrust, joint_torque, joint_reference) -> bool:
-        """Take a desired command that arrived at t [s]; False (rejected, counted, reason kept) if bad."""
+    def accept(self, t: float, thrust, joint_torque, joint_reference, now: float | None = None) -> bool:
+        """Take a desired command stamped t [s]; False (rejected, counted, reason kept) if bad, or, given
+        the driver's `now` [s], stamped more than FUTURE_TOLERANCE_S after it (a future stamp would make the
+        command look fresh for as long as its lead and so hold off the watchdog)."""
+        if now is not None and not float(t) <= float(now) + FUTURE_TOLERANCE_S:
+            self.rejected += 1
+            self.last_rejection = f"stamped {float(t) - float(now):.6f} s in the future"
+            return False
         checked = self._checked(thrust, joint_torque, joint_reference)
         if type(checked) is str:
             self.rejected += 1

@@ -58,15 +58,15 @@ class DriverNode:
                     d.arm()
                 elif ev.kind == "disarm":
                     d.disarm()
+        now = t if self.lockstep else self._seconds(time.monotonic_ns())
         for r in inputs.new.get("controller/desired", ()):
             m = r.msg
             if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque,
-                            m.joint_reference):
+                            m.joint_reference, now=now):
                 if d.rejected == 1 or d.rejected % 100 == 0:
                     events.append(OpsEvent(kind="info", node=NAME, tick=tick,
                                            text=f"rejected desired #{d.rejected} (tick {m.tick}): "
                                                 f"{d.last_rejection}; holding the last good command"))
-        now = t if self.lockstep else self._seconds(time.monotonic_ns())
         command, torque, reference, stale, age, event = d.step(now)
         if event:
             events.append(OpsEvent(kind="info", node=NAME, tick=tick,
