@@ -55,8 +55,14 @@ class MocapNode:
     publications = {"mocap/pose": MocapPose}
 
     def __init__(self, config: MocapConfig, seed, lockstep: bool = True, truth_every: int = 1,
-                 blackouts: tuple[tuple[float, float], ...] = (), tick_hz: float | None = None):
+                 blackouts: tuple[tuple[float, float], ...] = (), tick_hz: float | None = None,
+                 faults: tuple[dict, ...] = ()):
         self.model = MocapModel(config, seed)
+        # mocap_outliers / mocap_frozen over their window of sim time; the outliers' directions are seeded
+        self.faults = tuple(f for f in faults if f.get("kind") in ("mocap_outliers", "mocap_frozen"))
+        self.fault_rng = np.random.default_rng(np.random.SeedSequence(
+            seed.entropy if isinstance(seed, np.random.SeedSequence) else seed, spawn_key=(7,)))
+        self._last_valid: tuple[list, list] | None = None
         self.rate_hz = config.rate_hz
         self.lockstep = lockstep
         period = 1.0 / (config.rate_hz if tick_hz is None else float(tick_hz))
@@ -104,6 +110,18 @@ class MocapNode:
             valid, reason = False, "dropout"
         if valid:
             position, quaternion = f.position, f.quaternion  # the frame's own lists
+            for fault in self.faults:
+                if not process.in_window(now, float(fault.get("at_s", 0.0)), float(fault.get("duration_s", 0.0))):
+                    continue
+                if fault["kind"] == "mocap_frozen" and self._last_valid is not None:
+                    position, quaternion = self._last_valid
+                elif fault["kind"] == "mocap_outliers":
+                    d = self.fault_rng.standard_normal(3)
+                    d *= float(fault.get("value", 0.0)) / max(float(np.linalg.norm(d)), 1e-12)
+                    position = [float(a + b) for a, b in zip(position, d, strict=True)]
+            if not any(ft["kind"] == "mocap_frozen" and process.in_window(
+                    now, float(ft.get("at_s", 0.0)), float(ft.get("duration_s", 0.0))) for ft in self.faults):
+                self._last_valid = (list(position), list(quaternion))
         else:
             position, quaternion = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
             self.invalid[reason] = self.invalid.get(reason, 0) + 1
@@ -134,7 +152,8 @@ def build(scenario: dict) -> tuple[MocapNode, dict]:
     blackouts = tuple((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
                       for f in faults if f.get("kind") == "mocap_blackout")
     truth_every = process.every(tick_hz, truth_hz, "truth_hz")
-    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz)
+    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz,
+                     faults=tuple(faults))
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
                   duration_ticks=round(duration * (tick_hz if lockstep else cfg.rate_hz)) + 1)

@@ -110,8 +110,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             analysis_failed = True
             print(f"ops run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     verdict = "completed" if outcome.ok else ("INTERRUPTED" if outcome.interrupted else "FAILED")
-    if outcome.ok and health and health["status"] != "completed":
-        verdict = "DEGRADED (" + "; ".join(f["text"] for f in health["findings"]) + ")"
+    why = list(outcome.degraded) + [f["text"] for f in (health or {}).get("findings", [])]
+    degraded = outcome.ok and bool(why)
+    if degraded:
+        verdict = "DEGRADED (" + "; ".join(why) + ")"
     _write_status(run_dir, outcome, health, analysis_failed)
     print(
         f"run {run_dir.name}: {verdict}: {outcome.reason} (sim {outcome.sim_time_s:.2f} s, "
@@ -121,7 +123,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(run_dir)
     if outcome.exit_code == 0 and analysis_failed:
         return 1  # the run went well, but what it measured could not be read: not a success
-    if outcome.exit_code == 0 and args.strict and health and health["status"] != "completed":
+    if outcome.exit_code == 0 and args.strict and degraded:
         return 1
     return outcome.exit_code
 
@@ -143,8 +145,11 @@ def _write_status(run_dir: Path, outcome, health: dict | None, analysis_failed: 
         status["analysis"] = "failed"
     else:
         status["status"] = health["status"] if health else "completed"
-    if health:
-        status["findings"] = health["findings"]
+    findings = [{"kind": "supervisor", "first_s": None, "share": None, "text": t} for t in outcome.degraded]
+    findings += health["findings"] if health else []
+    if outcome.ok and findings:
+        status["status"] = "degraded"
+    status["findings"] = findings
     path.write_text(json.dumps(status, indent=2) + "\n")
 
 

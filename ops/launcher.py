@@ -83,6 +83,9 @@ class Outcome:
     wall_time_s: float = 0.0
     ticks: int = 0
     exit_codes: dict[str, int | None] = field(default_factory=dict)
+    degraded: list[str] = field(default_factory=list)
+    """What went wrong in a run that went on (a node killed or hung by a fault with on_failure = "continue",
+    its restart): the run is "degraded", not "completed"."""
 
     @property
     def exit_code(self) -> int:
@@ -107,6 +110,9 @@ class RunLink(Protocol):
     def drain(self) -> list[tuple[str, bytes]]:
         """Messages received since the last call: (key suffix, payload)."""
 
+    def rejoin(self, name: str) -> bool:
+        """Let a restarted node rejoin the run (True once done; False while it is not alive yet)."""
+
     def close(self) -> None: ...
 
 
@@ -126,6 +132,7 @@ class Supervisor:
         faults: Sequence[Any] = (),
         progress: bool = True,
         out=None,
+        hang_timeout_s: float = 0.0,
     ):
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
@@ -145,6 +152,14 @@ class Supervisor:
         self.progress = Progress(duration_s)
         self.outcome = Outcome()
         self._paused: dict[str, float] = {}
+        self.hang_timeout_s = float(hang_timeout_s)
+        self._last_output: dict[str, float] = {}  # rig node -> wall time its output topic was last seen
+        self._tolerated: dict[str, str] = {}  # node -> why its failure does not fail the run (a fault's)
+        self._hung: set[str] = set()
+        self._restarts: dict[str, float] = {}  # node -> wall time to start it again
+        self._rejoining: dict[str, float] = {}  # restarted node -> wall time of its restart
+        self._rejoin_sent: dict[str, float] = {}
+        self._fault_ends: list[tuple[float, dict]] = []
         self._t0 = time.monotonic()
         self._last_plain = 0.0
 
@@ -152,19 +167,25 @@ class Supervisor:
     def spawn(self) -> None:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         for spec in self.specs:
-            log = open(self.run_dir / "logs" / f"{spec.name}.log", "wb")  # noqa: SIM115 - closed in _close_logs
-            self.logs[spec.name] = log
-            self.procs[spec.name] = subprocess.Popen(
-                list(spec.argv),
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL,
-                env=self.env,
-                start_new_session=True,
-                preexec_fn=_die_with_parent,
-                cwd=os.getcwd(),
-            )
+            self._spawn_one(spec, "wb")
         self._write_processes()
+
+    def _spawn_one(self, spec: NodeSpec, mode: str) -> None:
+        """Start one child (`mode` "wb" for its log at the start, "ab" on a restart)."""
+        if spec.name in self.logs:
+            self.logs[spec.name].close()
+        log = open(self.run_dir / "logs" / f"{spec.name}.log", mode)  # noqa: SIM115 - closed in _close_logs
+        self.logs[spec.name] = log
+        self.procs[spec.name] = subprocess.Popen(
+            list(spec.argv),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=self.env,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+            cwd=os.getcwd(),
+        )
 
     def _write_processes(self) -> None:
         info = {
@@ -187,7 +208,7 @@ class Supervisor:
         """(node, reason) for the first child that died in a way that fails the run."""
         for spec in self.specs:
             rc = self.procs[spec.name].poll()
-            if rc is None:
+            if rc is None or spec.name in self._tolerated:
                 continue
             if rc != 0:
                 how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
@@ -223,28 +244,94 @@ class Supervisor:
     # -- faults -----------------------------------------------------------------------------------------
     def _apply_faults(self, link: RunLink) -> None:
         now = time.monotonic()
+        while self._fault_ends and self.progress.sim_s >= self._fault_ends[0][0]:
+            _, fields = self._fault_ends.pop(0)  # where a windowed fault ends (announced, as its start)
+            link.event("fault", fields.get("node", ""), json.dumps({**fields, "phase": "end"}),
+                       self.progress.ticks)
         for name, until in list(self._paused.items()):
             if now >= until:
                 self._signal(name, signal.SIGCONT)
                 del self._paused[name]
+                self._tolerated.pop(name, None)  # back: its failures count again
+                self._last_output[name] = now  # its outputs resume from now
+                self.progress.last_progress_wall = now  # a lockstep pause stops sim time: not a stall
+        for name, at in list(self._restarts.items()):
+            if now >= at and self.procs[name].poll() is not None:
+                del self._restarts[name]
+                self._spawn_one(next(s for s in self.specs if s.name == name), "ab")
+                self._write_processes()
+                self._rejoining[name] = now
+                self._last_output[name] = now
+                self.outcome.degraded.append(f"{name} restarted at sim time {self.progress.sim_s:.2f} s")
+        for name, since in list(self._rejoining.items()):
+            if self._last_output.get(name, 0.0) > since:  # its output is back: it rejoined
+                del self._rejoining[name]
+                self._tolerated.pop(name, None)
+                self.outcome.degraded.append(f"{name} rejoined at sim time {self.progress.sim_s:.2f} s")
+            elif now - self._rejoin_sent.get(name, 0.0) >= REJOIN_RESEND_S and link.rejoin(name):
+                self._rejoin_sent[name] = now  # alive: the run's start (and arm) again until it answers
         while self.faults and self.progress.sim_s >= self.faults[0].at_s:
             fault = self.faults.pop(0)
-            text = json.dumps(dataclasses.asdict(fault) if dataclasses.is_dataclass(fault) else dict(fault))
-            link.event("fault", fault.node, text, self.progress.ticks)
+            fields = dataclasses.asdict(fault) if dataclasses.is_dataclass(fault) else dict(fault)
+            link.event("fault", fault.node, json.dumps({**fields, "phase": "start"}), self.progress.ticks)
+            if fields.get("duration_s", 0.0) > 0:
+                self._fault_ends.append((fields["at_s"] + fields["duration_s"], fields))
+                self._fault_ends.sort(key=lambda e: e[0])
+            go_on = getattr(fault, "on_failure", "stop") == "continue"
+            if go_on and fault.kind in ("kill", "pause") and fault.node in self.procs:
+                self._tolerated[fault.node] = f"{fault.kind} fault at {fault.at_s:g} s"
+                self.outcome.degraded.append(f"{fault.node} {'killed' if fault.kind == 'kill' else 'paused'} "
+                                             f"by a fault at sim time {self.progress.sim_s:.2f} s; the run "
+                                             "went on (on_failure = continue)")
             if fault.kind == "kill" and fault.node in self.procs:
                 self._signal(fault.node, signal.SIGKILL)
+                if getattr(fault, "restart", False):
+                    self._restarts[fault.node] = now + RESTART_DELAY_S
             elif fault.kind == "pause" and fault.node in self.procs:
                 self._signal(fault.node, signal.SIGSTOP)
                 self._paused[fault.node] = now + fault.duration_s
 
+    def _check_hangs(self) -> tuple[str, str] | None:
+        """Real time (`hang_timeout_s` > 0): a rig node alive but silent on its output topic for longer is
+        hung: (node, reason) to fail the run, or, when a fault with on_failure = "continue" made it so, noted
+        in the outcome's `degraded` and the run goes on."""
+        if not self.hang_timeout_s or self.progress.started_wall is None:
+            return None
+        now = time.monotonic()
+        for node, topic in OUTPUTS.items():
+            if node not in self.procs or self.procs[node].poll() is not None or node in self._rejoining:
+                continue
+            last = self._last_output.get(node, self.progress.started_wall)
+            silent = now - last
+            if silent <= self.hang_timeout_s:
+                self._hung.discard(node)
+                continue
+            if self.progress.sim_s >= self.duration_s - self.hang_timeout_s - 1.5 * self.period_s:
+                continue  # the end: nodes stop publishing one after another
+            if node in self._hung:
+                continue
+            self._hung.add(node)
+            what = f"{node} hung: no {topic} for {silent:.2f} s while its process is alive"
+            if node in self._tolerated:
+                self.outcome.degraded.append(f"{what} (from the {self._tolerated[node]}; the run went on)")
+                continue
+            return node, f"{what} (log: logs/{node}.log)"
+        return None
+
     # -- the run ----------------------------------------------------------------------------------------
     def _pump(self, link: RunLink) -> str:
         """Feed the progress from the bus; a failure reason from a node's event, or ''."""
+        now = time.monotonic()
         for suffix, payload in link.drain():
+            node = OUTPUT_OF.get(suffix)
+            if node is not None:
+                self._last_output[node] = now
             self.progress.feed(suffix, payload)
         while self.progress.events:
             ev = self.progress.events.pop(0)
             if ev.kind in ("stall", "error"):
+                if ev.node in self._tolerated:
+                    continue
                 self.outcome.failed_node = ev.node
                 return f"{ev.node or 'a node'} reported {ev.kind}: {ev.text}"
         return ""
@@ -301,16 +388,27 @@ class Supervisor:
                     out.reason = reason
                     return out
                 dead = self.dead_child(started=True)
-                if dead and self.procs[dead[0]].returncode == 0:
-                    time.sleep(0.1)  # a clean exit at the end may be ahead of the last clock messages
+                drain_end = time.monotonic() + 2.0
+                while dead and self.procs[dead[0]].returncode == 0 and time.monotonic() < drain_end:
+                    # a clean exit at the end may be ahead of the last clock messages (on a loaded host by
+                    # seconds of sim time): keep draining while they come
+                    ticks = self.progress.ticks
+                    time.sleep(0.1)
                     reason = self._pump(link)
                     dead = self.dead_child(started=True)
+                    if self.progress.ticks == ticks:
+                        break
                 if dead:
                     out.failed_node, out.reason = dead
                     return out
                 self._apply_faults(link)
+                hung = self._check_hangs()
+                if hung:
+                    out.failed_node, out.reason = hung
+                    return out
                 rig = [s for s in self.specs if s.exits_at_end]
-                if rig and all(self.procs[s.name].poll() == 0 for s in rig):
+                counted = [s for s in rig if s.name not in self._tolerated]  # a tolerated one is stopped
+                if counted and all(self.procs[s.name].poll() == 0 for s in counted):
                     out.ok = True
                     out.reason = "completed"
                     failed = False
@@ -403,14 +501,18 @@ class BusLink:
     0.6 ms of CPU per tick on 2 cores for the whole key space, a tenth of the rig's real-time factor)."""
 
     WATCHED = ("clock", "ops/events", "plant/truth", "controller/telemetry")
+    HANG_WATCHED = ("mocap/pose", "driver/command")
+    """Watched too when hangs are detected (real time): every rig node's output (`OUTPUTS`)."""
 
-    def __init__(self, run_id: str, config: Any):
+    def __init__(self, run_id: str, config: Any, watch_hangs: bool = False):
         from bus import keys
         from bus.lifecycle import Control, PassiveSubscriber
 
         self.run_id = run_id
         self.control = Control(run_id, config)
-        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED]
+        self.start_ns = 0
+        topics = self.WATCHED + (self.HANG_WATCHED if watch_hangs else ())
+        watched = [keys.key(run_id, suffix) for suffix in topics]
         self.sub = PassiveSubscriber(self.control.session, run_id, watched)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
@@ -426,7 +528,17 @@ class BusLink:
                 return sorted(want - self.control.alive())
 
     def start(self) -> None:
-        self.control.start(self._nodes)
+        self.start_ns = self.control.start(self._nodes)
+
+    def rejoin(self, name: str) -> bool:
+        """A restarted node: once its token is back, the run's start event again (the same start instant,
+        for it alone) and, for the driver, arm. False while it is not alive yet."""
+        if name not in self.control.alive():
+            return False
+        self.control.event("start", node=name, start_ns=self.start_ns, nodes=self._nodes)
+        if name == "thruster_driver":
+            self.control.event("arm", node=name)
+        return True
 
     def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
         self.control.event(kind, node=node, text=text, tick=tick)
@@ -443,6 +555,15 @@ class BusLink:
 
 
 RIG = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
+OUTPUTS = {"plant_emulator": "clock", "mocap_bridge": "mocap/pose", "controller": "controller/telemetry",
+           "thruster_driver": "driver/command"}
+"""The topic each rig node publishes every tick: silent longer than `scenario.hang_timeout_s` = hung."""
+OUTPUT_OF = {topic: node for node, topic in OUTPUTS.items()}
+REJOIN_RESEND_S = 0.3
+"""A restarted node gets the run's start event every this often [s] once alive, until its output appears (a
+token seen does not prove its subscription to ops/events is known yet: as SETTLE_S at the start)."""
+RESTART_DELAY_S = 0.2
+"""Wall time between a `kill` fault with restart = true and the node's new start."""
 BUS_FILE = "bus.json"  # the [bus] section a process outside the launcher uses to join the live run
 MCAP_NAME = "run.mcap"
 
@@ -541,6 +662,7 @@ def run_scenario(
         faults=scenario.faults.events,
         progress=progress,
         out=out,
+        hang_timeout_s=s.hang_timeout_s if s.mode == "realtime" else 0.0,
     )
-    outcome = sup.run(lambda: BusLink(run_id, hub))
+    outcome = sup.run(lambda: BusLink(run_id, hub, watch_hangs=s.mode == "realtime"))
     return outcome, run_dir

@@ -6,6 +6,7 @@ Everything here is computed from an `ops.analysis.RunLog` and its metrics; angle
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -44,7 +45,40 @@ def _euler_deg(quaternion: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(an.euler_zyx(quaternion), axis=0))
 
 
+_windows: list[tuple[float, float | None, str]] = []
+"""The fault windows (start s, end s or None = to the end, kind) of the report being written: `write_report`
+sets them, `_save` shades them on every axis of every plot."""
+
+
+def fault_windows(log: an.RunLog, t0: int) -> list[tuple[float, float | None, str]]:
+    """(start, end, kind) of each scripted fault from its ``ops/events`` announcement (sim seconds)."""
+    out = []
+    for m in log.get(an.EVENTS):
+        if m.get("kind") != "fault":
+            continue
+        try:
+            f = json.loads(m.get("text") or "{}")
+        except ValueError:
+            continue
+        if f.get("phase", "start") != "start":
+            continue
+        at, dur = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0))
+        out.append((at, at + dur if dur > 0 else None, str(f.get("kind", "fault"))))
+    return out
+
+
+def _shade(fig) -> None:
+    for ax in fig.axes:
+        lo, hi = ax.get_xlim()
+        for i, (a, b, kind) in enumerate(_windows):
+            ax.axvspan(a, hi if b is None else b, color="tab:red", alpha=0.12, lw=0,
+                       label=f"fault: {kind}" if ax is fig.axes[0] and i < 6 else None)
+        ax.set_xlim(lo, hi)
+
+
 def _save(fig, path: Path) -> str:
+    if _windows:
+        _shade(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -277,7 +311,20 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
     truth_all, tel_all = an._by_tick(log.get(an.TRUTH)), an._by_tick(log.get(an.TELEMETRY))
     truth, tel = an.usable(*an.match(truth_all, tel_all, metrics["integrity"].get("match", "auto"))[:2])
     errors = an.tracking_errors(truth, tel)
-    figures = [
+    windows = fault_windows(log, t0)
+    _windows[:] = windows
+    try:
+        figures = _figures(log, truth_all, tel_all, errors, tel, t0, out)
+    finally:
+        _windows.clear()
+    run, src = metrics["run"], metrics["source"]
+    fault_lines = [f"- fault `{k}` from {a:g} s" + (f" to {b:g} s" if b is not None else " to the end")
+                   + " (shaded on the plots)" for a, b, k in windows]
+    return _write_markdown(log, metrics, out, figures, run, src, fault_lines)
+
+
+def _figures(log, truth_all, tel_all, errors, tel, t0, out):
+    return [
         ("States and references", plot_states(truth_all, tel_all, t0, out / "states.png")),
         ("Tracking errors", plot_errors(errors, _t(tel, t0), out / "errors.png")),
         (
@@ -288,7 +335,9 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         ("Adaptive gains", plot_gains(tel_all, t0, out / "gains.png")),
         ("Timing", plot_timing(tel_all, t0, out / "timing.png")),
     ]
-    run, src = metrics["run"], metrics["source"]
+
+
+def _write_markdown(log, metrics, out, figures, run, src, fault_lines) -> Path:
     lines = [
         f"# Run report: {run['run_id'] or Path(src['mcap']).stem}",
         "",
@@ -299,6 +348,7 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         *_scenario_lines(run.get("scenario") or {}, "- "),
         *_damage_lines(src, "- "),
         *_health_lines(metrics, "- "),
+        *fault_lines,
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

@@ -323,9 +323,20 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
             )
         if fault.kind in PROCESS_FAULTS and not fault.node:
             raise ConfigError(f"{key}.node", f"a '{fault.kind}' fault must name the node")
+        if fault.kind == "joint_torque_limited" and fault.value < 0:
+            raise ConfigError(f"{key}.value", "a torque limit is >= 0 Nm")
+        if fault.kind == "mocap_outliers" and fault.value <= 0:
+            raise ConfigError(f"{key}.value", "an outlier burst needs its displacement value > 0 m")
         if fault.kind == "pause" and fault.duration_s <= 0:
             raise ConfigError(f"{key}.duration_s", "a 'pause' fault needs duration_s > 0")
-        if fault.kind in ("thruster_failure", "joint_failure") and fault.index < 0:
+        if fault.restart and (fault.kind != "kill" or fault.on_failure != "continue"):
+            raise ConfigError(f"{key}.restart", "restart = true goes with kind = 'kill' and on_failure = "
+                              "'continue' (the run must go on for the node to rejoin it)")
+        if fault.restart and scenario.mode != "realtime":
+            raise ConfigError(f"{key}.restart", "a restarted node rejoins a real-time run only (in lockstep "
+                              "the chain would wait for the ticks it lost)")
+        if fault.kind in ("thruster_failure", "joint_failure", "thruster_stuck", "thruster_reversed",
+                          "joint_torque_limited") and fault.index < 0:
             raise ConfigError(f"{key}.index", f"a '{fault.kind}' fault needs the actuator index (0-based)")
     return Scenario(
         path=path,

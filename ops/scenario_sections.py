@@ -10,7 +10,9 @@ from bus.config import ConfigError, field
 VEHICLE_MODELS = ("eelume_2020", "eelume_2016", "eelume_2016_short")
 MODES = ("lockstep", "realtime")
 NODES = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver", "recorder", "monitor")
-FAULT_KINDS = ("kill", "pause", "mocap_blackout", "thruster_failure", "joint_failure")
+FAULT_KINDS = ("kill", "pause", "mocap_blackout", "thruster_failure", "joint_failure",
+               "thruster_stuck", "thruster_reversed", "joint_torque_limited", "current_step", "sensor_freeze",
+               "mocap_outliers", "mocap_frozen")
 PROCESS_FAULTS = ("kill", "pause")
 """Faults the launcher applies to a child process itself; the others are announced on ``ops/events`` as
 ``kind="fault"`` (text = the fault as JSON) for the node concerned to act on."""
@@ -33,6 +35,9 @@ class ScenarioSection:
         "chain)")
     start_timeout_s: float = field(30.0, min=0.5, max=600.0, doc="wall time to wait for every node's token")
     stall_timeout_s: float = field(5.0, min=0.1, max=600.0, doc="wall time without clock progress = stalled")
+    hang_timeout_s: float = field(
+        0.8, min=0.0, max=60.0, doc="real time: a rig node whose output topic is silent this long [s, wall] "
+        "is hung (0 = off); 0.8 s finds a hang within 1 s and stays clear of a loaded host's hiccups")
 
     def __post_init__(self):
         if not self.name.strip():
@@ -88,15 +93,23 @@ class Rates:
 
 @dataclass(frozen=True)
 class Fault:
-    """One scheduled fault, at sim time ``at_s``: ``kill`` (SIGKILL) or ``pause`` (SIGSTOP for
-    ``duration_s``) a node's process; ``mocap_blackout`` for ``duration_s``; ``thruster_failure`` /
-    ``joint_failure`` of actuator ``index`` (0-based)."""
+    """One scheduled fault, at sim time ``at_s`` for ``duration_s`` (0: to the end): ``kill`` (SIGKILL) or
+    ``pause`` (SIGSTOP for ``duration_s`` of wall time) a node's process; ``mocap_blackout``;
+    ``thruster_failure`` / ``joint_failure`` of actuator ``index`` (0-based); ``thruster_stuck`` at command
+    ``value`` (of +-100), ``thruster_reversed``; ``joint_torque_limited`` to +-``value`` Nm;
+    ``current_step`` to a water current of ``value`` m/s along inertial x; ``sensor_freeze`` (robot/sensors
+    repeat their last sample); ``mocap_outliers`` (every frame displaced by ``value`` m in a seeded random
+    direction); ``mocap_frozen`` (the last frame repeated, still marked valid)."""
 
     kind: str = field("kill", choices=FAULT_KINDS)
     at_s: float = field(0.0, min=0.0)
     duration_s: float = field(0.0, min=0.0)
     node: str = field("", choices=("", *NODES))
     index: int = field(-1, min=-1, max=63)
+    value: float = field(0.0, min=-1.0e4, max=1.0e4, doc="the fault's size (its unit depends on kind)")
+    on_failure: str = field("stop", choices=("stop", "continue"),
+                            doc="kill/pause: the run stops (failed) or goes on (degraded) when the node fails")
+    restart: bool = field(False, doc="kill: start the node again, it rejoins the run (real time)")
 
 
 @dataclass(frozen=True)

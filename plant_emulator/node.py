@@ -97,6 +97,11 @@ def initial_state(scenario: dict, nq: int) -> dict:
     return {"position": position, "quaternion": tuple(euler_to_quaternion(*rpy)), "q": q}
 
 
+ACTUATOR_FAULTS = ("thruster_failure", "joint_failure", "thruster_stuck", "thruster_reversed",
+                   "joint_torque_limited")
+"""Fault kinds the plant applies to its actuator inputs over their window of sim time."""
+
+
 class PlantNode:
     name = NAME
     subscriptions = {"driver/command": DriverCommand}
@@ -123,9 +128,19 @@ class PlantNode:
         self.position_mode = bool(position_mode)  # 2016: joint inputs are angle references
         self.m = len(np.atleast_1d(plant.state.thrust))
         self.nq = len(plant.state.q)
-        self.faults = [f for f in faults if f.get("kind") in ("thruster_failure", "joint_failure")]
+        self.faults = [f for f in faults if f.get("kind") in ACTUATOR_FAULTS]
+        self.env_faults = [f for f in faults if f.get("kind") in ("current_step", "sensor_freeze")]
+        self._current0 = None  # the configured water current, restored when a current step ends
+        self._frozen: RobotSensors | None = None
         for i, f in enumerate(faults):  # a fault that cannot act is refused by name, not ignored
             kind, index = f.get("kind"), int(f.get("index", -1))
+            if kind == "joint_torque_limited" and self.position_mode:
+                raise ValueError(f"faults.events[{i}].kind: joint_torque_limited cannot act on position-mode "
+                                 "joints (the 2016 servos take angle references, not torques)")
+            if kind == "joint_torque_limited":
+                kind = "joint_failure"  # same index check below
+            if kind in ("thruster_stuck", "thruster_reversed"):
+                kind = "thruster_failure"
             if kind == "thruster_failure" and not 0 <= index < self.m:
                 raise ValueError(f"faults.events[{i}].index: thruster {index} does not exist "
                                  f"(the vehicle has {self.m} thrusters: 0..{self.m - 1})")
@@ -160,10 +175,17 @@ class PlantNode:
         for f in self.faults:
             at, dur, i = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)), int(f.get("index", -1))
             if process.in_window(t, at, dur):
-                if f["kind"] == "thruster_failure" and 0 <= i < self.m:
+                kind, value = f["kind"], float(f.get("value", 0.0))
+                if kind == "thruster_failure" and 0 <= i < self.m:
                     thrust[i] = 0.0
-                elif f["kind"] == "joint_failure" and 0 <= i < self.nq and not self.position_mode:
+                elif kind == "thruster_stuck" and 0 <= i < self.m:
+                    thrust[i] = value
+                elif kind == "thruster_reversed" and 0 <= i < self.m:
+                    thrust[i] = -thrust[i]
+                elif kind == "joint_failure" and 0 <= i < self.nq and not self.position_mode:
                     joints[i] = 0.0
+                elif kind == "joint_torque_limited" and 0 <= i < self.nq and not self.position_mode:
+                    joints[i] = min(max(joints[i], -abs(value)), abs(value))
         return thrust, joints
 
     def _command(self, tick: int, inputs) -> DriverCommand | None:
@@ -217,7 +239,26 @@ class PlantNode:
                   "command (counted in commands_held)", file=sys.stderr, flush=True)
         return False
 
+    def _environment(self, t: float) -> bool:
+        """Apply a current step at sim time t (set, and restored at its end); whether the sensors are frozen."""
+        frozen = False
+        stepped = None
+        for f in self.env_faults:
+            if process.in_window(t, float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0))):
+                if f["kind"] == "current_step":
+                    stepped = [float(f.get("value", 0.0)), 0.0, 0.0]
+                else:
+                    frozen = True
+        if stepped is not None and self._current0 is None:
+            self._current0 = list(self.plant.config.current_m_s)
+            self.plant.set_current(stepped)
+        elif stepped is None and self._current0 is not None:
+            self.plant.set_current(self._current0)
+            self._current0 = None
+        return frozen
+
     def on_tick(self, tick: int, t: float, inputs) -> dict:
+        frozen = self._environment(tick * self.period_s) if self.env_faults else False
         if tick > 0:
             cmd = self._command(tick, inputs)
             t_prev = self.last_tick * self.period_s
@@ -249,8 +290,13 @@ class PlantNode:
                 quat = _quat_mul(quat, _quat_exp(self.sigma_theta * noise[:3]))
                 quat /= np.linalg.norm(quat)
             q = np.asarray(s.q, dtype=float) + self.sigma_q * noise[3:]
-            out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
-                                                q=q.tolist())
+            if frozen and self._frozen is not None:  # sensor_freeze: the last sample again, new tick
+                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=self._frozen.sample_ns,
+                                                    quaternion=self._frozen.quaternion, q=self._frozen.q)
+            else:
+                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
+                                                    q=q.tolist())
+                self._frozen = out["robot/sensors"]
         if not self.lockstep and "robot/sensors" in out:  # real time: the bridge works on delayed truth, the
             out = {"robot/sensors": out.pop("robot/sensors"), **out}  # controller (+2 ms) on these sensors
         return out

@@ -17,7 +17,7 @@ from ops import analysis as an
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
-PAUSE = '[{kind = "pause", node = "thruster_driver", at_s = 2.0, duration_s = 2.0}]'
+PAUSE = '[{kind = "pause", node = "thruster_driver", at_s = 2.0, duration_s = 2.0, on_failure = "continue"}]'
 
 
 def _run(tmp_path, timeout_s):
@@ -34,6 +34,8 @@ def _run(tmp_path, timeout_s):
     t_fault = events[0]["header"]["stamp_ns"]  # the launcher's announcement, as it sends SIGSTOP
     t = (an._stamps(truth) - t_fault) * 1e-9
     thrust = np.abs(an._stack(truth, "thrust")).max(axis=1)
+    status = json.loads((run_dir / "status.json").read_text())
+    assert status["status"] == "degraded" and any("thruster_driver hung" in f["text"] for f in status["findings"])
     return t, thrust, (run_dir / "logs" / "plant_emulator.log").read_text()
 
 
