@@ -33,11 +33,11 @@ PASSIVE_CAPACITY = 65536
 """Samples a passive subscriber holds per key expression before Zenoh applies back-pressure."""
 
 
-def _publisher(session: zenoh.Session, key_expr: str) -> zenoh.Publisher:
+def _publisher(session: zenoh.Session, key_expr: str, drop: bool = False) -> zenoh.Publisher:
     return session.declare_publisher(
         key_expr,
         encoding=zenoh.Encoding.APPLICATION_JSON,
-        congestion_control=zenoh.CongestionControl.BLOCK,
+        congestion_control=zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK,
         reliability=zenoh.Reliability.RELIABLE,
         express=True,
     )
@@ -52,11 +52,14 @@ class Outlet:
     validates anyway, and ≈ 5 µs per message stay off the critical path)."""
 
     def __init__(self, session: zenoh.Session, run_id: str, source: str, suffixes: Iterable[str] = (),
-                 check: str = "always"):
+                 check: str = "always", drop: Iterable[str] = ()):
         if check not in ("always", "first"):
             raise ValueError(f"Outlet check must be 'always' or 'first', got {check!r}")
         self.session, self.run_id, self.source = session, keys.check_run_id(run_id), source
         self.check_all = check == "always"
+        self.drop = frozenset(drop)
+        """Topics put with congestion control DROP: a peer whose queue is full (a stopped observer) loses the
+        message instead of blocking the put (real time: the chain never waits for the recorder or monitor)."""
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._types: dict[str, type] = {}
         self.seq: dict[str, int] = {}
@@ -70,7 +73,7 @@ class Outlet:
         if tp is not None and tp is not expected:
             raise ValueError(f"topic {suffix!r} carries {expected.__name__}, not {tp.__name__}")
         self._types[suffix] = expected
-        self._pubs[suffix] = _publisher(self.session, keys.key(self.run_id, suffix))
+        self._pubs[suffix] = _publisher(self.session, keys.key(self.run_id, suffix), suffix in self.drop)
         self.seq[suffix] = 0
 
     def publish(self, suffix: str, msg: msgspec.Struct, stamp_ns: int) -> bytes:

@@ -130,7 +130,8 @@ class Runner:
         data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != "ops/events"}
         self.inbox = Inbox(self.session, data, ("ops/events", keys.key(self.run_id, "ops/events")))
         self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"],
-                             check="first" if self.lockstep else "always")
+                             check="first" if self.lockstep else "always",
+                             drop=() if self.lockstep else self.pubs)  # real time: never wait for a peer
         self.liveliness = Liveliness(self.session, self.run_id)
         self.token = self.session.liveliness().declare_token(keys.alive_key(self.run_id, self.name))
 

@@ -445,6 +445,25 @@ def health(log: RunLog, t0: int | None = None) -> dict:
             if sat.mean() > HEALTH["saturated_share"]:
                 add(f"saturated_{name}", stamps[int(np.argmax(sat))],
                     f"{name} saturated on {100 * sat.mean():.0f} % of the driver's ticks", float(sat.mean()))
+    holes: dict[str, int] = {}
+    first_hole = None
+    for suffix, msgs in sorted(log.topics.items()):
+        if suffix == EVENTS:
+            continue
+        gaps, _ = _seq_gaps(msgs)
+        if gaps:
+            holes[suffix] = gaps
+            last: dict[str, int] = {}
+            for m in msgs:  # the first message after a gap: where the hole ends
+                h = m["header"]
+                prev = last.get(h["source"])
+                if prev is not None and h["seq"] > prev + 1:
+                    first_hole = h["stamp_ns"] if first_hole is None else min(first_hole, h["stamp_ns"])
+                    break
+                last[h["source"]] = h["seq"]
+    if holes:
+        add("log_holes", first_hole, f"the log misses {sum(holes.values())} messages by sequence number ("
+            + ", ".join(f"{k} {v}" for k, v in holes.items()) + "; a stalled observer or a lost publisher)")
     refused = _refused_inputs(log)
     if log.decode_errors and "recorder" not in refused:  # no recorder summary (killed): the log's own count
         refused["log"] = log.decode_errors
