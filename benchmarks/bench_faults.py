@@ -118,10 +118,11 @@ def _row(name: str, res: dict, base_rmse: float) -> dict:
         if "hung" in findings:
             detected, action = "yes", "hang named, run went on (degraded)"
             ttd = float(findings.split("hung: no ")[1].split(" for ")[1].split(" s")[0])
-        if wd is not None:
+        if zero is not None and "thruster_driver" in findings:  # the driver itself is gone: the plant acts
+            detected, ttd, action = "yes", ttd if ttd is not None else zero, \
+                f"hang named; plant command timeout zeroed thrust after {zero:.2f} s"
+        elif wd is not None:
             detected, ttd, action = "yes", ttd if ttd is not None else wd, "driver watchdog zeroed thrust"
-        elif zero is not None and "thruster_driver" in findings:
-            detected, ttd, action = "yes", ttd if ttd is not None else zero, "plant command timeout zeroed thrust"
         elif rejected:
             detected, action = "yes", f"EKF gate rejected {rejected} samples"
         elif "mocap" in name and "blackout" in name:
