@@ -419,7 +419,9 @@ def test_tick_times_are_the_clocks_whole_nanoseconds_at_300_hz():
 
 def _delivered(cmd, tick):
     """on_tick's inputs when `cmd` has arrived since the previous tick, as the runner gives them."""
+    import time
+
     from bus.node import Inputs, Received
 
-    r = Received(cmd, 0)
+    r = Received(cmd, time.monotonic_ns())  # stamped on arrival (the plant's real-time command timeout)
     return Inputs({"driver/command": r}, {"driver/command": [r]}, None, tick)
