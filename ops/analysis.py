@@ -20,9 +20,9 @@ Definitions, stated once (docs/analysis.md repeats them):
   scenario (``scenario.json`` beside the MCAP). The controller's own estimated ``task_error`` (EKF state, log3
   error) is kept as ``tracking.tasks_estimated``; without a scenario it is all there is (``tasks_source``).
 
-Reading copes with a log whose writer was killed (no summary, a torn last chunk): records are read in order
-with the non-seeking `mcap.stream_reader.StreamReader`; reading stops at the first damaged record, and the
-count of messages read and the reason are reported. Angles are radians in the code; the metrics'
+Reading copes with a log whose writer was killed (no summary, a torn last chunk) and with damage: records
+are read in order by `ops.mcapfile.scan` (CRCs checked); a damaged chunk is skipped, reading goes on after it,
+and the lost log-time ranges are reported (``integrity.damage``). Angles are radians in the code; the metrics'
 ``*_deg`` fields are for reports.
 """
 
@@ -37,8 +37,6 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
-from mcap.records import Channel, Message, Metadata
-from mcap.stream_reader import StreamReader
 from scipy.spatial.transform import Rotation
 
 from vehicle.so3 import euler_zyx_of_quaternions as euler_zyx
@@ -60,8 +58,16 @@ class RunLog:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     messages_read: int = 0
     decode_errors: int = 0
+    """Messages left out: not JSON, or no ``header`` with integer ``stamp_ns`` and ``seq``."""
     complete: bool = False
     stop_reason: str = ""
+    damage: list[dict] = field(default_factory=list)
+    """Damaged parts skipped (ops.mcapfile.Damage): offset, bytes, reason, from_s/to_s (log time from the
+    first message; None when unknown)."""
+    orphans: int = 0
+    """Messages whose channel record was lost with a damaged chunk."""
+    foreign: int = 0
+    """Messages on topics outside ``aiauv/<run>/``."""
 
     def get(self, suffix: str) -> list[dict]:
         return self.topics.get(suffix, [])
@@ -73,41 +79,76 @@ def _split_topic(topic: str) -> tuple[str, str]:
     return split_topic(topic)
 
 
+def _ours(topic: str) -> bool:
+    """A topic of this rig's log: ``/<bus suffix>`` (or ``aiauv/<run>/<suffix>`` in older logs), or a channel
+    the recorder derives (``/foxglove/...``)."""
+    from bus.messages import TOPICS
+
+    run_id, suffix = _split_topic(topic)
+    return bool(run_id) or suffix in TOPICS or suffix.startswith(DERIVED_PREFIX)
+
+
+def _has_header(msg) -> bool:
+    h = msg.get("header") if isinstance(msg, dict) else None
+    return (isinstance(h, dict) and isinstance(h.get("stamp_ns"), int) and isinstance(h.get("seq"), int)
+            and isinstance(h.get("source", ""), str))
+
+
 def read_mcap(path: str | Path) -> RunLog:
-    """Read every message of an MCAP file in order, without seeking (works on a killed writer's file)."""
+    """Read every message of an MCAP file in order, without seeking (works on a killed writer's file), with
+    `ops.mcapfile.scan`: CRCs checked, damaged chunks skipped (``damage``: their log-time ranges, seconds
+    from the first message). A message that is not JSON or has no ``header`` (stamp_ns, seq) is counted in
+    ``decode_errors`` and left out. ValueError (`ops.mcapfile.McapFileError`) naming the file when it is
+    missing, not MCAP, foreign (no topic of the rig's bus) or holds no readable message."""
+    from ops import mcapfile
+
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"MCAP file {str(path)!r} does not exist")
+    found = mcapfile.scan(path)
     log = RunLog(path=path)
-    channels: dict[int, tuple[str, str]] = {}
     decoder = msgspec.json.Decoder()
-    with open(path, "rb") as f:
-        reader = StreamReader(f, validate_crcs=False)
+    topics = {ch.topic for ch in found.channels.values()}
+    ours = {t for t in topics if _ours(t)}
+    if found.messages and not ours and found.orphans < len(found.messages):
+        shown = ", ".join(sorted(topics)[:5]) or "none"
+        raise mcapfile.McapFileError(f"{str(path)!r} is not a log of this rig: no topic of the rig's bus "
+                                     f"(its topics: {shown})")
+    for channel, record in found.messages:
+        if channel is None:
+            log.orphans += 1
+            continue
+        run_id, suffix = _split_topic(channel.topic)
+        if suffix.startswith(DERIVED_PREFIX):
+            continue
+        if not _ours(channel.topic):
+            log.foreign += 1
+            continue
+        log.run_id = log.run_id or run_id
         try:
-            for record in reader.records:
-                if isinstance(record, Channel):
-                    channels[record.id] = _split_topic(record.topic)
-                elif isinstance(record, Message):
-                    run_id, suffix = channels.get(record.channel_id, ("", f"channel{record.channel_id}"))
-                    if suffix.startswith(DERIVED_PREFIX):
-                        continue
-                    log.run_id = log.run_id or run_id
-                    try:
-                        msg = decoder.decode(record.data)
-                    except msgspec.DecodeError:
-                        log.decode_errors += 1
-                        continue
-                    log.topics.setdefault(suffix, []).append(msg)
-                    log.messages_read += 1
-                elif isinstance(record, Metadata):
-                    log.metadata[record.name] = dict(record.metadata)
-                    if record.name == "recorder.run":
-                        log.run_id = log.run_id or record.metadata.get("run_id", "")
-            log.complete = True
-        except Exception as exc:  # noqa: BLE001 - a torn file ends in struct/EOF/decompression errors
-            log.stop_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    if log.messages_read == 0 and not log.complete:
-        raise ValueError(f"{path}: no message could be read ({log.stop_reason})")
+            msg = decoder.decode(record.data)
+        except msgspec.DecodeError:
+            msg = None
+        if not _has_header(msg):
+            log.decode_errors += 1
+            continue
+        log.topics.setdefault(suffix, []).append(msg)
+        log.messages_read += 1
+    log.metadata = found.metadata
+    log.complete = found.complete
+    first = min((m.log_time for _, m in found.messages), default=0)
+    log.damage = [{"offset": d.offset, "bytes": d.length, "reason": d.reason,
+                   "from_s": None if d.start_ns is None else max(0.0, (d.start_ns - first) / 1e9),
+                   "to_s": None if d.end_ns is None else max(0.0, (d.end_ns - first) / 1e9)}
+                  for d in found.damage]
+    if not found.complete:
+        log.stop_reason = "torn last record (the writer was stopped mid-file)" if found.torn_tail \
+            else "no footer"
+    if log.messages_read == 0:
+        why = f"{log.decode_errors} without a readable header" if log.decode_errors else "none at all"
+        if found.damage:
+            why += f", {len(found.damage)} damaged part(s)"
+        raise mcapfile.McapFileError(f"{str(path)!r}: no readable message of this rig ({why})")
+    if not log.run_id:
+        log.run_id = log.metadata.get("recorder.run", {}).get("run_id", "")
     return log
 
 
@@ -397,7 +438,8 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
                    for m in msgs), default=t0)  # ops/events may be stamped on another clock
     return {
         "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
-                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors},
+                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors,
+                   "damage": log.damage, "orphans": log.orphans, "foreign": log.foreign},
         "run": {"run_id": log.run_id, "law": first.get("law", ""), "observer": first.get("observer", ""),
                 "scenario": {k.removeprefix("scenario."): v for k, v in
                              log.metadata.get("recorder.run", {}).items() if k.startswith("scenario.")},
@@ -408,7 +450,133 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
         "timing": _timing(tel_all),
         "integrity": integrity,
         "recorder": log.metadata,
+        "health": health(log, t0),
     }
+
+
+HEALTH = {"diverged_position_m": 1.0, "diverged_orientation_rad": math.radians(45.0),
+          "saturated_share": 0.2, "thruster_limit": 100.0, "saturated_fraction_of_limit": 0.995}
+"""When a run is "degraded" (`health`): the position error |p - p_d| above 1 m or an orientation error
+component above 45 deg (diverged: the inspection case's set-points are 0.5 m and 10 deg apart); a thruster
+command at |u| >= 99.5 (of 100) or a joint torque at its limit on more than 20 % of the driver's ticks
+(saturated); a mocap frame lost because the base left the tracked volume or surfaced; any input refused as
+malformed by a node or the recorder; any part of the log lost."""
+
+
+def _joint_limit(log: RunLog) -> float | None:
+    """The vehicle's joint torque limit [Nm], from the run directory's scenario.json (None without it)."""
+    path = log.path.parent / "scenario.json"
+    try:
+        import vehicle
+
+        veh = json.loads(path.read_text()).get("vehicle", {})
+        desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+        return None if desc.joint_mode == "position" else float(desc.joint_torque_limit_nm)
+    except Exception:  # noqa: BLE001 - a bare MCAP: no joint limit known
+        return None
+
+
+def _refused_inputs(log: RunLog) -> dict[str, int]:
+    """Inputs refused as malformed, per node (each runner's closing perf report on ops/events) and by the
+    recorder (its summary), only the non-zero ones."""
+    out: dict[str, int] = {}
+    for m in log.get(EVENTS):
+        if m.get("kind") != "info" or not str(m.get("text", "")).startswith("{"):
+            continue
+        try:
+            n = int(json.loads(m["text"]).get("malformed", 0))
+        except (ValueError, TypeError, AttributeError):
+            continue
+        if n:
+            out[m.get("node") or "?"] = out.get(m.get("node") or "?", 0) + n
+    summary = log.metadata.get("recorder.summary", {}).get("json")
+    if summary:
+        try:
+            n = sum(int(t.get("malformed", 0)) for t in json.loads(summary).get("topics", {}).values())
+        except (ValueError, TypeError, AttributeError):
+            n = 0
+        if n:
+            out["recorder"] = n
+    return out
+
+
+def health(log: RunLog, t0: int | None = None) -> dict:
+    """How the run went (thresholds in `HEALTH`): ``status`` "completed" or "degraded", and ``findings``, each
+    {kind, first_s (seconds from the run's start, None when not a moment), share, text}."""
+    t0 = start_ns(log) if t0 is None else t0
+    findings: list[dict] = []
+
+    def add(kind: str, first_ns: int | None, text: str, share: float | None = None) -> None:
+        first_s = None if first_ns is None else (int(first_ns) - t0) * 1e-9
+        findings.append({"kind": kind, "first_s": first_s, "share": share,
+                         "text": text + ("" if first_s is None else f", first at {first_s:.2f} s")})
+
+    truth, tel, _ = match(log.get(TRUTH), log.get(TELEMETRY))
+    truth, tel = usable(truth, tel)
+    if truth:
+        e = tracking_errors(truth, tel)
+        stamps = _stamps(truth)
+        pos = np.linalg.norm(e["position"], axis=1)
+        ori = np.max(np.abs(e["orientation"]), axis=1)
+        bad = ~np.isfinite(pos) | (pos > HEALTH["diverged_position_m"]) | \
+            (ori > HEALTH["diverged_orientation_rad"])
+        if bad.any():
+            i = int(np.argmax(bad))
+            add("diverged", stamps[i], f"diverged: position error {pos[i]:.2f} m, orientation error "
+                f"{math.degrees(ori[i]):.1f} deg (bounds {HEALTH['diverged_position_m']:g} m, "
+                f"{math.degrees(HEALTH['diverged_orientation_rad']):g} deg)", float(bad.mean()))
+    mocap = log.get(MOCAP)
+    for reason, what in (("volume", "left the tracked volume"), ("surface", "surfaced (markers lost)")):
+        lost = [m for m in mocap if not m.get("valid") and m.get("reason") == reason]
+        if lost:
+            add(f"mocap_{reason}", min(m["header"]["stamp_ns"] for m in lost),
+                f"{what}: {len(lost)} of {len(mocap)} mocap frames", len(lost) / len(mocap))
+    driver = _by_tick(log.get(DRIVER))
+    if driver:
+        stamps = _stamps(driver)
+        limit = HEALTH["thruster_limit"] * HEALTH["saturated_fraction_of_limit"]
+        thr = np.asarray([max((abs(u) for u in m.get("thruster_command") or [0.0]), default=0.0) >= limit
+                          for m in driver])
+        jl = _joint_limit(log)
+        rows = [("thrusters", thr)]
+        if jl:
+            jl *= HEALTH["saturated_fraction_of_limit"]
+            rows.append(("joints", np.asarray([max((abs(u) for u in m.get("joint_torque") or [0.0]),
+                                                   default=0.0) >= jl for m in driver])))
+        for name, sat in rows:
+            if sat.mean() > HEALTH["saturated_share"]:
+                add(f"saturated_{name}", stamps[int(np.argmax(sat))],
+                    f"{name} saturated on {100 * sat.mean():.0f} % of the driver's ticks", float(sat.mean()))
+    holes: dict[str, int] = {}
+    first_hole = None
+    for suffix, msgs in sorted(log.topics.items()):
+        if suffix == EVENTS:
+            continue
+        gaps, _ = _seq_gaps(msgs)
+        if gaps:
+            holes[suffix] = gaps
+            last: dict[str, int] = {}
+            for m in msgs:  # the first message after a gap: where the hole ends
+                h = m["header"]
+                prev = last.get(h["source"])
+                if prev is not None and h["seq"] > prev + 1:
+                    first_hole = h["stamp_ns"] if first_hole is None else min(first_hole, h["stamp_ns"])
+                    break
+                last[h["source"]] = h["seq"]
+    if holes:
+        add("log_holes", first_hole, f"the log misses {sum(holes.values())} messages by sequence number ("
+            + ", ".join(f"{k} {v}" for k, v in holes.items()) + "; a stalled observer or a lost publisher)")
+    refused = _refused_inputs(log)
+    if log.decode_errors and "recorder" not in refused:  # no recorder summary (killed): the log's own count
+        refused["log"] = log.decode_errors
+    if refused:
+        add("refused_inputs", None, "inputs refused as malformed: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(refused.items())))
+    if log.damage or log.orphans:
+        add("log_damaged", None, f"log: {len(log.damage)} damaged part(s) skipped, {log.orphans} messages "
+            "whose channel was lost")
+    return {"status": "degraded" if findings else "completed", "findings": findings,
+            "refused_inputs": refused, "thresholds": dict(HEALTH)}
 
 
 def _inputs(desired: list[dict]) -> dict:
@@ -503,6 +671,8 @@ def find_mcap(run: str | Path) -> Path:
         if len(found) != 1:
             raise ValueError(f"run directory {str(run)!r} holds {len(found)} .mcap files, expected one")
         return found[0]
+    if not run.exists():
+        raise ValueError(f"{str(run)!r}: no such file or run directory")
     if run.suffix != ".mcap" or not run.is_file():
         raise ValueError(f"{str(run)!r} is neither a run directory nor an .mcap file")
     return run

@@ -3,7 +3,8 @@
     ops run [SCENARIO] [--controller LAW] [--preset NAME] [--observer ekf|hosmo|truth-velocity]
             [--profile ideal|lab] [--mode lockstep|realtime] [--transport zenoh|inproc] [--duration S]
             [--seed N] [--out DIR]
-            [--rerun spawn|connect [URL]|save [FILE.rrd]|off] [--set SECTION.KEY=VALUE ...] [--no-report]
+            [--rerun spawn|connect[=URL]|save[=FILE.rrd]|off] [--set SECTION.KEY=VALUE ...]
+            [--no-report] [--strict]
     ops scenarios [--json]        one line per scenario file
     ops check SCENARIO [--json]   validate; print the resolved summary or the error naming the key (exit 2)
     ops analyze RUN... [--thesis TABLE] [--json]  (ops.analysis)
@@ -64,26 +65,33 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _rerun(values: list[str] | None) -> tuple[str, str]:
-    """(mode, target) from ``--rerun spawn | connect URL | save [FILE] | off``."""
-    if not values:
+def _rerun(value: str | list[str] | None) -> tuple[str, str]:
+    """(mode, target) from ``--rerun spawn | connect[=URL] | save[=FILE.rrd] | off``: one word, so a scenario
+    after it is never taken for its file (``--rerun save inspection_2020`` saves to the default file)."""
+    if not value:
         return "off", ""
-    mode, rest = values[0], values[1:]
+    if isinstance(value, list):  # a caller's list of words (the old spelling)
+        value = "=".join(value)
+    mode, sep, rest = value.partition("=")
     if mode not in ("spawn", "connect", "save", "off"):
-        raise ConfigError("--rerun", f"must be spawn, connect [URL], save [FILE.rrd] or off, got {mode!r}")
-    if mode == "connect" and len(rest) > 1:
+        raise ConfigError("--rerun", f"must be spawn, connect[=URL], save[=FILE.rrd] or off, got {value!r}")
+    if mode == "connect" and "=" in rest:
         raise ConfigError("--rerun", "connect takes one URL (default: the local viewer)")
-    if mode in ("spawn", "off") and rest or mode == "save" and len(rest) > 1:
-        raise ConfigError("--rerun", f"unexpected {' '.join(rest)!r} after {mode!r}")
-    return mode, rest[0] if rest else ""
+    if mode in ("spawn", "off") and sep:
+        raise ConfigError("--rerun", f"unexpected {rest!r} after {mode!r}")
+    if sep and not rest:
+        raise ConfigError("--rerun", f"{mode}= needs a value")
+    return mode, rest
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from ops import launcher, scenario
 
     try:
-        sc = scenario.load(args.scenario, overrides_from(args))
         rerun, target = _rerun(args.rerun)
+        sc = scenario.load(args.scenario, overrides_from(args))
+        if not sc.unchecked:
+            scenario.check_processes(sc)  # what each process checks at start, before anything starts
     except ConfigError as exc:
         print(f"ops run: {exc}", file=sys.stderr)
         return 2
@@ -91,27 +99,81 @@ def cmd_run(args: argparse.Namespace) -> int:
         why = "; ".join(f"[{k}] {v}" for k, v in sc.unchecked.items())
         print(f"ops run: cannot run {sc.name}: sections not validated: {why}", file=sys.stderr)
         return 2
+    try:
+        _check_out_dir(Path(args.out))
+    except ConfigError as exc:
+        print(f"ops run: {exc}", file=sys.stderr)
+        return 2
     print(sc.summary(), file=sys.stderr)
     outcome, run_dir = launcher.run_scenario(
         sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet
     )
     mcap = run_dir / launcher.MCAP_NAME
+    analysis_failed = False
+    health = None
     if not args.no_report and mcap.exists():
         try:
             from ops import analysis
 
-            analysis.analyze(run_dir, report=True)
+            health = analysis.analyze(run_dir, report=True).get("health")
             print(f"report: {run_dir / 'report'}  metrics: {run_dir / 'metrics.json'}", file=sys.stderr)
         except Exception as exc:  # noqa: BLE001 - a failed analysis must not hide the run's own outcome
+            analysis_failed = True
             print(f"ops run: analysis failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     verdict = "completed" if outcome.ok else ("INTERRUPTED" if outcome.interrupted else "FAILED")
+    why = list(outcome.degraded) + [f["text"] for f in (health or {}).get("findings", [])]
+    degraded = outcome.ok and bool(why)
+    if degraded:
+        verdict = "DEGRADED (" + "; ".join(why) + ")"
+    _write_status(run_dir, outcome, health, analysis_failed)
     print(
         f"run {run_dir.name}: {verdict}: {outcome.reason} (sim {outcome.sim_time_s:.2f} s, "
         f"wall {outcome.wall_time_s:.1f} s)",
         file=sys.stderr,
     )
     print(run_dir)
+    if outcome.exit_code == 0 and analysis_failed:
+        return 1  # the run went well, but what it measured could not be read: not a success
+    if outcome.exit_code == 0 and args.strict and degraded:
+        return 1
     return outcome.exit_code
+
+
+def _write_status(run_dir: Path, outcome, health: dict | None, analysis_failed: bool) -> None:
+    """Add ``status`` (completed | degraded | failed | interrupted) and the analysis's findings to
+    RUN/status.json (the launcher wrote the rest)."""
+    import json
+
+    path = run_dir / "status.json"
+    try:
+        status = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    if not outcome.ok:
+        status["status"] = "interrupted" if outcome.interrupted else "failed"
+    elif analysis_failed:
+        status["status"] = "completed"
+        status["analysis"] = "failed"
+    else:
+        status["status"] = health["status"] if health else "completed"
+    findings = [{"kind": "supervisor", "first_s": None, "share": None, "text": t} for t in outcome.degraded]
+    findings += health["findings"] if health else []
+    if outcome.ok and findings:
+        status["status"] = "degraded"
+    status["findings"] = findings
+    path.write_text(json.dumps(status, indent=2) + "\n")
+
+
+def _check_out_dir(out: Path) -> None:
+    """`--out` exists (or can be made) and takes a file; else a ConfigError naming it (nothing started)."""
+    import tempfile
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".ops-probe-"):
+            pass
+    except OSError as exc:
+        raise ConfigError("--out", f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -136,6 +198,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     try:
         sc = scenario.load(args.scenario, overrides_from(args))
+        if not sc.unchecked:
+            scenario.check_processes(sc)
     except ConfigError as exc:
         print(f"ops check: {exc}", file=sys.stderr)
         if args.json:
@@ -153,7 +217,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sink(values: list[str] | None) -> dict[str, Any]:
+def _sink(values: str | None) -> dict[str, Any]:
     """ops.monitor's sink arguments; none given: the monitor's default (a viewer, or an .rrd headless)."""
     if not values:
         return {"sink": None}
@@ -216,21 +280,39 @@ def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
     return run_id, scenario, bus
 
 
+MONITOR_LIVE_TIMEOUT_S = 3.0
+"""`ops monitor` gives up (exit 2) when no node of the run holds its liveliness token within this time."""
+
+
 def cmd_monitor(args: argparse.Namespace) -> int:
     from ops import monitor
 
     run_id, scenario, bus = find_live_run(args.run_id, args.runs)
+    run_dir = Path(args.run_id) if Path(args.run_id).is_dir() else Path(args.runs) / run_id
+    if (run_dir / "status.json").is_file():
+        print(f"ops monitor: run {run_id} has finished ({run_dir / 'status.json'}); "
+              f"to see it: ops replay {run_dir / 'run.mcap'}", file=sys.stderr)
+        return 2
     if bus is None:
         print(f"ops monitor: no {args.runs}/{run_id}/bus.json; joining with the environment's endpoints",
               file=sys.stderr)
-    monitor.attach(run_id, scenario=scenario, bus_config=bus, **_sink(args.rerun))
+    try:
+        monitor.attach(run_id, scenario=scenario, bus_config=bus, live_timeout_s=MONITOR_LIVE_TIMEOUT_S,
+                       **_sink(args.rerun))
+    except ValueError as exc:
+        print(f"ops monitor: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from ops import monitor
 
-    print(monitor.replay(args.file, **_sink(args.rerun)))
+    try:
+        print(monitor.replay(args.file, **_sink(args.rerun)))
+    except ValueError as exc:  # ops.mcapfile.McapFileError: missing, foreign, damaged beyond reading
+        print(f"ops replay: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -283,11 +365,12 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="runs", metavar="DIR", help="parent of the run directory (default: runs)")
     r.add_argument(
         "--rerun",
-        nargs="+",
         metavar="MODE",
-        help="spawn | connect [URL] | save [FILE.rrd] | off (default off)",
+        help="spawn | connect[=URL] | save[=FILE.rrd] | off (default off)",
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
+    r.add_argument("--strict", action="store_true",
+                   help="exit 1 when the run is degraded (diverged, left the volume, saturated, refused input)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     add_json_flag(sub.add_parser("scenarios", help="list the scenarios"))
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
@@ -305,12 +388,10 @@ def parser() -> argparse.ArgumentParser:
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
     m.add_argument("run_id", help="run id (looked up under --runs) or run directory")
     m.add_argument("--runs", default="runs", metavar="DIR", help="where `ops run` put it (default: runs)")
-    m.add_argument("--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd")
+    m.add_argument("--rerun", metavar="MODE", help="spawn (default) | connect=URL | save=FILE.rrd")
     rp = sub.add_parser("replay", help="send a finished MCAP log to Rerun")
     rp.add_argument("file")
-    rp.add_argument(
-        "--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd"
-    )
+    rp.add_argument("--rerun", metavar="MODE", help="spawn (default) | connect=URL | save=FILE.rrd")
     ex = sub.add_parser("export", help="write a run's log in another ecosystem's format")
     ex.add_argument("run", help="run directory or .mcap file")
     ex.add_argument("--ros2", metavar="OUT.mcap", help="ROS 2 messages (tf, joint states, poses, wrench)")

@@ -56,7 +56,6 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
 
 from bus import keys
@@ -372,6 +371,16 @@ class McapLog:
             "derived_skipped": self.derived_skipped + len(self._pending),
         }
 
+    def abandon(self) -> None:
+        """Close the file without writing anything more (after a write error: a disk full). The file reads
+        up to its last complete chunk, as a killed writer's does."""
+        if not self.finished:
+            self.finished = True
+            try:
+                self._file.close()
+            except OSError:
+                pass
+
     def finish(self) -> dict[str, Any]:
         """Write the summary metadata, the MCAP summary section and footer; close the file. Idempotent."""
         if self.finished:
@@ -424,40 +433,29 @@ class LoggedMessage:
 
 
 def read_messages(path: str | Path) -> Iterator[LoggedMessage]:
-    """Every message of an MCAP file in file order, with the non-seeking reader: works on a complete file and
-    one whose writer was killed (no summary, no footer, a torn last record), stopping at the last complete
-    chunk."""
-    with open(path, "rb") as f:
-        data = f.read()
-    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
-    it = reader.iter_messages(log_time_order=False)
-    while True:
-        try:
-            _schema, channel, message = next(it)
-        except StopIteration:
-            return
-        except Exception:  # a torn record at the end of a killed writer's file  # noqa: BLE001
-            return
-        yield LoggedMessage(
-            channel.topic, message.log_time, message.publish_time, message.sequence, bytes(message.data)
-        )
+    """Every message of an MCAP file in file order (`ops.mcapfile.scan`: CRCs checked, works on a complete
+    file and one whose writer was killed, a damaged chunk skipped and reading going on after it)."""
+    from ops.mcapfile import scan
+
+    for channel, message in scan(path).messages:
+        if channel is not None:
+            yield LoggedMessage(
+                channel.topic, message.log_time, message.publish_time, message.sequence, bytes(message.data)
+            )
 
 
 def read_summary(path: str | Path) -> dict[str, Any] | None:
     """The recorder's summary metadata, or None (e.g. the recorder was killed before finish())."""
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(io.BytesIO(f.read()))
-        try:
-            for meta in reader.iter_metadata():
-                if meta.name == SUMMARY_NAME:
-                    return json.loads(meta.metadata["json"])
-        except Exception:  # noqa: BLE001 - torn file: no summary
-            return None
-    return None
+    from ops.mcapfile import scan
+
+    meta = scan(path).metadata.get(SUMMARY_NAME)
+    return json.loads(meta["json"]) if meta and "json" in meta else None
 
 
 def read_attachment(path: str | Path, name: str) -> bytes | None:
     """The data of attachment `name` (``scenario.json``, ``status.json``) of an MCAP file, or None."""
+    from mcap.reader import NonSeekingReader
+
     with open(path, "rb") as f:
         reader = NonSeekingReader(io.BytesIO(f.read()))
         try:
@@ -481,6 +479,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+WRITE_ERROR_EXIT = 3
+"""The recorder's exit code when it cannot write its file (disk full, ...): the launcher fails the run on it,
+naming the file (the recorder's last log line), and stops every node in its safe order."""
 QUIET_S, DRAIN_MAX_S = 0.1, 4.0
 """After SIGTERM the recorder keeps recording until nothing has arrived for QUIET_S (DRAIN_MAX_S at most:
 inside the launcher's 5 s grace for it; a recorder behind the run on a busy host catches up meanwhile)."""
@@ -505,17 +506,21 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    log = McapLog(
-        args.out,
-        args.run_id,
-        chunk_size=args.chunk_size,
-        max_chunk_age_s=args.max_chunk_age,
-        compression=args.compression,
-        metadata={"pid": str(os.getpid()), **run_meta},
-        foxglove=None if args.no_foxglove else FoxgloveScene(geometry_from_scenario(resolved)),
-        scenario=scenario_bytes,
-        defer_derived=True,
-    )
+    try:
+        log = McapLog(
+            args.out,
+            args.run_id,
+            chunk_size=args.chunk_size,
+            max_chunk_age_s=args.max_chunk_age,
+            compression=args.compression,
+            metadata={"pid": str(os.getpid()), **run_meta},
+            foxglove=None if args.no_foxglove else FoxgloveScene(geometry_from_scenario(resolved)),
+            scenario=scenario_bytes,
+            defer_derived=True,
+        )
+    except OSError as exc:
+        print(f"recorder: cannot write {args.out}: {exc.strerror or exc}", file=sys.stderr, flush=True)
+        return WRITE_ERROR_EXIT
     bus = resolve(section)
     # the nodes' scheduling (SCHED_FIFO at the run's priority, bus.node): a recorder on the ordinary scheduler
     # falls seconds behind a real-time rig on a busy host, and what is in flight when a node exits is lost
@@ -524,6 +529,7 @@ def main(argv: list[str] | None = None) -> int:
     mode = resolved.get("scenario", {}).get("mode", "lockstep")
     realtime_scheduling(bus.lockstep_priority if mode == "lockstep" else bus.realtime_priority)
     session = open_session(bus)
+    write_error = ""
     try:
         sub = PassiveSubscriber(session, args.run_id)
         _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))
@@ -542,14 +548,27 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + DRAIN_MAX_S
         while time.monotonic() < end and (item := sub.get(timeout_s=QUIET_S)) is not None:
             log.write(item[0], item[1], item[2])
+    except OSError as exc:  # disk full, file too large, I/O error: stop, naming the file
+        write_error = (f"recorder: cannot write {args.out}: {exc.strerror or exc} (errno {exc.errno}); "
+                       f"recording stopped, the file reads up to its last complete chunk")
     finally:
-        summary = log.finish()  # the file is complete before any Zenoh teardown
-        print(format_summary(summary), flush=True)
+        if write_error:
+            log.abandon()
+            print(write_error, file=sys.stderr, flush=True)
+        else:
+            try:
+                summary = log.finish()  # the file is complete before any Zenoh teardown
+                print(format_summary(summary), flush=True)
+            except OSError as exc:
+                write_error = f"recorder: cannot finish {args.out}: {exc.strerror or exc} (errno {exc.errno})"
+                log.abandon()
+                print(write_error, file=sys.stderr, flush=True)
         # Closing a Zenoh session was seen to hang (once in ~20 runs, while peers closed at the same time);
         # the log is finished by now, so a close that takes more than CLOSE_TIMEOUT_S ends the process.
-        threading.Timer(CLOSE_TIMEOUT_S, lambda: os._exit(0)).start()
+        code = WRITE_ERROR_EXIT if write_error else 0
+        threading.Timer(CLOSE_TIMEOUT_S, lambda: os._exit(code)).start()
         session.close()
-    os._exit(0)
+    os._exit(code)
 
 
 if __name__ == "__main__":

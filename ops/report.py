@@ -6,6 +6,7 @@ Everything here is computed from an `ops.analysis.RunLog` and its metrics; angle
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -44,7 +45,40 @@ def _euler_deg(quaternion: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(an.euler_zyx(quaternion), axis=0))
 
 
+_windows: list[tuple[float, float | None, str]] = []
+"""The fault windows (start s, end s or None = to the end, kind) of the report being written: `write_report`
+sets them, `_save` shades them on every axis of every plot."""
+
+
+def fault_windows(log: an.RunLog, t0: int) -> list[tuple[float, float | None, str]]:
+    """(start, end, kind) of each scripted fault from its ``ops/events`` announcement (sim seconds)."""
+    out = []
+    for m in log.get(an.EVENTS):
+        if m.get("kind") != "fault":
+            continue
+        try:
+            f = json.loads(m.get("text") or "{}")
+        except ValueError:
+            continue
+        if f.get("phase", "start") != "start":
+            continue
+        at, dur = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0))
+        out.append((at, at + dur if dur > 0 else None, str(f.get("kind", "fault"))))
+    return out
+
+
+def _shade(fig) -> None:
+    for ax in fig.axes:
+        lo, hi = ax.get_xlim()
+        for i, (a, b, kind) in enumerate(_windows):
+            ax.axvspan(a, hi if b is None else b, color="tab:red", alpha=0.12, lw=0,
+                       label=f"fault: {kind}" if ax is fig.axes[0] and i < 6 else None)
+        ax.set_xlim(lo, hi)
+
+
 def _save(fig, path: Path) -> str:
+    if _windows:
+        _shade(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -207,6 +241,31 @@ def _shown(group: dict) -> tuple[float, float, str]:
     return group["rmse"], group["max"], group.get("unit", "")
 
 
+def _health_lines(metrics: dict, prefix: str) -> list[str]:
+    """The run's status (ops.analysis.health) and each finding with its first instant."""
+    h = metrics.get("health")
+    if not h:
+        return []
+    if h["status"] == "completed":
+        return [f"{prefix}status: completed (no divergence, volume exit, saturation or refused input)"]
+    return [f"{prefix}status: **DEGRADED**"] + [f"{prefix}{f['text']}" for f in h["findings"]]
+
+
+def _damage_lines(src: dict, prefix: str) -> list[str]:
+    """What of the log could not be read: damaged parts (with their time ranges), headerless messages."""
+    out = []
+    for d in src.get("damage") or []:
+        span = "?" if d["from_s"] is None else f"{d['from_s']:.2f}"
+        span += " - " + ("?" if d["to_s"] is None else f"{d['to_s']:.2f}")
+        out.append(f"{prefix}**damaged log**: {d['bytes']} bytes at offset {d['offset']} skipped "
+                   f"(log time {span} s lost): {d['reason']}")
+    lost = {k: src.get(k) or 0 for k in ("decode_errors", "orphans", "foreign")}
+    if any(lost.values()):
+        out.append(f"{prefix}messages left out: {lost['decode_errors']} not JSON or without a header, "
+                   f"{lost['orphans']} whose channel was lost, {lost['foreign']} on foreign topics")
+    return out
+
+
 def terminal_summary(metrics: dict, title: str = "") -> str:
     """The table printed by ``ops analyze``."""
     src, run = metrics["source"], metrics["run"]
@@ -217,6 +276,8 @@ def terminal_summary(metrics: dict, title: str = "") -> str:
         f"{src['messages_read']} messages read "
         f"({state}), {run['duration_s']:.2f} s, {metrics['integrity']['matched_samples']} matched samples",
         *_scenario_lines(run.get("scenario") or {}, "   "),
+        *_damage_lines(src, "   "),
+        *_health_lines(metrics, "   "),
         f"   {'group':<22}{'RMSE':>12}{'max error':>12}  unit",
     ]
     for name, g in _group_rows(metrics):
@@ -250,7 +311,20 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
     truth_all, tel_all = an._by_tick(log.get(an.TRUTH)), an._by_tick(log.get(an.TELEMETRY))
     truth, tel = an.usable(*an.match(truth_all, tel_all, metrics["integrity"].get("match", "auto"))[:2])
     errors = an.tracking_errors(truth, tel)
-    figures = [
+    windows = fault_windows(log, t0)
+    _windows[:] = windows
+    try:
+        figures = _figures(log, truth_all, tel_all, errors, tel, t0, out)
+    finally:
+        _windows.clear()
+    run, src = metrics["run"], metrics["source"]
+    fault_lines = [f"- fault `{k}` from {a:g} s" + (f" to {b:g} s" if b is not None else " to the end")
+                   + " (shaded on the plots)" for a, b, k in windows]
+    return _write_markdown(log, metrics, out, figures, run, src, fault_lines)
+
+
+def _figures(log, truth_all, tel_all, errors, tel, t0, out):
+    return [
         ("States and references", plot_states(truth_all, tel_all, t0, out / "states.png")),
         ("Tracking errors", plot_errors(errors, _t(tel, t0), out / "errors.png")),
         (
@@ -261,7 +335,9 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         ("Adaptive gains", plot_gains(tel_all, t0, out / "gains.png")),
         ("Timing", plot_timing(tel_all, t0, out / "timing.png")),
     ]
-    run, src = metrics["run"], metrics["source"]
+
+
+def _write_markdown(log, metrics, out, figures, run, src, fault_lines) -> Path:
     lines = [
         f"# Run report: {run['run_id'] or Path(src['mcap']).stem}",
         "",
@@ -270,6 +346,9 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
         f"- law `{run['law']}`, observer `{run['observer']}`, period {_fmt(run['period_s'], 4)} s, "
         f"duration {run['duration_s']:.2f} s",
         *_scenario_lines(run.get("scenario") or {}, "- "),
+        *_damage_lines(src, "- "),
+        *_health_lines(metrics, "- "),
+        *fault_lines,
         "",
         "RMSE = sqrt(mean(e^2)) over all samples and all components of the group; maximum error = max |e|; "
         "e = truth - controller reference; angles are zyx Euler angles, wrapped.",

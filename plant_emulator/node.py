@@ -76,6 +76,11 @@ def initial_state(scenario: dict, nq: int) -> dict:
     return {"position": position, "quaternion": tuple(euler_to_quaternion(*rpy)), "q": q}
 
 
+ACTUATOR_FAULTS = ("thruster_failure", "joint_failure", "thruster_stuck", "thruster_reversed",
+                   "joint_torque_limited")
+"""Fault kinds the plant applies to its actuator inputs over their window of sim time."""
+
+
 class PlantNode:
     name = NAME
     subscriptions = {"driver/command": DriverCommand}
@@ -83,7 +88,8 @@ class PlantNode:
 
     def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
                  sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
-                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0):
+                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0,
+                 command_timeout_s: float = 0.0):
         d = command_delay_ticks
         if isinstance(d, bool) or not isinstance(d, int) or d < 0 or (d and not lockstep):
             raise ValueError(f"scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
@@ -101,13 +107,38 @@ class PlantNode:
         self.position_mode = bool(position_mode)  # 2016: joint inputs are angle references
         self.m = len(np.atleast_1d(plant.state.thrust))
         self.nq = len(plant.state.q)
-        self.faults = [f for f in faults if f.get("kind") in ("thruster_failure", "joint_failure")]
+        self.faults = [f for f in faults if f.get("kind") in ACTUATOR_FAULTS]
+        self.env_faults = [f for f in faults if f.get("kind") in ("current_step", "sensor_freeze")]
+        self._current0 = None  # the configured water current, restored when a current step ends
+        self._frozen: RobotSensors | None = None
+        for i, f in enumerate(faults):  # a fault that cannot act is refused by name, not ignored
+            kind, index = f.get("kind"), int(f.get("index", -1))
+            if kind == "joint_torque_limited" and self.position_mode:
+                raise ValueError(f"faults.events[{i}].kind: joint_torque_limited cannot act on position-mode "
+                                 "joints (the 2016 servos take angle references, not torques)")
+            if kind == "joint_torque_limited":
+                kind = "joint_failure"  # same index check below
+            if kind in ("thruster_stuck", "thruster_reversed"):
+                kind = "thruster_failure"
+            if kind == "thruster_failure" and not 0 <= index < self.m:
+                raise ValueError(f"faults.events[{i}].index: thruster {index} does not exist "
+                                 f"(the vehicle has {self.m} thrusters: 0..{self.m - 1})")
+            if kind == "joint_failure" and self.position_mode:
+                raise ValueError(f"faults.events[{i}].kind: joint_failure cannot act on position-mode joints "
+                                 f"(the 2016 servos take angle references, not torques)")
+            if kind == "joint_failure" and not 0 <= index < self.nq:
+                raise ValueError(f"faults.events[{i}].index: joint {index} does not exist "
+                                 f"(the vehicle has {self.nq} joints: 0..{self.nq - 1})")
         self.start_ns = 0
         self.last_tick = 0
         self.steps = 0
         self.commands_used: list[int] = []
         self.last_command: DriverCommand | None = None
         self.commands_held = 0  # steps that held the last good command instead of an unusable one
+        self.duplicates = 0  # lockstep: commands of a tick already received (or already used), ignored
+        self.command_timeout_s = float(command_timeout_s)  # real time only (see PlantConfig)
+        self.timeouts = 0  # times the command timeout zeroed the output
+        self.timed_out = False
         self.said_misfit = False
 
     def on_start(self, start_ns: int) -> None:
@@ -123,21 +154,32 @@ class PlantNode:
         for f in self.faults:
             at, dur, i = float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)), int(f.get("index", -1))
             if process.in_window(t, at, dur):
-                if f["kind"] == "thruster_failure" and 0 <= i < self.m:
+                kind, value = f["kind"], float(f.get("value", 0.0))
+                if kind == "thruster_failure" and 0 <= i < self.m:
                     thrust[i] = 0.0
-                elif f["kind"] == "joint_failure" and 0 <= i < self.nq and not self.position_mode:
+                elif kind == "thruster_stuck" and 0 <= i < self.m:
+                    thrust[i] = value
+                elif kind == "thruster_reversed" and 0 <= i < self.m:
+                    thrust[i] = -thrust[i]
+                elif kind == "joint_failure" and 0 <= i < self.nq and not self.position_mode:
                     joints[i] = 0.0
+                elif kind == "joint_torque_limited" and 0 <= i < self.nq and not self.position_mode:
+                    joints[i] = min(max(joints[i], -abs(value)), abs(value))
         return thrust, joints
 
     def _command(self, tick: int, inputs) -> DriverCommand | None:
         """The command for the step into tick k. Lockstep: driver/command k-1-d (None while k-1-d < 0); the
-        runner starts tick k only once it has arrived. Real time: the latest (None before the first).
+        runner starts tick k only once it has arrived. Real time: the latest (None before the first, and None
+        when none has arrived for `command_timeout_s` of wall time: the ESCs' own timeout, zero output).
 
         An unusable command is not applied: one that arrived malformed (the runner met the gate, counted it
         and reported it once) or one whose arrays do not fit this robot (said once on stderr, i.e. the node's
         log). The last good command is held instead, and `commands_held` counts the step."""
         if self.lockstep:
             for r in inputs.new.get("driver/command", ()):  # what arrived since the previous tick
+                if r.msg.tick in self.pending or r.msg.tick < tick - 1 - self.delay:
+                    self.duplicates += 1  # a duplicate tick: the first received is used (as ops.analysis)
+                    continue
                 self.pending[r.msg.tick] = r.msg
             want = tick - 1 - self.delay
             for j in [j for j in self.pending if j < want]:
@@ -146,9 +188,19 @@ class PlantNode:
                 return None
             cmd = self.pending.pop(want, None)
         else:
-            cmd = inputs["driver/command"]
-            if cmd is None:
+            r = inputs.latest.get("driver/command")
+            if r is None:
                 return None
+            silent_s = (time.monotonic_ns() - r.recv_ns) * 1e-9
+            if self.command_timeout_s and silent_s > self.command_timeout_s:
+                if not self.timed_out:
+                    self.timeouts += 1  # the ESCs' own timeout: no command for too long -> zero output
+                    print(f"{NAME}: no driver/command for {silent_s:.2f} s (timeout {self.command_timeout_s:g} "
+                          "s): thrust and joint torque zero until commands return", file=sys.stderr, flush=True)
+                self.timed_out = True
+                return None
+            self.timed_out = False
+            cmd = r.msg
         if cmd is None or not self._fits(cmd):
             self.commands_held += 1
             return self.last_command
@@ -166,7 +218,26 @@ class PlantNode:
                   "command (counted in commands_held)", file=sys.stderr, flush=True)
         return False
 
+    def _environment(self, t: float) -> bool:
+        """Apply a current step at sim time t (set, and restored at its end); whether the sensors are frozen."""
+        frozen = False
+        stepped = None
+        for f in self.env_faults:
+            if process.in_window(t, float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0))):
+                if f["kind"] == "current_step":
+                    stepped = [float(f.get("value", 0.0)), 0.0, 0.0]
+                else:
+                    frozen = True
+        if stepped is not None and self._current0 is None:
+            self._current0 = list(self.plant.config.current_m_s)
+            self.plant.set_current(stepped)
+        elif stepped is None and self._current0 is not None:
+            self.plant.set_current(self._current0)
+            self._current0 = None
+        return frozen
+
     def on_tick(self, tick: int, t: float, inputs) -> dict:
+        frozen = self._environment(tick * self.period_s) if self.env_faults else False
         if tick > 0:
             cmd = self._command(tick, inputs)
             t_prev = self.last_tick * self.period_s
@@ -198,8 +269,13 @@ class PlantNode:
                 quat = _quat_mul(quat, _quat_exp(self.sigma_theta * noise[:3]))
                 quat /= np.linalg.norm(quat)
             q = np.asarray(s.q, dtype=float) + self.sigma_q * noise[3:]
-            out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
-                                                q=q.tolist())
+            if frozen and self._frozen is not None:  # sensor_freeze: the last sample again, new tick
+                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=self._frozen.sample_ns,
+                                                    quaternion=self._frozen.quaternion, q=self._frozen.q)
+            else:
+                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
+                                                    q=q.tolist())
+                self._frozen = out["robot/sensors"]
         if not self.lockstep and "robot/sensors" in out:  # real time: the bridge works on delayed truth, the
             out = {"robot/sensors": out.pop("robot/sensors"), **out}  # controller (+2 ms) on these sensors
         return out
@@ -237,7 +313,7 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
         noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
         noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
         faults=scenario.get("faults", {}).get("events", ()),
-        command_delay_ticks=sc.get("command_delay_ticks", 0))
+        command_delay_ticks=sc.get("command_delay_ticks", 0), command_timeout_s=cfg.command_timeout_s)
     duration = float(sc.get("duration_s", 60.0))
     kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
                   duration_ticks=round(duration * tick_hz) + 1)
@@ -247,7 +323,8 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
 def report(node, runner) -> dict:
     s = node.plant.state
     return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position)),
-            "commands_held": node.commands_held}
+            "commands_held": node.commands_held, "duplicate_commands": node.duplicates,
+            "command_timeouts": node.timeouts}
 
 
 def main(argv=None) -> int:

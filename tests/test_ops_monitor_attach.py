@@ -33,7 +33,7 @@ def test_monitor_attaches_to_a_live_run_by_its_directory(tmp_path):
         run_dir = next((tmp_path / "runs").glob("*/bus.json")).parent
         run_id, _, bus = find_live_run(str(run_dir), str(tmp_path / "runs"))
         rrd = tmp_path / "live.rrd"
-        mon = subprocess.Popen([OPS, "monitor", str(run_dir), "--rerun", "save", str(rrd)],
+        mon = subprocess.Popen([OPS, "monitor", str(run_dir), "--rerun", f"save={rrd}"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         with open_session(bus) as session:
             alive = Liveliness(session, run_id)
