@@ -93,7 +93,7 @@ def _chunk_records(chunk: Chunk) -> list:
             raise ValueError(f"unknown compression {chunk.compression!r}")
     except ValueError:
         raise
-    except Exception as exc:  # zstd/lz4 raise their own error types
+    except Exception as exc:  # noqa: BLE001 - zstd/lz4 raise their own error types
         raise ValueError(f"decompression failed: {exc}") from None
     if len(data) != chunk.uncompressed_size:
         raise ValueError(f"uncompressed size {len(data)} != {chunk.uncompressed_size}")
@@ -134,7 +134,7 @@ def _parse(opcode: int, body: bytes):
             from mcap.records import Header
 
             return Header.read(stream)
-    except Exception as exc:  # struct.error, EndOfFile, UnicodeDecodeError, ...
+    except Exception as exc:  # noqa: BLE001 - struct.error, EndOfFile, UnicodeDecodeError, ...
         raise ValueError(f"malformed {Opcode(opcode).name.lower()} record: {type(exc).__name__}") from None
     return None
 

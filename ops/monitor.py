@@ -442,7 +442,9 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     end = time.monotonic() + duration_s if duration_s is not None else None
     config = bus_config or resolve(scenario.get("bus"))
     with open_session(config) as session:
-        others = (lambda alive: bool(alive - {NODE}))
+        def others(alive: set[str]) -> bool:
+            return bool(alive - {NODE})
+
         live = Liveliness(session, run_id) if live_timeout_s is not None else None
         if live is not None and not live.wait(others, live_timeout_s):
             live.close()
