@@ -29,6 +29,8 @@ from bus.messages import Header, OpsEvent, type_for
 from bus.session import BusConfig, open_session
 
 _DELETE = zenoh.SampleKind.DELETE
+COMMANDS = ("start", "stop", "arm", "disarm", "fault")
+"""Event kinds that are commands: put on ``ops/control`` (bus.access: ops alone may), obeyed by nodes."""
 PASSIVE_CAPACITY = 65536
 """Samples a passive subscriber holds per key expression before Zenoh applies back-pressure."""
 
@@ -212,8 +214,8 @@ class Control:
                  source: str = "ops"):
         self.run_id = keys.check_run_id(run_id)
         self._own = session is None
-        self.session = open_session(config) if session is None else session
-        self.outlet = Outlet(self.session, run_id, source, ["ops/events"])
+        self.session = open_session(config, "ops") if session is None else session
+        self.outlet = Outlet(self.session, run_id, source, ["ops/control", "ops/events"])
         self.liveliness = Liveliness(self.session, run_id)
 
     def alive(self) -> set[str]:
@@ -238,8 +240,14 @@ class Control:
         return self.liveliness.wait(lambda a: not (want & a), timeout_s)
 
     def event(self, kind: str, node: str = "", text: str = "", tick: int = 0, **fields) -> OpsEvent:
+        """Publish an OpsEvent: a command (`COMMANDS`) on ``ops/control`` and a copy on ``ops/events`` (the
+        log); any other kind on ``ops/events`` only."""
         msg = OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields)
-        self.outlet.publish("ops/events", msg, time.monotonic_ns())
+        now = time.monotonic_ns()
+        if kind in COMMANDS:
+            self.outlet.publish("ops/control", msg, now)
+            msg = OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields)
+        self.outlet.publish("ops/events", msg, now)
         return msg
 
     def start(self, nodes: Iterable[str] = (), delay_s: float = 0.1) -> int:

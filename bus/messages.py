@@ -183,7 +183,9 @@ EventKind = Literal["arm", "disarm", "start", "stop", "stall", "error", "fault",
 
 
 class OpsEvent(_Msg, kw_only=True):
-    """``ops/events``: lifecycle and operator events. ``node`` is the node concerned (the target of
+    """``ops/events``: lifecycle and operator events (the run's event log, put by ops and the rig nodes);
+    ``ops/control``: the commands among them (kinds start, stop, arm, disarm, fault), put by ops alone (access
+    control, bus.access) and the only ones a node obeys; ops copies each to ``ops/events`` for the log. ``node`` is the node concerned (the target of
     arm/disarm, the node that stalled), ``text`` free text (for kind="info" from the runner's shutdown: the
     node's perf counters as a JSON object). kind="start" carries ``start_ns``, the common start instant
     (CLOCK_MONOTONIC ns) every real-time clock counts its deadlines from, and ``nodes``, the names of the
@@ -208,6 +210,7 @@ TOPICS: dict[str, type[msgspec.Struct]] = {
     "controller/telemetry": ControllerTelemetry,
     "driver/command": DriverCommand,
     "ops/events": OpsEvent,
+    "ops/control": OpsEvent,
 }
 """Key suffix (``aiauv/<run>/<suffix>``) -> message type."""
 

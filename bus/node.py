@@ -51,6 +51,8 @@ from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
 from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
+CONTROL = "ops/control"
+"""The key suffix of the commands a runner obeys (start, stop) and hands to a node that subscribes to it."""
 
 
 class Stall(RuntimeError):
@@ -79,7 +81,7 @@ class Runner:
                     raise ValueError(f"node {self.name}: {what} {suffix!r} must carry "
                                      f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}")
         self.gates = [self._gate(g) for g in getattr(node, "gates", ())]
-        self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, "ops/events")}  # for DecodeErrors
+        self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, CONTROL)}  # for DecodeErrors
         rate = float(node.rate_hz)
         if not math.isfinite(rate) or rate <= 0:
             raise ValueError(f"node {self.name}: rate_hz must be positive, got {node.rate_hz!r}")
@@ -126,9 +128,9 @@ class Runner:
         """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8). Data
         topics arrive through Zenoh FIFO channels read on this thread, ops/events through a callback
         (`bus.inbox.Inbox`)."""
-        self.session = open_session(self.bus)
-        data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != "ops/events"}
-        self.inbox = Inbox(self.session, data, ("ops/events", keys.key(self.run_id, "ops/events")))
+        self.session = open_session(self.bus, self.name)
+        data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != CONTROL}
+        self.inbox = Inbox(self.session, data, (CONTROL, keys.key(self.run_id, CONTROL)))
         self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"],
                              check="first" if self.lockstep else "always")
         self.liveliness = Liveliness(self.session, self.run_id)
@@ -158,7 +160,7 @@ class Runner:
 
     def _ingest(self, item) -> None:
         suffix, payload, recv_ns = item
-        tp = OpsEvent if suffix == "ops/events" else self.subs[suffix]
+        tp = OpsEvent if suffix == CONTROL else self.subs[suffix]
         try:
             msg = decode(tp, payload, self._topic[suffix])
         except DecodeError as exc:
@@ -176,7 +178,7 @@ class Runner:
                 else:
                     self._deliver(suffix, None, tick)
             return
-        if suffix == "ops/events":
+        if suffix == CONTROL:  # commands: from ops alone (bus.access), never from ops/events
             if msg.node in ("", self.name):
                 if msg.kind == "start" and self.start_event is None:
                     self.start_event = msg

@@ -34,6 +34,10 @@ from bus.config import ConfigError, field, from_mapping
 
 ENV_LISTEN = "AIAUV_ZENOH_LISTEN"
 ENV_CONNECT = "AIAUV_ZENOH_CONNECT"
+ENV_CREDENTIALS = "AIAUV_ZENOH_CREDENTIALS"
+"""The credentials file (``{"user", "password"}``, bus.access) of this one process (``ops node``)."""
+ENV_ACCESS_DIR = "AIAUV_ZENOH_ACCESS_DIR"
+"""A run's ``access/`` directory: each process takes ``<its name>.json`` from it (set by ``ops run``)."""
 _PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws")
 PHASE_S = {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.002, "thruster_driver": 0.004}
 """Default real-time phases of the rig's nodes (docs/bus.md "Real time"): the plant steps and publishes at the
@@ -59,13 +63,20 @@ class BusConfig:
 
     listen: tuple[str, ...] = field(("tcp/127.0.0.1:0",), doc="endpoints this process listens on")
     connect: tuple[str, ...] = field((), doc="endpoints this process connects to (the launcher's listener)")
-    mode: str = field("peer", choices=("peer", "client"), doc="Zenoh mode")
+    mode: str = field("peer", choices=("peer", "client"), doc="Zenoh mode (the run's router: bus.router)")
     multicast_scouting: bool = field(False, doc="multicast discovery (off: the lab network is not ours)")
     gossip: bool = field(True, doc="gossip scouting: peers learn each other through the first connection")
     low_latency: bool = field(
         True,
         doc="Zenoh's lowlatency unicast transport (QoS off): a put is written to the socket on the caller's "
             "thread, no transmission queue; every process of a run must agree")
+    access_control: bool = field(
+        True,
+        doc="ops run: Zenoh access control and user-password authentication (bus.access): a router per run, "
+            "every process its client with its own credentials; false: the unauthenticated peer mesh")
+    credentials: str = field(
+        "", doc="this process's credentials file (bus.access; set by the launcher, not in a scenario): "
+                "given, the process is a client of the run's router and listens on nothing")
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
     realtime_priority: int = field(
@@ -113,11 +124,37 @@ class BusConfig:
                 for i, ep in enumerate(eps):
                     _check_endpoint(ep, f"{var}[{i}]")
                 changes[name] = eps
+        value = env.get(ENV_CREDENTIALS, "").strip()
+        if value:
+            changes["credentials"] = value
         return replace(self, **changes) if changes else self
 
+    def for_process(self, name: str, env: Mapping[str, str] | None = None) -> BusConfig:
+        """This config with the credentials of process `name` (``AIAUV_ZENOH_ACCESS_DIR/<name>.json``) when
+        none is set and the launcher gave an access directory."""
+        env = os.environ if env is None else env
+        folder = env.get(ENV_ACCESS_DIR, "").strip()
+        if self.credentials or not folder or not name:
+            return self
+        return replace(self, credentials=os.path.join(folder, f"{name}.json"))
+
     def zenoh_config(self) -> zenoh.Config:
-        """The zenoh.Config of this BusConfig."""
+        """The zenoh.Config of this BusConfig (with `credentials`: a client that presents them, no listener;
+        bus.access.CredentialsError naming the file when they cannot be read)."""
         cfg = zenoh.Config()
+        if self.credentials:
+            from bus.access import Credentials
+
+            cred = Credentials.load(self.credentials)
+            cfg.insert_json5("mode", '"client"')
+            cfg.insert_json5("transport/auth/usrpwd/user", json.dumps(cred.user))
+            cfg.insert_json5("transport/auth/usrpwd/password", json.dumps(cred.password))
+            cfg.insert_json5("scouting/multicast/enabled", "false")
+            if self.low_latency:
+                cfg.insert_json5("transport/unicast/lowlatency", "true")
+                cfg.insert_json5("transport/unicast/qos/enabled", "false")
+            cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+            return cfg
         cfg.insert_json5("mode", json.dumps(self.mode))
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         cfg.insert_json5("scouting/gossip/enabled", json.dumps(self.gossip))
@@ -138,10 +175,10 @@ def resolve(section: Mapping[str, Any] | None = None, env: Mapping[str, str] | N
     return BusConfig.from_mapping(section).with_env(env)
 
 
-def open_session(config: BusConfig | None = None) -> zenoh.Session:
-    """A Zenoh session for `config` (defaults + environment when None). Close it explicitly (or use `with`).
-    """
-    config = resolve() if config is None else config
+def open_session(config: BusConfig | None = None, name: str = "") -> zenoh.Session:
+    """A Zenoh session for `config` (defaults + environment when None) of process `name` (its credentials:
+    `BusConfig.for_process`). Close it explicitly (or use `with`)."""
+    config = (resolve() if config is None else config).for_process(name)
     return zenoh.open(config.zenoh_config())
 
 
@@ -162,6 +199,31 @@ def launcher_configs(port: int | None = None, host: str = "127.0.0.1",
     return replace(base, listen=(hub,), connect=()), replace(base, listen=(f"tcp/{host}:0",), connect=(hub,))
 
 
-def env_for(config: BusConfig) -> dict[str, str]:
-    """Environment variables that make a child process use `config`'s endpoints."""
-    return {ENV_LISTEN: ",".join(config.listen), ENV_CONNECT: ",".join(config.connect)}
+def access_configs(port: int | None = None, host: str = "127.0.0.1",
+                   base: BusConfig | None = None) -> tuple[BusConfig, BusConfig]:
+    """(the router's config, every client's config) of a run with access control (bus.access): the router
+    listens on the scenario's ``bus.listen`` when it names a fixed port (another host's nodes connect there),
+    else on `port` of `host` (a free one when None); clients connect to it and listen on nothing."""
+    base = base or BusConfig()
+    fixed = [ep for ep in base.listen if not ep.endswith(":0")]
+    if fixed and base.listen != BusConfig().listen:
+        listen = tuple(fixed)
+        proto, _, rest = fixed[0].partition("/")
+        h, _, p = rest.rpartition(":")
+        local = "127.0.0.1" if h in ("0.0.0.0", "[::]", "") else h
+        hub = f"{proto}/{local}:{p}"
+    else:
+        port = free_port(host) if port is None else port
+        hub = f"tcp/{host}:{port}"
+        listen = (hub,)
+    return (replace(base, mode="router", listen=listen, connect=(), credentials=""),
+            replace(base, mode="client", listen=(), connect=(hub,), credentials=""))
+
+
+def env_for(config: BusConfig, access_dir: str = "") -> dict[str, str]:
+    """Environment variables that make a child process use `config`'s endpoints (and, given `access_dir`,
+    the credentials of its own name from there)."""
+    env = {ENV_LISTEN: ",".join(config.listen), ENV_CONNECT: ",".join(config.connect)}
+    if access_dir:
+        env[ENV_ACCESS_DIR] = str(access_dir)
+    return env

@@ -513,9 +513,16 @@ def run_scenario(
     if scenario.path is not None and Path(scenario.path).suffix == ".toml":
         shutil.copyfile(scenario.path, run_dir / "scenario.toml")
     base = scenario.configs.get("bus") or BusConfig()
-    hub, node_cfg = launcher_configs(base=base)
-    env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
-    # How an outside process (`ops monitor RUN_ID`, `python -m bus.echo`) joins this run while it is live.
+    router = None
+    if base.access_control:  # bus.access: credentials per run, a router that authenticates and filters
+        router, hub, node_cfg, access_dir = start_router(run_id, run_dir, base)
+        env = env_for(node_cfg, str(access_dir))
+    else:
+        hub, node_cfg = launcher_configs(base=base)
+        env = env_for(node_cfg)
+    env = {**env, "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
+    # How an outside process (`ops monitor RUN_ID`, `python -m bus.echo`) joins this run while it is live: the
+    # endpoints, no secret (the credentials are in RUN/access/, which only the run's user can read).
     (run_dir / BUS_FILE).write_text(json.dumps(to_mapping(node_cfg), indent=2) + "\n")
     s = scenario.scenario
     sup = Supervisor(
@@ -530,5 +537,53 @@ def run_scenario(
         progress=progress,
         out=out,
     )
-    outcome = sup.run(lambda: BusLink(run_id, hub))
+    try:
+        outcome = sup.run(lambda: BusLink(run_id, hub))
+    finally:
+        if router is not None:
+            stop_router(router)
     return outcome, run_dir
+
+
+ROUTER_START_S = 10.0
+
+
+def start_router(run_id: str, run_dir: Path, base: Any, python: str = sys.executable):
+    """Credentials for the run (``RUN/access/``, 0700) and its router (``python -m bus.router``, log
+    ``RUN/logs/router.log``), waited for until it listens. Returns (process, the launcher's config with the
+    ``ops`` credentials, every node's config, the access directory); RuntimeError naming the log if the router
+    does not come up."""
+    from bus.access import credentials_path, write_credentials
+    from bus.session import access_configs
+
+    access_dir = write_credentials(run_dir)
+    router_cfg, node_cfg = access_configs(base=base)
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    log_path = run_dir / "logs" / "router.log"
+    argv = [python, "-m", "bus.router", "--run-id", run_id, "--access-dir", str(access_dir)]
+    for ep in router_cfg.listen:
+        argv += ["--listen", ep]
+    if not base.low_latency:
+        argv.append("--no-low-latency")
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True, preexec_fn=_die_with_parent,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    end = time.monotonic() + ROUTER_START_S
+    while b"router listening on" not in log_path.read_bytes():
+        if proc.poll() is not None or time.monotonic() > end:
+            stop_router(proc)
+            raise RuntimeError(f"the run's router did not start (log: {log_path})")
+        time.sleep(0.02)
+    ops_cfg = dataclasses.replace(node_cfg, credentials=str(credentials_path(run_dir, "ops")))
+    return proc, ops_cfg, node_cfg, access_dir
+
+
+def stop_router(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=3.0)

@@ -335,7 +335,7 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     stop = stop or threading.Event()
     end = time.monotonic() + duration_s if duration_s is not None else None
     config = bus_config or resolve(scenario.get("bus"))
-    with open_session(config) as session:
+    with open_session(config, "monitor") as session:
         sub = PassiveSubscriber(session, run_id)
         token = None
         try:

@@ -355,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
         compression=args.compression,
         metadata={"pid": str(os.getpid()), **run_meta},
     )
-    session = open_session(resolve(section))
+    session = open_session(resolve(section), "recorder")
     try:
         sub = PassiveSubscriber(session, args.run_id)
         _token = session.liveliness().declare_token(keys.alive_key(args.run_id, "recorder"))  # noqa: F841

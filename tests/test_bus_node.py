@@ -333,7 +333,7 @@ def test_after_tick_outputs_follow_on_ticks_with_the_same_stamp(tmp_path, monkey
         assert not th.is_alive()
         time.sleep(0.3)
         got = [(k.rsplit("/", 1)[-1], json.loads(p)) for k, p, _ in sub.drain()
-               if not k.endswith("ops/events") or json.loads(p)["text"] == "after"]
+               if not k.endswith(("ops/events", "ops/control")) or json.loads(p)["text"] == "after"]
     assert logic.after == list(range(8))
     data = [(name, m["tick"], m["header"]["stamp_ns"]) for name, m in got]
     expected = []

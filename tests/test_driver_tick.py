@@ -33,7 +33,7 @@ def test_commands_follow_the_map_limits_and_watchdog():
     sent = {}
     for k in range(200):
         new = {"controller/desired": [] if k in gap else [Received(desired(k), 0)],
-               "ops/events": [Received(OpsEvent(kind="arm", node="thruster_driver"), 0)] if k == 0 else []}
+               "ops/control": [Received(OpsEvent(kind="arm", node="thruster_driver"), 0)] if k == 0 else []}
         out = node.on_tick(k, k * 0.01, Inputs({}, new, Perf(), k))
         c = sent[k] = out["driver/command"]
         assert type(c) is DriverCommand and c.tick == k and c.armed

@@ -7,7 +7,7 @@
 Lockstep: gates on ("controller/desired", 0); the desired command's age is sim time (its stamp is its tick's
 time), so the watchdog trips only when desired messages are rejected for longer than the timeout. Real time:
 the node ticks at ``driver.rate_hz`` on its own clock and the age is wall time since the controller published.
-Arm/disarm: ``ops/events`` kind "arm"/"disarm" addressed to this node (or to every node). Watchdog trips and
+Arm/disarm: ``ops/control`` kind "arm"/"disarm" addressed to this node (or to every node). Watchdog trips and
 re-arms, and rejected desired messages (the first, then every 100th), are reported on ``ops/events`` as
 kind "info" (kind "error" would end the run).
 """
@@ -30,7 +30,7 @@ NAME = "thruster_driver"
 
 class DriverNode:
     name = NAME
-    subscriptions = {"controller/desired": Desired, "ops/events": OpsEvent}
+    subscriptions = {"controller/desired": Desired, "ops/control": OpsEvent}
     publications = {"driver/command": DriverCommand}
     gates = [("controller/desired", 0)]
 
@@ -51,7 +51,7 @@ class DriverNode:
     def on_tick(self, tick: int, t: float, inputs) -> dict:
         d = self.driver
         events = []
-        for r in inputs.new.get("ops/events", ()):
+        for r in inputs.new.get("ops/control", ()):
             ev = r.msg
             if ev.node in ("", NAME):
                 if ev.kind == "arm":
