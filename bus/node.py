@@ -48,7 +48,7 @@ from bus.inputs import Inputs, Received, listed, tick_outputs
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
 from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
-from bus.session import BusConfig, open_session
+from bus.session import BusConfig, env_report, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
 CONTROL = "ops/control"
@@ -349,7 +349,7 @@ class Runner:
         latency = CpuLatencyRequest(self.bus.cpu_latency_us)
         try:
             self.open()
-            for note in (sched_note, latency.note):
+            for note in (sched_note, latency.note, env_report()):
                 if note:
                     self.event("info", note)
             # Everything alive now (modules, the model, the node) lives for the whole run: freeze it out of

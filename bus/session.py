@@ -170,6 +170,15 @@ class BusConfig:
         return cfg
 
 
+def env_report(env: Mapping[str, str] | None = None) -> str:
+    """'' or one line naming the bus settings this process takes from the environment instead of the
+    scenario's ``[bus]`` (so that an override is reported, not silent)."""
+    env = os.environ if env is None else env
+    got = [f"{var}={env[var].strip()}" for var in (ENV_LISTEN, ENV_CONNECT, ENV_CREDENTIALS, ENV_ACCESS_DIR)
+           if env.get(var, "").strip()]
+    return f"bus settings from the environment (over the scenario's [bus]): {', '.join(got)}" if got else ""
+
+
 def resolve(section: Mapping[str, Any] | None = None, env: Mapping[str, str] | None = None) -> BusConfig:
     """The effective BusConfig of a process: scenario ``[bus]`` section, then the environment."""
     return BusConfig.from_mapping(section).with_env(env)

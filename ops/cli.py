@@ -8,6 +8,8 @@
     ops analyze RUN... [--thesis TABLE]      (ops.analysis)
     ops monitor RUN_ID [--rerun ...]         attach Rerun to a live run (ops.monitor)
     ops replay FILE.mcap [--rerun ...]       send a finished log to Rerun (ops.monitor)
+    ops estop RUN / ops arm RUN              disarm / re-arm the driver of a live run (ops.operate)
+    ops node NAME --run RUN --connect EP     one rig node on its own, e.g. on another computer (ops.operate)
 
 Exit codes: 0 success; 1 the run failed (the reason and the node are printed and in RUN/status.json);
 2 a bad scenario or bad arguments (nothing was started); 130 interrupted (Ctrl-C; the log is kept).
@@ -83,7 +85,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(sc.summary(), file=sys.stderr)
     outcome, run_dir = launcher.run_scenario(
-        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet
+        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet,
+        without=tuple(args.without),
     )
     mcap = run_dir / launcher.MCAP_NAME
     if not args.no_report and mcap.exists():
@@ -166,6 +169,8 @@ def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
         scenario = json.loads((run_dir / "scenario.json").read_text())
     if (run_dir / BUS_FILE).is_file():
         bus = from_mapping(BusConfig, json.loads((run_dir / BUS_FILE).read_text()), "bus")
+        if (run_dir / "access" / "monitor.json").is_file():  # bus.access: join as the monitor
+            bus = bus.for_process("monitor", {"AIAUV_ZENOH_ACCESS_DIR": str(run_dir / "access")})
     return run_id, scenario, bus
 
 
@@ -212,6 +217,8 @@ def parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--without", action="append", default=[], metavar="NODE",
+                   help="do not start NODE here: wait for it (`ops node NODE ...` on another computer)")
     sub.add_parser("scenarios", help="list the scenarios")
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
@@ -223,7 +230,16 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--rerun", nargs="+", metavar="MODE", help="spawn (default) | connect URL | save FILE.rrd"
     )
+    from ops import operate
+
+    operate.add_parsers(sub)
     return p
+
+
+def _operate_commands() -> dict:
+    from ops import operate
+
+    return operate.COMMANDS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             "check": cmd_check,
             "monitor": cmd_monitor,
             "replay": cmd_replay,
+            **_operate_commands(),
         }[args.command](args)
     except ConfigError as exc:
         print(f"ops {args.command}: {exc}", file=sys.stderr)

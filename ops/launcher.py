@@ -51,6 +51,11 @@ STOP_RANKS = {
     "monitor": 2,
     "recorder": 3,
 }
+ARM_WAITS_FOR = {"plant_emulator": "clock", "mocap_bridge": "mocap/pose",
+                 "controller": "controller/telemetry", "thruster_driver": "driver/command"}
+"""Real time: the topic of each rig node the launcher must have received before it arms the driver."""
+DISARM_WAIT_S = 0.5
+"""How long a stop waits for the driver's first disarmed command before it signals the processes."""
 GRACE_S = {"normal": (2.0, 2.0, 3.0, 5.0), "failed": (0.25, 0.25, 0.3, 0.8)}
 """SIGTERM -> SIGKILL grace per stop rank; a failed run stops fast (the issue: exit within 2 s)."""
 
@@ -126,6 +131,8 @@ class Supervisor:
         faults: Sequence[Any] = (),
         progress: bool = True,
         out=None,
+        realtime: bool = False,
+        external: Sequence[str] = (),
     ):
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
@@ -147,6 +154,12 @@ class Supervisor:
         self._paused: dict[str, float] = {}
         self._t0 = time.monotonic()
         self._last_plain = 0.0
+        self.realtime = realtime
+        self.external = tuple(external)
+        """Nodes started elsewhere (`ops node`): waited for at the start barrier, not spawned here."""
+        self.armed = False
+        self.published: set[str] = set()
+        self.disarmed_seen = False
 
     # -- processes --------------------------------------------------------------------------------------
     def spawn(self) -> None:
@@ -236,11 +249,39 @@ class Supervisor:
                 self._signal(fault.node, signal.SIGSTOP)
                 self._paused[fault.node] = now + fault.duration_s
 
+    # -- arming -----------------------------------------------------------------------------------------
+    def _arm_when_publishing(self, link: RunLink) -> None:
+        """Real time: arm the driver once every rig node of this run has published (`ARM_WAITS_FOR`)."""
+        if self.armed or not self.realtime:
+            return
+        names = {s.name for s in self.specs} | set(self.external)
+        want = {ARM_WAITS_FOR[n] for n in names if n in ARM_WAITS_FOR}
+        if want <= self.published:
+            link.event("arm", "thruster_driver", "every node alive and publishing")
+            self.armed = True
+
+    def _wait_disarmed(self, link: RunLink, timeout_s: float = DISARM_WAIT_S) -> None:
+        """After a disarm: wait (at most `timeout_s`) until the driver has published a disarmed command, so
+        that the plant's latest command is zero before anything is stopped."""
+        if not self.realtime or "thruster_driver" not in self.procs \
+                or self.procs["thruster_driver"].poll() is not None:
+            return
+        end = time.monotonic() + timeout_s
+        while not self.disarmed_seen and time.monotonic() < end:
+            time.sleep(POLL_S / 4)
+            for suffix, payload in link.drain():
+                self.progress.feed(suffix, payload)
+                if suffix == "driver/command" and b'"armed":false' in payload:
+                    self.disarmed_seen = True
+
     # -- the run ----------------------------------------------------------------------------------------
     def _pump(self, link: RunLink) -> str:
         """Feed the progress from the bus; a failure reason from a node's event, or ''."""
         for suffix, payload in link.drain():
             self.progress.feed(suffix, payload)
+            self.published.add(suffix)
+            if suffix == "driver/command" and b'"armed":false' in payload:
+                self.disarmed_seen = True
         while self.progress.events:
             ev = self.progress.events.pop(0)
             if ev.kind in ("stall", "error"):
@@ -273,7 +314,7 @@ class Supervisor:
                 d = self.dead_child(started=False)
                 return d[1] if d else ""
 
-            waiting = [s.name for s in self.specs if s.alive_token]
+            waiting = [s.name for s in self.specs if s.alive_token] + list(self.external)
             missing = link.wait_alive(waiting, self.start_timeout_s, abort)
             dead = self.dead_child(started=False)
             if dead:
@@ -287,9 +328,13 @@ class Supervisor:
                 )
                 return out
             time.sleep(SETTLE_S)
-            # Arm before start: the driver holds the event until its tick 0, so every run arms at tick 0
-            # (sent after start, it could land at tick 0 or 1 depending on scheduling: not deterministic).
-            link.event("arm", "thruster_driver")
+            # Lockstep: arm before start: the driver holds the event until its tick 0, so every run arms at
+            # tick 0 (sent after start, it could land at tick 0 or 1: not deterministic), and its tick 0 runs
+            # only once every node upstream has published tick 0 (the gates). Real time: arm once every node
+            # is alive and has published (ARM_WAITS_FOR), see _arm_when_publishing.
+            if not self.realtime:
+                link.event("arm", "thruster_driver", "every node alive; lockstep gates: armed from tick 0")
+                self.armed = True
             link.start()
             self.progress.started_wall = time.monotonic()
             self.progress.last_progress_wall = time.monotonic()
@@ -308,6 +353,7 @@ class Supervisor:
                     out.failed_node, out.reason = dead
                     return out
                 self._apply_faults(link)
+                self._arm_when_publishing(link)
                 rig = [s for s in self.specs if s.exits_at_end]
                 if rig and all(self.procs[s.name].poll() == 0 for s in rig):
                     out.ok = True
@@ -342,7 +388,9 @@ class Supervisor:
             try:
                 if link is not None:
                     try:
+                        self.disarmed_seen = False
                         link.event("disarm", "thruster_driver", out.reason)
+                        self._wait_disarmed(link)
                         # the run is over: monitors attached from outside (`ops monitor RUN`) stop on this
                         link.event("stop", "monitor", out.reason or "run ended")
                     except Exception:  # noqa: BLE001 - the bus may be the thing that failed
@@ -391,14 +439,17 @@ class BusLink:
     0.6 ms of CPU per tick on 2 cores for the whole key space, a tenth of the rig's real-time factor)."""
 
     WATCHED = ("clock", "ops/events", "plant/truth", "controller/telemetry")
+    REALTIME = ("mocap/pose", "driver/command")
+    """Watched too in real time: what arming waits for (ARM_WAITS_FOR) and a stop's disarmed command (in
+    lockstep the plant cannot step without the driver's next command, which is disarmed)."""
 
-    def __init__(self, run_id: str, config: Any):
+    def __init__(self, run_id: str, config: Any, realtime: bool = False):
         from bus import keys
         from bus.lifecycle import Control, PassiveSubscriber
 
         self.run_id = run_id
         self.control = Control(run_id, config)
-        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED]
+        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED + (self.REALTIME if realtime else ())]
         self.sub = PassiveSubscriber(self.control.session, run_id, watched)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
@@ -499,6 +550,7 @@ def run_scenario(
     rerun_target: str = "",
     progress: bool = True,
     out=None,
+    without: Sequence[str] = (),
 ) -> tuple[Outcome, Path]:
     """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
     processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory)."""
@@ -514,6 +566,9 @@ def run_scenario(
         shutil.copyfile(scenario.path, run_dir / "scenario.toml")
     base = scenario.configs.get("bus") or BusConfig()
     router = None
+    if base.connect:
+        print(f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects to the "
+              "run's own endpoint", file=out or sys.stderr)
     if base.access_control:  # bus.access: credentials per run, a router that authenticates and filters
         router, hub, node_cfg, access_dir = start_router(run_id, run_dir, base)
         env = env_for(node_cfg, str(access_dir))
@@ -525,8 +580,19 @@ def run_scenario(
     # endpoints, no secret (the credentials are in RUN/access/, which only the run's user can read).
     (run_dir / BUS_FILE).write_text(json.dumps(to_mapping(node_cfg), indent=2) + "\n")
     s = scenario.scenario
+    unknown = sorted(set(without) - set(RIG))
+    if unknown:
+        raise ValueError(f"--without: not a rig node: {', '.join(unknown)} (nodes: {', '.join(RIG)})")
+    specs = [sp for sp in plan(run_id, run_dir, resolved, rerun, rerun_target) if sp.name not in without]
+    if without:
+        endpoint = ", ".join(node_cfg.connect)
+        for name in without:
+            print(f"waiting for {name}: on its computer, with a copy of {run_dir} (scenario.json, "
+                  f"access/{name}.json): ops node {name} --run {run_id} --connect {endpoint} (this host's "
+                  "address in place of 127.0.0.1: [bus] listen = [\"tcp/0.0.0.0:PORT\"] in the scenario)",
+                  file=out or sys.stderr, flush=True)
     sup = Supervisor(
-        plan(run_id, run_dir, resolved, rerun, rerun_target),
+        specs,
         run_dir,
         duration_s=s.duration_s,
         period_s=scenario.rates.period_s,
@@ -536,9 +602,11 @@ def run_scenario(
         faults=scenario.faults.events,
         progress=progress,
         out=out,
+        realtime=s.mode == "realtime",
+        external=tuple(without),
     )
     try:
-        outcome = sup.run(lambda: BusLink(run_id, hub))
+        outcome = sup.run(lambda: BusLink(run_id, hub, realtime=s.mode == "realtime"))
     finally:
         if router is not None:
             stop_router(router)

@@ -169,3 +169,25 @@ def test_bad_limits_are_refused_at_construction():
         Driver(DriverConfig(), M, NQ, f_max=np.r_[np.full(M - 1, 60.0), 0.0])
     with pytest.raises(ValueError, match="torque limit"):
         Driver(DriverConfig(), M, NQ, torque_limit=-1.0)
+
+
+def test_a_latched_watchdog_trip_disarms_until_the_operator_arms():
+    thrust = np.full(M, 30.0)
+    for latch in (True, False):
+        d = Driver(DriverConfig(watchdog_timeout_s=0.05), M, NQ, latch=latch)
+        assert not d.armed  # the driver starts disarmed
+        d.accept(0.0, thrust, np.zeros(NQ), np.zeros(NQ))
+        assert np.all(d.output(0.0).thruster_command == 0.0)  # disarmed: zero though fresh
+        d.arm()
+        assert np.all(d.output(0.01).thruster_command == 50.0)
+        out = d.output(0.2)  # 0.2 s without a desired command: the watchdog trips
+        assert out.event == "tripped" and np.all(out.thruster_command == 0.0)
+        assert d.armed is not latch and d.latched is latch
+        d.accept(0.21, thrust, np.zeros(NQ), np.zeros(NQ))
+        out = d.output(0.21)  # fresh again: re-armed only without the latch
+        assert out.event == "rearmed" and not out.watchdog
+        assert np.all(out.thruster_command == (0.0 if latch else 50.0)) and np.all(out.joint_torque == 0.0)
+        d.arm()  # the operator re-arms
+        assert not d.latched and np.all(d.output(0.22).thruster_command == 50.0)
+        d.disarm()  # estop: zero from the next output on
+        assert np.all(d.output(0.23).thruster_command == 0.0) and np.all(d.output(0.23).joint_torque == 0.0)

@@ -9,7 +9,9 @@ the robot is sent:
   is held (and keeps ageing, so the watchdog still runs);
 - the watchdog zeroes thrust and joint torque when the latest good desired is older than the timeout, and
   re-arms when fresh desired commands return (joint references are held: the 2016 joints keep their shape);
-- disarmed → zero thrust and zero joint torque (references held as well).
+- disarmed → zero thrust and zero joint torque (references held as well);
+- with `latch` (the node sets it in real time), a watchdog trip while armed also disarms: thrust stays zero
+  when fresh commands return, until `arm` (the operator re-arms); `latched` says so.
 
 Before the first desired is accepted the age counts from the first `output` call (as if a zero command had
 arrived then), so the watchdog is tripped from the start.
@@ -43,7 +45,8 @@ class DriverOutput:
 class Driver:
     """Mutable driver state beside its immutable DriverConfig."""
 
-    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None):
+    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None,
+                 latch: bool = False):
         if m < 1 or nq < 0:
             raise ValueError(f"Driver: expected m >= 1 thrusters and nq >= 0 joints, got m={m}, nq={nq}")
         self.config = config
@@ -58,6 +61,8 @@ class Driver:
         positive("torque limit", self.torque_limit)
         self.watchdog = Watchdog(config.watchdog_timeout_s)
         self.armed = bool(config.armed_on_start)
+        self.latch = bool(latch)
+        self.latched = False
         self.accepted = 0
         self.rejected = 0
         self.last_rejection = ""
@@ -68,6 +73,7 @@ class Driver:
 
     def arm(self) -> None:
         self.armed = True
+        self.latched = False
 
     def disarm(self) -> None:
         self.armed = False
@@ -117,6 +123,8 @@ class Driver:
         since = self._t_desired if self._t_desired is not None else self._t_first
         age = max(float(t) - since, 0.0)
         stale = self.watchdog.check(age if self._t_desired is not None else None)
+        if stale and self.latch and self.armed and self.watchdog.event == "tripped":
+            self.armed, self.latched = False, True
         if self.armed and not stale:
             command, torque = self._command.copy(), self._torque_cmd.copy()
         else:

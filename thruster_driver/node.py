@@ -7,7 +7,9 @@
 Lockstep: gates on ("controller/desired", 0); the desired command's age is sim time (its stamp is its tick's
 time), so the watchdog trips only when desired messages are rejected for longer than the timeout. Real time:
 the node ticks at ``driver.rate_hz`` on its own clock and the age is wall time since the controller published.
-Arm/disarm: ``ops/control`` kind "arm"/"disarm" addressed to this node (or to every node). Watchdog trips and
+Arm/disarm: ``ops/control`` kind "arm"/"disarm" addressed to this node (or to every node), each change
+reported on ``ops/events``; the driver starts disarmed. In real time a watchdog trip while armed disarms
+(latched, ``driver.latch_watchdog``) until ops arms again. Watchdog trips and
 re-arms, and rejected desired messages (the first, then every 100th), are reported on ``ops/events`` as
 kind "info" (kind "error" would end the run).
 """
@@ -36,7 +38,7 @@ class DriverNode:
 
     def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None,
                  lockstep: bool = True):
-        self.driver = Driver(config, m, nq, f_max, torque_limit)
+        self.driver = Driver(config, m, nq, f_max, torque_limit, latch=not lockstep and config.latch_watchdog)
         self.rate_hz = config.rate_hz
         self.lockstep = lockstep
         self.start_ns = 0
@@ -53,11 +55,12 @@ class DriverNode:
         events = []
         for r in inputs.new.get("ops/control", ()):
             ev = r.msg
-            if ev.node in ("", NAME):
-                if ev.kind == "arm":
-                    d.arm()
-                elif ev.kind == "disarm":
-                    d.disarm()
+            if ev.node in ("", NAME) and ev.kind in ("arm", "disarm"):
+                was = d.armed
+                d.arm() if ev.kind == "arm" else d.disarm()
+                if d.armed != was:
+                    events.append(OpsEvent(kind="info", node=NAME, tick=tick,
+                                           text=f"{ev.kind}ed: {ev.text or ev.kind + ' from ops'}"))
         for r in inputs.new.get("controller/desired", ()):
             m = r.msg
             if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque,
@@ -69,9 +72,10 @@ class DriverNode:
         now = t if self.lockstep else self._seconds(time.monotonic_ns())
         command, torque, reference, stale, age, event = d.step(now)
         if event:
+            latched = "; disarmed until the operator re-arms (ops arm)" if event == "tripped" and d.latched else ""
             events.append(OpsEvent(kind="info", node=NAME, tick=tick,
                                    text=f"watchdog {event}: desired age {age:.3f} s "
-                                        f"(timeout {d.watchdog.timeout_s:g} s)"))
+                                        f"(timeout {d.watchdog.timeout_s:g} s){latched}"))
         cmd = DriverCommand(tick=tick, thruster_command=command, joint_torque=torque,
                             joint_reference=reference, armed=d.armed, watchdog=stale,
                             desired_age_ns=int(round(age * 1e9)))
