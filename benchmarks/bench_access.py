@@ -11,7 +11,9 @@ one run, interleaved (on, off, off, on, ...), short runs.
 Writes benchmarks/out/bench_access.json: ``figure`` (median lockstep RTF with access control), ``baseline``
 (without), ``ratio`` (figure / baseline), ``bar`` (the ratio the rig should keep: 0.5, the router's extra hop
 per message may halve a chain of four hops at most), ``command``, and ``realtime`` with the same keys for
-the jitter p99 [ms] (ratio: on / off; bar: the real-time bar of 2 ms on the figure).
+the jitter p99 [ms] (ratio: on / off; bar: the real-time bar of 2 ms on the figure), and ``hop_us``: one
+hop's latency on loopback peer to peer, through the router with access control, and through a router
+without it (`hop_latency`).
 
 Reproduce: /work/venv/bin/python benchmarks/bench_access.py [--rounds 2] [--lockstep-s 10] [--realtime-s 10]
 """
@@ -62,6 +64,78 @@ def realtime(access: bool, wall_s: float, out_dir: Path) -> dict:
                    start_ns, log.perf("controller"))
 
 
+def hop_latency(n: int = 300, rounds: int = 3) -> dict:
+    """One hop's latency on loopback [us, median]: a ``controller/desired``-sized put (1.3 kB) from one
+    session to a subscriber in another, (a) peer to peer (access control off), (b) through the run's router
+    with authentication and the access-control rules (bus.router) and (c) through a router without them (the
+    topology's share of the cost); interleaved, `rounds` x `n` puts each."""
+    import tempfile as tf
+    import time
+    import uuid
+    from dataclasses import replace
+
+    import zenoh
+
+    from bus import access, keys
+    from bus.lifecycle import _publisher
+    from bus.router import open_router
+    from bus.session import BusConfig, access_configs, launcher_configs, open_session
+
+    def measure(pub_s, sub_s, key) -> list[float]:
+        import threading
+
+        got = []
+        ev = threading.Event()
+
+        def on_sample(sample) -> None:
+            got.append(time.perf_counter_ns())
+            ev.set()
+
+        sub = sub_s.declare_subscriber(key, on_sample)
+        pub = _publisher(pub_s, key)
+        time.sleep(0.3)
+        out = []
+        data = b"x" * 1300
+        for _ in range(n):
+            k = len(got)
+            ev.clear()
+            t = time.perf_counter_ns()
+            pub.put(data)
+            if ev.wait(1.0) and len(got) > k:  # (a spinning wait would hold the GIL from the callback)
+                out.append((got[-1] - t) * 1e-3)
+        sub.undeclare()
+        pub.undeclare()
+        return out
+
+    res: dict[str, list[float]] = {"peer": [], "router_acl": [], "router_plain": []}
+    with tf.TemporaryDirectory() as tmp:
+        run_id = f"hop-{uuid.uuid4().hex[:6]}"
+        key = keys.key(run_id, "controller/desired")
+        d = access.write_credentials(Path(tmp))
+        for _ in range(rounds):
+            hub, node = launcher_configs()
+            with open_session(hub) as a, open_session(node) as b:
+                res["peer"] += measure(b, a, key)
+            rcfg, ccfg = access_configs()
+            with open_router(run_id, rcfg, d) as r:
+                pub = replace(ccfg, credentials=str(access.credentials_path(tmp, "controller")))
+                sub = replace(ccfg, credentials=str(access.credentials_path(tmp, "thruster_driver")))
+                with open_session(pub) as a, open_session(sub) as b:
+                    res["router_acl"] += measure(a, b, key)
+            rcfg, ccfg = access_configs()
+            cfg = zenoh.Config()
+            cfg.insert_json5("mode", '"router"')
+            cfg.insert_json5("scouting/multicast/enabled", "false")
+            cfg.insert_json5("transport/unicast/lowlatency", "true")
+            cfg.insert_json5("transport/unicast/qos/enabled", "false")
+            cfg.insert_json5("listen/endpoints", json.dumps(list(rcfg.listen)))
+            with zenoh.open(cfg) as r:
+                plain = BusConfig(mode="client", listen=(), connect=ccfg.connect, gossip=False)
+                with open_session(plain) as a, open_session(plain) as b:
+                    res["router_plain"] += measure(a, b, key)
+    return {k: statistics.median(v) for k, v in res.items()} | {"samples": {k: len(v) for k, v in res.items()}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=2)
@@ -70,6 +144,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     res: dict[bool, dict[str, list]] = {True: {"rtf": [], "rt": []}, False: {"rtf": [], "rt": []}}
     t0 = cpu_times()
+    hops = hop_latency()
+    print(f"one hop [us, median]: {hops}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.rounds):
             order = (True, False) if i % 2 == 0 else (False, True)
@@ -101,6 +177,7 @@ def main(argv=None) -> int:
             "late_p99_ms": {"on": [f["late_p99"] for f in res[True]["rt"]],
                             "off": [f["late_p99"] for f in res[False]["rt"]]},
         },
+        "hop_us": hops,
         "host_steal": describe(steal),
     }
     OUT.parent.mkdir(parents=True, exist_ok=True)
