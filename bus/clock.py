@@ -7,8 +7,8 @@ inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.
   has arrived; every other node's tick k happens when its gating inputs for k have arrived. The clock itself
   never waits (the runner waits on the gates); stamps are sim time ``k * period_ns``, so a run is a function
   of its inputs and seed only.
-- `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns + offset_ns`` on CLOCK_MONOTONIC (shared by
-  all processes of one Linux machine; the start event carries the common ``start_ns``; ``offset_ns`` is the
+- `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns + offset_ns`` on its time source (the runner
+  gives it `base_ns`, the run's time base across hosts; the start event carries the common ``start_ns``; ``offset_ns`` is the
   node's phase within the period, so that the nodes of a chain wake one after the other instead of at once).
   It sleeps until the deadline, then spins for the last `spin_s`. When a tick's work overruns, the ticks
   whose deadlines have passed are skipped and counted, never queued: the latest due tick runs at once (late),
@@ -153,6 +153,40 @@ class RealTimeClock(Clock):
 
     def now_ns(self) -> int:
         return self._mono()
+
+
+TIME_OFFSET_ENV = "AIAUV_TIME_OFFSET_NS"
+"""Adds this many ns to this process's `base_ns` (rehearses a host whose clock is off: tests, drills)."""
+_BASE_OFFSET_NS = time.time_ns() - time.monotonic_ns() + int(os.environ.get(TIME_OFFSET_ENV, "0") or 0)
+
+
+def base_ns() -> int:
+    """The run's time base in real time [ns]: CLOCK_REALTIME, which every host of a run keeps in sync
+    (chrony or PTP; the launcher measures each node's offset at start, `estimate_offset`), read as
+    CLOCK_MONOTONIC plus the difference of the two taken once when this module is loaded, so that a step of
+    the wall clock during a run moves nothing (the slewing that syncs the clocks applies to both). Deadlines,
+    header stamps, input ages and the start instant of a real-time run are all on this base."""
+    return time.monotonic_ns() + _BASE_OFFSET_NS
+
+
+def estimate_offset(t0_ns: int, t1_ns: int, t2_ns: int) -> tuple[int, int]:
+    """(offset, round trip) [ns] of a remote clock, NTP-style: a probe sent at t0 (local), answered at t1
+    (remote), the answer received at t2 (local); offset = t1 - (t0 + t2) / 2, exact when both legs take
+    as long, off by at most half the round trip otherwise. ValueError if t2 < t0."""
+    if t2_ns < t0_ns:
+        raise ValueError(f"clock probe: received at {t2_ns} ns before it was sent at {t0_ns} ns")
+    return t1_ns - (t0_ns + t2_ns) // 2, t2_ns - t0_ns
+
+
+def check_offsets(offsets: dict[str, tuple[int, int]], bound_s: float) -> str:
+    """'' when every node's |offset| (minus half its round trip, the estimate's uncertainty) is within
+    `bound_s`, else the reason naming the nodes and their offsets."""
+    bad = {n: (o, r) for n, (o, r) in offsets.items() if abs(o) - r / 2 > bound_s * 1e9}
+    if not bad:
+        return ""
+    what = ", ".join(f"{n} {o * 1e-6:+.3f} ms (round trip {r * 1e-6:.3f} ms)" for n, (o, r) in sorted(bad.items()))
+    return (f"clock offset beyond bus.clock_offset_bound_s = {bound_s * 1e3:g} ms: {what}; sync the hosts' "
+            "clocks (chrony or PTP)")
 
 
 def realtime_scheduling(priority: int) -> tuple[int, str]:

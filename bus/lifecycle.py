@@ -23,13 +23,14 @@ import msgspec
 import zenoh
 
 from bus import keys
+from bus.clock import base_ns, estimate_offset
 from bus.codec import encode
 from bus.inbox import Waker
 from bus.messages import Header, OpsEvent, type_for
 from bus.session import BusConfig, open_session
 
 _DELETE = zenoh.SampleKind.DELETE
-COMMANDS = ("start", "stop", "arm", "disarm", "fault")
+COMMANDS = ("start", "stop", "arm", "disarm", "fault", "probe")
 """Event kinds that are commands: put on ``ops/control`` (bus.access: ops alone may), obeyed by nodes."""
 PASSIVE_CAPACITY = 65536
 """Samples a passive subscriber holds per key expression before Zenoh applies back-pressure."""
@@ -243,7 +244,7 @@ class Control:
         """Publish an OpsEvent: a command (`COMMANDS`) on ``ops/control`` and a copy on ``ops/events`` (the
         log); any other kind on ``ops/events`` only."""
         msg = OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields)
-        now = time.monotonic_ns()
+        now = base_ns()
         if kind in COMMANDS:
             self.outlet.publish("ops/control", msg, now)
             msg = OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields)
@@ -253,9 +254,53 @@ class Control:
     def start(self, nodes: Iterable[str] = (), delay_s: float = 0.1) -> int:
         """Publish the start event; every node's real-time clock counts from the returned CLOCK_MONOTONIC
         instant, `delay_s` from now (so that every node gets the event before its first deadline)."""
-        start_ns = time.monotonic_ns() + round(delay_s * 1e9)
+        start_ns = base_ns() + round(delay_s * 1e9)
         self.event("start", start_ns=start_ns, nodes=sorted(nodes))
         return start_ns
+
+    def probe(self, nodes: Iterable[str], rounds: int = 5, timeout_s: float = 2.0) -> dict[str, tuple[int, int]]:
+        """Each node's clock offset to this process's `bus.clock.base_ns` [ns] and its round trip, NTP-style
+        (`bus.clock.estimate_offset`), the sample of least round trip of `rounds` probes (``ops/control``
+        kind "probe"; a runner answers on ``ops/events`` at once). Nodes that never answer are left out."""
+        import msgspec
+
+        want = set(nodes)
+        dec = msgspec.json.Decoder(OpsEvent)
+        got: list[tuple[bytes, int]] = []
+        lock = threading.Lock()
+
+        def on_reply(sample: zenoh.Sample) -> None:
+            t2 = base_ns()
+            with lock:
+                got.append((sample.payload.to_bytes(), t2))
+
+        sub = self.session.declare_subscriber(keys.key(self.run_id, "ops/events"), on_reply)
+        best: dict[str, tuple[int, int]] = {}
+        try:
+            time.sleep(0.05)
+            for _ in range(rounds):
+                t0 = base_ns()
+                self.event("probe", start_ns=t0)
+                seen: set[str] = set()
+                end = time.monotonic() + timeout_s
+                while not want <= seen and time.monotonic() < end:
+                    time.sleep(0.002)
+                    with lock:
+                        items, got[:] = list(got), []
+                    for payload, t2 in items:
+                        try:
+                            ev = dec.decode(payload)
+                        except msgspec.DecodeError:
+                            continue
+                        if ev.kind != "probe" or ev.start_ns != t0 or ev.node not in want:
+                            continue
+                        seen.add(ev.node)
+                        est = estimate_offset(t0, ev.header.stamp_ns, t2)
+                        if ev.node not in best or est[1] < best[ev.node][1]:
+                            best[ev.node] = est
+        finally:
+            sub.undeclare()
+        return best
 
     def stop(self, node: str = "", text: str = "") -> None:
         """Ask one node (or every node, node="") to stop cleanly."""

@@ -179,7 +179,7 @@ class DriverCommand(_Msg, kw_only=True):
     desired_age_ns: D(int, "[ns] age of the desired command used")
 
 
-EventKind = Literal["arm", "disarm", "start", "stop", "stall", "error", "fault", "info"]
+EventKind = Literal["arm", "disarm", "start", "stop", "stall", "error", "fault", "info", "probe"]
 
 
 class OpsEvent(_Msg, kw_only=True):
@@ -197,7 +197,8 @@ class OpsEvent(_Msg, kw_only=True):
     node: D(str, "node concerned (\"\" = every node / none)") = ""
     text: D(str, "free text; kind=info from a runner: its perf counters as JSON") = ""
     tick: D(Annotated[int, msgspec.Meta(ge=0)], "tick the event refers to / applies from") = 0
-    start_ns: D(int, "[ns] kind=start: common CLOCK_MONOTONIC start instant") = 0
+    start_ns: D(int, "[ns] kind=start: common start instant (bus.clock.base_ns); kind=probe: the probe's send "
+                     "instant, echoed by the answer") = 0
     nodes: D(list[str], "kind=start: names of every node of the run") = msgspec.field(default_factory=list)
 
 

@@ -41,7 +41,7 @@ import threading
 import time
 
 from bus import keys
-from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, realtime_scheduling
+from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, base_ns, realtime_scheduling
 from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
 from bus.inputs import Inputs, Received, listed, tick_outputs
@@ -97,7 +97,7 @@ class Runner:
                 if not 0.0 <= phase < 1.0 / rate:
                     raise ValueError(f"node {self.name}: bus.phase_s.{self.name} = {phase:g} s must be in "
                                      f"[0, its period {1.0 / rate:g} s)")
-                clock = RealTimeClock(1.0 / rate, offset_s=phase)
+                clock = RealTimeClock(1.0 / rate, offset_s=phase, monotonic_ns=base_ns)
         self.clock, self.lockstep = clock, clock.lockstep
         self.budget_ns = round(1e9 / rate)
         self.perf = Perf()
@@ -156,7 +156,7 @@ class Runner:
     # --- events ------------------------------------------------------------------------------------------
     def event(self, kind: str, text: str = "", tick: int = 0, node: str | None = None) -> None:
         msg = OpsEvent(kind=kind, node=self.name if node is None else node, text=text, tick=max(tick, 0))
-        self.outlet.publish("ops/events", msg, time.monotonic_ns())
+        self.outlet.publish("ops/events", msg, base_ns())
 
     def _ingest(self, item) -> None:
         suffix, payload, recv_ns = item
@@ -184,6 +184,9 @@ class Runner:
                     self.start_event = msg
                 elif msg.kind == "stop":
                     self.stop_requested, self.stop_reason = True, msg.text or "stop event"
+                elif msg.kind == "probe":  # the launcher's clock probe: answer at once, stamped base_ns()
+                    self.outlet.publish("ops/events", OpsEvent(kind="probe", node=self.name,
+                                                               start_ns=msg.start_ns), base_ns())
             if suffix not in self.subs:
                 return
         r = Received(msg, recv_ns)
@@ -298,7 +301,7 @@ class Runner:
         if self.lockstep:
             if dt > self.budget_ns:
                 self.perf.deadline_misses += 1
-        elif time.monotonic_ns() > self.clock.deadline_ns(k + 1):
+        elif self.clock.now_ns() > self.clock.deadline_ns(k + 1):
             self.perf.deadline_misses += 1
 
     def _publish(self, out: dict | None, stamp: int, where: str) -> None:
@@ -364,9 +367,9 @@ class Runner:
                     self.event("error", str(exc))
                     print(f"{self.name}: {exc}", file=sys.stderr)
                     return EXIT_NO_START
-                start_ns = self.start_event.start_ns if self.start_event else time.monotonic_ns()
+                start_ns = self.start_event.start_ns if self.start_event else base_ns()
             else:
-                start_ns = time.monotonic_ns()
+                start_ns = base_ns()
             self.clock.begin(start_ns)
             if hasattr(self.node, "on_start"):
                 self.node.on_start(start_ns)

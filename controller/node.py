@@ -67,7 +67,7 @@ class ControllerNode:
         self.start_ns = 0 if self.lockstep else int(start_ns)
 
     def _now_ns(self, t: float) -> int:
-        return round(t * 1e9) if self.lockstep else time.monotonic_ns()
+        return round(t * 1e9) if self.lockstep else clock.base_ns()
 
     def on_tick(self, tick: int, t: float, inputs) -> dict:
         t0 = time.perf_counter_ns()

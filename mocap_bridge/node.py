@@ -30,12 +30,12 @@ The model's seed is derived from ``scenario.seed`` and this node's name.
 from __future__ import annotations
 
 import sys
-import time
 import zlib
 
 import numpy as np
 
 from bus import process
+from bus.clock import base_ns
 from bus.messages import MocapPose, Truth
 
 from .config import MocapConfig
@@ -97,7 +97,7 @@ class MocapNode:
             model.add_truth(t_truth, m.position, m.quaternion, m.link_position)
         if model.last_truth_t is None:
             return None  # real time, before the first truth: nothing to measure yet
-        now = t if self.lockstep else self._seconds(time.monotonic_ns())
+        now = t if self.lockstep else self._seconds(base_ns())
         f = model.frame(now)
         valid, reason = f.valid, f.reason
         if valid and self.blackouts and any(process.in_window(now, a, d) for a, d in self.blackouts):

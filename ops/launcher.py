@@ -133,6 +133,7 @@ class Supervisor:
         out=None,
         realtime: bool = False,
         external: Sequence[str] = (),
+        clock_offset_bound_s: float | None = None,
     ):
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
@@ -156,6 +157,9 @@ class Supervisor:
         self._last_plain = 0.0
         self.realtime = realtime
         self.external = tuple(external)
+        self.clock_offset_bound_s = clock_offset_bound_s
+        """Real time: each node's clock offset is measured before start and checked against this bound."""
+        self.clock_offsets: dict[str, tuple[int, int]] = {}
         """Nodes started elsewhere (`ops node`): waited for at the start barrier, not spawned here."""
         self.armed = False
         self.published: set[str] = set()
@@ -249,6 +253,28 @@ class Supervisor:
                 self._signal(fault.node, signal.SIGSTOP)
                 self._paused[fault.node] = now + fault.duration_s
 
+    # -- time base --------------------------------------------------------------------------------------
+    def _check_clocks(self, link: RunLink, names: Sequence[str]) -> str:
+        """Real time: measure each node's clock offset (`bus.lifecycle.Control.probe`), log it as an event,
+        and give the failure reason when a node does not answer or is beyond the bound ('' otherwise)."""
+        from bus.clock import check_offsets
+
+        probe = getattr(link, "probe", None)
+        if self.clock_offset_bound_s is None or probe is None:
+            return ""
+        names = [n for n in names if n in ARM_WAITS_FOR]  # the rig's runners (the recorder does not answer)
+        self.clock_offsets = probe(names)
+        link.event("info", "", "clock offsets [ns, round trip ns]: " + json.dumps(self.clock_offsets,
+                                                                                 sort_keys=True))
+        silent = sorted(set(names) - set(self.clock_offsets))
+        if silent:
+            self.outcome.failed_node = silent[0]
+            return f"no answer to the clock probe from {', '.join(silent)}"
+        reason = check_offsets(self.clock_offsets, self.clock_offset_bound_s)
+        if reason:
+            self.outcome.failed_node = max(self.clock_offsets, key=lambda n: abs(self.clock_offsets[n][0]))
+        return reason
+
     # -- arming -----------------------------------------------------------------------------------------
     def _arm_when_publishing(self, link: RunLink) -> None:
         """Real time: arm the driver once every rig node of this run has published (`ARM_WAITS_FOR`)."""
@@ -326,6 +352,10 @@ class Supervisor:
                     f"not alive after {self.start_timeout_s:g} s: {', '.join(missing)} "
                     f"(see logs/{missing[0]}.log)"
                 )
+                return out
+            reason = self._check_clocks(link, waiting)
+            if reason:
+                out.reason = reason
                 return out
             time.sleep(SETTLE_S)
             # Lockstep: arm before start: the driver holds the event until its tick 0, so every run arms at
@@ -467,6 +497,9 @@ class BusLink:
     def start(self) -> None:
         self.control.start(self._nodes)
 
+    def probe(self, names: Sequence[str]) -> dict[str, tuple[int, int]]:
+        return self.control.probe(names)
+
     def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
         self.control.event(kind, node=node, text=text, tick=tick)
 
@@ -604,6 +637,7 @@ def run_scenario(
         out=out,
         realtime=s.mode == "realtime",
         external=tuple(without),
+        clock_offset_bound_s=base.clock_offset_bound_s if s.mode == "realtime" else None,
     )
     try:
         outcome = sup.run(lambda: BusLink(run_id, hub, realtime=s.mode == "realtime"))

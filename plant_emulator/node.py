@@ -28,13 +28,12 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 import zlib
 
 import numpy as np
 
 from bus import process
-from bus.clock import period_s
+from bus.clock import base_ns, period_s
 from bus.messages import ClockTick, DriverCommand, RobotSensors, Truth
 
 NAME = "plant_emulator"
@@ -212,7 +211,7 @@ class PlantNode:
                 thrust=np.atleast_1d(s.thrust).tolist(), joint_torque=s.joint_torque.tolist(),
                 link_position=link_position.tolist(), link_quaternion=link_quaternion.tolist())
         if tick % self.sensors_every == 0:
-            sample_ns = sim_ns if self.lockstep else time.monotonic_ns()
+            sample_ns = sim_ns if self.lockstep else base_ns()
             noise = self.rng.standard_normal(3 + self.nq)
             quat = np.asarray(s.quaternion, dtype=float)
             if self.sigma_theta > 0.0:

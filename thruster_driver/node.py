@@ -17,11 +17,11 @@ kind "info" (kind "error" would end the run).
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
 
 from bus import process
+from bus.clock import base_ns
 from bus.messages import Desired, DriverCommand, OpsEvent
 
 from .config import DriverConfig
@@ -69,7 +69,7 @@ class DriverNode:
                     events.append(OpsEvent(kind="info", node=NAME, tick=tick,
                                            text=f"rejected desired #{d.rejected} (tick {m.tick}): "
                                                 f"{d.last_rejection}; holding the last good command"))
-        now = t if self.lockstep else self._seconds(time.monotonic_ns())
+        now = t if self.lockstep else self._seconds(base_ns())
         command, torque, reference, stale, age, event = d.step(now)
         if event:
             latched = "; disarmed until the operator re-arms (ops arm)" if event == "tripped" and d.latched else ""
