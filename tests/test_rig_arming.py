@@ -80,7 +80,7 @@ def event_ns(log: Log, kind: str, text: str) -> int:
 
 
 def test_arm_when_publishing_latch_rearm_and_estop(tmp_path):
-    proc, run_dir = start_run(tmp_path, 9.0, 'faults.events=[{kind = "pause", node = "controller", at_s = 2.0, '
+    proc, run_dir = start_run(tmp_path, 20.0, 'faults.events=[{kind = "pause", node = "controller", at_s = 2.0, '
                                              'duration_s = 0.5}]')
     try:
         wait_for_event(run_dir, lambda e: "disarmed until the operator re-arms" in e.text)
