@@ -54,7 +54,8 @@ def lockstep(access: bool, sim_s: float, out_dir: Path) -> float:
 def realtime(access: bool, wall_s: float, out_dir: Path) -> dict:
     from rig_helpers import launch, load
 
-    run = launch(load("inspection_2020_lab", scenario__duration_s=wall_s, bus__access_control=access), out_dir)
+    sc = load("inspection_2020_lab", scenario__duration_s=wall_s, bus__access_control=access)
+    run = launch(sc, out_dir)
     if not run.outcome.ok:
         raise SystemExit(f"real-time run (access control {access}) failed: {run.explain()}")
     log = run.log
@@ -117,7 +118,7 @@ def hop_latency(n: int = 300, rounds: int = 3) -> dict:
             with open_session(hub) as a, open_session(node) as b:
                 res["peer"] += measure(b, a, key)
             rcfg, ccfg = access_configs()
-            with open_router(run_id, rcfg, d) as r:
+            with open_router(run_id, rcfg, d):
                 pub = replace(ccfg, credentials=str(access.credentials_path(tmp, "controller")))
                 sub = replace(ccfg, credentials=str(access.credentials_path(tmp, "thruster_driver")))
                 with open_session(pub) as a, open_session(sub) as b:
@@ -129,11 +130,12 @@ def hop_latency(n: int = 300, rounds: int = 3) -> dict:
             cfg.insert_json5("transport/unicast/lowlatency", "true")
             cfg.insert_json5("transport/unicast/qos/enabled", "false")
             cfg.insert_json5("listen/endpoints", json.dumps(list(rcfg.listen)))
-            with zenoh.open(cfg) as r:
+            with zenoh.open(cfg):
                 plain = BusConfig(mode="client", listen=(), connect=ccfg.connect, gossip=False)
                 with open_session(plain) as a, open_session(plain) as b:
                     res["router_plain"] += measure(a, b, key)
-    return {k: statistics.median(v) for k, v in res.items()} | {"samples": {k: len(v) for k, v in res.items()}}
+    medians = {k: statistics.median(v) for k, v in res.items()}
+    return medians | {"samples": {k: len(v) for k, v in res.items()}}
 
 
 def main(argv=None) -> int:
@@ -173,7 +175,8 @@ def main(argv=None) -> int:
             "figure": j_on, "baseline": j_off, "ratio": j_on / j_off if j_off else float("nan"),
             "bar": BAR_JITTER_P99_MS, "command": cmd,
             "what": "controller output jitter p99 [ms] of inspection_2020_lab at 100 Hz, access on / off",
-            "misses": {"on": [f["misses"] for f in res[True]["rt"]], "off": [f["misses"] for f in res[False]["rt"]]},
+            "misses": {"on": [f["misses"] for f in res[True]["rt"]],
+                       "off": [f["misses"] for f in res[False]["rt"]]},
             "late_p99_ms": {"on": [f["late_p99"] for f in res[True]["rt"]],
                             "off": [f["late_p99"] for f in res[False]["rt"]]},
         },

@@ -127,8 +127,8 @@ def acl(run_id: str, names: Iterable[str] = PUBLISHES) -> dict[str, Any]:
         own = [f"{p}/{s}" for s in PUBLISHES[name]]
         ids = []
         if own:
-            rules.append({"id": f"put-{name}", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
-                          "key_exprs": own})
+            rules.append({"id": f"put-{name}", "messages": ["put"], "flows": ["ingress"],
+                          "permission": "allow", "key_exprs": own})
             ids.append(f"put-{name}")
         if name not in NO_TOKEN:
             rules.append({"id": f"token-{name}", "messages": ["liveliness_token"], "flows": ["ingress"],

@@ -8,7 +8,8 @@ inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.
   never waits (the runner waits on the gates); stamps are sim time ``k * period_ns``, so a run is a function
   of its inputs and seed only.
 - `RealTimeClock`: absolute deadlines ``start_ns + k * period_ns + offset_ns`` on its time source (the runner
-  gives it `base_ns`, the run's time base across hosts; the start event carries the common ``start_ns``; ``offset_ns`` is the
+  gives it `base_ns`, the run's time base across hosts; the start event carries the common ``start_ns``;
+  ``offset_ns`` is the
   node's phase within the period, so that the nodes of a chain wake one after the other instead of at once).
   It sleeps until the deadline, then spins for the last `spin_s`. When a tick's work overruns, the ticks
   whose deadlines have passed are skipped and counted, never queued: the latest due tick runs at once (late),
@@ -184,7 +185,8 @@ def check_offsets(offsets: dict[str, tuple[int, int]], bound_s: float) -> str:
     bad = {n: (o, r) for n, (o, r) in offsets.items() if abs(o) - r / 2 > bound_s * 1e9}
     if not bad:
         return ""
-    what = ", ".join(f"{n} {o * 1e-6:+.3f} ms (round trip {r * 1e-6:.3f} ms)" for n, (o, r) in sorted(bad.items()))
+    what = ", ".join(f"{n} {o * 1e-6:+.3f} ms (round trip {r * 1e-6:.3f} ms)"
+                     for n, (o, r) in sorted(bad.items()))
     return (f"clock offset beyond bus.clock_offset_bound_s = {bound_s * 1e3:g} ms: {what}; sync the hosts' "
             "clocks (chrony or PTP)")
 

@@ -252,13 +252,15 @@ class Control:
         return msg
 
     def start(self, nodes: Iterable[str] = (), delay_s: float = 0.1) -> int:
-        """Publish the start event; every node's real-time clock counts from the returned CLOCK_MONOTONIC
-        instant, `delay_s` from now (so that every node gets the event before its first deadline)."""
+        """Publish the start event; every node's real-time clock counts from the returned instant (on the time
+        base, bus.clock.base_ns), `delay_s` from now (so that every node gets the event before its first
+        deadline)."""
         start_ns = base_ns() + round(delay_s * 1e9)
         self.event("start", start_ns=start_ns, nodes=sorted(nodes))
         return start_ns
 
-    def probe(self, nodes: Iterable[str], rounds: int = 5, timeout_s: float = 2.0) -> dict[str, tuple[int, int]]:
+    def probe(self, nodes: Iterable[str], rounds: int = 5,
+              timeout_s: float = 2.0) -> dict[str, tuple[int, int]]:
         """Each node's clock offset to this process's `bus.clock.base_ns` [ns] and its round trip, NTP-style
         (`bus.clock.estimate_offset`), the sample of least round trip of `rounds` probes (``ops/control``
         kind "probe"; a runner answers on ``ops/events`` at once). Nodes that never answer are left out."""

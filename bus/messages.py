@@ -50,11 +50,13 @@ def D(tp, text: str):
 
 class Header(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Filled by the runner: ``seq`` per publisher and topic from 0 (+1 per message), ``stamp_ns`` the clock's
-    time (sim time in lockstep, CLOCK_MONOTONIC in real time), ``source`` the node name, ``v`` the schema
+    time (sim time in lockstep, the time base bus.clock.base_ns in real time), ``source`` the node name, ``v``
+    the schema
     version."""
 
     seq: D(Annotated[int, msgspec.Meta(ge=0)], "per publisher and topic, from 0, +1 per message") = 0
-    stamp_ns: D(int, "[ns] sim time (lockstep) or CLOCK_MONOTONIC (real time) at publication") = 0
+    stamp_ns: D(int, "[ns] sim time (lockstep) or the time base bus.clock.base_ns (real time) at "
+                     "publication") = 0
     source: D(str, "name of the publishing node") = ""
     v: D(int, "schema version (SCHEMA_VERSION)") = SCHEMA_VERSION
 
@@ -188,7 +190,7 @@ class OpsEvent(_Msg, kw_only=True):
     control, bus.access) and the only ones a node obeys; ops copies each to ``ops/events`` for the log. ``node`` is the node concerned (the target of
     arm/disarm, the node that stalled), ``text`` free text (for kind="info" from the runner's shutdown: the
     node's perf counters as a JSON object). kind="start" carries ``start_ns``, the common start instant
-    (CLOCK_MONOTONIC ns) every real-time clock counts its deadlines from, and ``nodes``, the names of the
+    (bus.clock.base_ns) every real-time clock counts its deadlines from, and ``nodes``, the names of the
     run's nodes (each node waits until it sees all of them alive before its first tick); ``tick`` is the tick
     the event refers to, if any (an "arm" with a tick applies from that lockstep tick, so a lockstep run stays
     deterministic)."""

@@ -80,7 +80,8 @@ class BusConfig:
     clock_offset_bound_s: float = field(
         0.001, min=0.0, max=1.0,
         doc="real time: the largest clock offset of a node to the launcher (measured over the bus at start, "
-            "bus.clock.estimate_offset) a run starts with; the hosts keep CLOCK_REALTIME in sync (chrony, PTP)")
+            "bus.clock.estimate_offset) a run starts with; the hosts keep CLOCK_REALTIME in sync "
+            "(chrony, PTP)")
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
     realtime_priority: int = field(

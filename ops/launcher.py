@@ -600,8 +600,8 @@ def run_scenario(
     base = scenario.configs.get("bus") or BusConfig()
     router = None
     if base.connect:
-        print(f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects to the "
-              "run's own endpoint", file=out or sys.stderr)
+        print(f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects "
+              "to the run's own endpoint", file=out or sys.stderr)
     if base.access_control:  # bus.access: credentials per run, a router that authenticates and filters
         router, hub, node_cfg, access_dir = start_router(run_id, run_dir, base)
         env = env_for(node_cfg, str(access_dir))

@@ -1,6 +1,6 @@
 """The operator's commands on a live run and a node on its own (issue 12):
 
-    ops estop RUN [--runs DIR]      disarm the driver now: zero thrust and zero joint torque from its next tick
+    ops estop RUN [--runs DIR]      disarm the driver now: zero thrust and joint torque from its next tick
     ops arm RUN [--runs DIR]        arm it again (after an estop or a latched watchdog trip)
     ops node NAME --run RUN --connect ENDPOINT [--credentials FILE]
                                     run one rig node on its own (another computer), joined to the run's router
@@ -38,7 +38,8 @@ def add_parsers(sub) -> None:
     n = sub.add_parser("node", help="run one rig node on its own, joined to a run")
     n.add_argument("name", choices=NODES)
     n.add_argument("--run", required=True, help="the run directory (a copy of it on this host)")
-    n.add_argument("--connect", required=True, metavar="ENDPOINT", help="the run's router, e.g. tcp/HOST:7447")
+    n.add_argument("--connect", required=True, metavar="ENDPOINT",
+                   help="the run's router, e.g. tcp/HOST:7447")
     n.add_argument("--credentials", metavar="FILE", help="default RUN/access/NAME.json")
 
 
@@ -109,7 +110,8 @@ def node(args: argparse.Namespace) -> int:
         return 2
     cred = Path(args.credentials) if args.credentials else credentials_path(run_dir, args.name)
     if not cred.is_file():
-        print(f"ops node: no credentials {cred} (copy RUN/access/{args.name}.json, mode 0600)", file=sys.stderr)
+        print(f"ops node: no credentials {cred} (copy RUN/access/{args.name}.json, mode 0600)",
+              file=sys.stderr)
         return 2
     for var in (ENV_LISTEN, ENV_ACCESS_DIR):
         os.environ.pop(var, None)

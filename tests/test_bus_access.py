@@ -17,7 +17,6 @@ import pytest
 import zenoh
 
 from bus import access, keys
-from bus.codec import decode
 from bus.lifecycle import Control, Liveliness, Outlet, PassiveSubscriber
 from bus.messages import Desired, DriverCommand, MocapPose, OpsEvent
 from bus.session import access_configs, env_for, open_session
@@ -101,8 +100,9 @@ class Run:
         self.procs = []
         with open(self.router_log, "wb") as log:
             self.router = subprocess.Popen(
-                [sys.executable, "-m", "bus.router", "--run-id", self.run_id, "--access-dir", str(self.access),
-                 "--listen", router_cfg.listen[0]], stdout=log, stderr=subprocess.STDOUT,
+                [sys.executable, "-m", "bus.router", "--run-id", self.run_id,
+                 "--access-dir", str(self.access), "--listen", router_cfg.listen[0]],
+                stdout=log, stderr=subprocess.STDOUT,
                 env={**os.environ, **(log_env or {})})
         wait_for_line(self.router_log, "router listening on", self.router)
         self.ctl = Control(self.run_id, self.as_("ops"))
@@ -119,8 +119,8 @@ class Run:
 
     def spawn_driver(self, path, log):
         env = {**os.environ, **env_for(self.client, str(self.access))}
-        proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", self.run_id],
-                                env=env, stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path),
+                                 "--run-id", self.run_id], env=env, stdout=log, stderr=subprocess.STDOUT)
         self.procs.append(proc)
         return proc
 
@@ -171,7 +171,8 @@ def test_another_nodes_credentials_give_no_command_no_arming_no_stop_and_no_toke
         intruder = open_session(run.as_("mocap_bridge"))
         fake_token = intruder.liveliness().declare_token(keys.alive_key(run.run_id, NAME))
         fake_other = intruder.liveliness().declare_token(keys.alive_key(run.run_id, "controller"))
-        bad = Outlet(intruder, run.run_id, "ops", ["ops/control", "ops/events", "driver/command", "mocap/pose"])
+        bad = Outlet(intruder, run.run_id, "ops",
+                     ["ops/control", "ops/events", "driver/command", "mocap/pose"])
         time.sleep(0.5)
         assert run.alive.alive() == set()  # neither token reached the router
         proc = run.spawn_driver(_scenario(tmp_path), log)

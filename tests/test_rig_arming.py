@@ -80,8 +80,8 @@ def event_ns(log: Log, kind: str, text: str) -> int:
 
 
 def test_arm_when_publishing_latch_rearm_and_estop(tmp_path):
-    proc, run_dir = start_run(tmp_path, 20.0, 'faults.events=[{kind = "pause", node = "controller", at_s = 2.0, '
-                                             'duration_s = 0.5}]')
+    pause = 'faults.events=[{kind = "pause", node = "controller", at_s = 2.0, duration_s = 0.5}]'
+    proc, run_dir = start_run(tmp_path, 20.0, pause)
     try:
         wait_for_event(run_dir, lambda e: "disarmed until the operator re-arms" in e.text)
         time.sleep(1.0)  # fresh commands are back; the driver must stay disarmed

@@ -72,7 +72,8 @@ class DriverNode:
         now = t if self.lockstep else self._seconds(base_ns())
         command, torque, reference, stale, age, event = d.step(now)
         if event:
-            latched = "; disarmed until the operator re-arms (ops arm)" if event == "tripped" and d.latched else ""
+            latched = ("; disarmed until the operator re-arms (ops arm)"
+                       if event == "tripped" and d.latched else "")
             events.append(OpsEvent(kind="info", node=NAME, tick=tick,
                                    text=f"watchdog {event}: desired age {age:.3f} s "
                                         f"(timeout {d.watchdog.timeout_s:g} s){latched}"))
