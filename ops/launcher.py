@@ -285,6 +285,9 @@ class Supervisor:
         if want <= self.published:
             link.event("arm", "thruster_driver", "every node alive and publishing")
             self.armed = True
+            watch = getattr(link, "watch", None)
+            if watch is not None:
+                watch(())  # the supervisor's drain stays as light as in lockstep
 
     def _wait_disarmed(self, link: RunLink, timeout_s: float = DISARM_WAIT_S) -> None:
         """After a disarm: wait (at most `timeout_s`) until the driver has published a disarmed command, so
@@ -292,6 +295,9 @@ class Supervisor:
         if not self.realtime or "thruster_driver" not in self.procs \
                 or self.procs["thruster_driver"].poll() is not None:
             return
+        watch = getattr(link, "watch", None)
+        if watch is not None:
+            watch(("driver/command",))
         end = time.monotonic() + timeout_s
         while not self.disarmed_seen and time.monotonic() < end:
             time.sleep(POLL_S / 4)
@@ -470,8 +476,9 @@ class BusLink:
 
     WATCHED = ("clock", "ops/events", "plant/truth", "controller/telemetry")
     REALTIME = ("mocap/pose", "driver/command")
-    """Watched too in real time: what arming waits for (ARM_WAITS_FOR) and a stop's disarmed command (in
-    lockstep the plant cannot step without the driver's next command, which is disarmed)."""
+    """Watched too in real time until the driver is armed: what arming waits for (ARM_WAITS_FOR); `watch`
+    changes them (a stop watches ``driver/command`` for the disarmed command; in lockstep the plant cannot
+    step without the driver's next command, which is disarmed)."""
 
     def __init__(self, run_id: str, config: Any, realtime: bool = False):
         from bus import keys
@@ -479,8 +486,11 @@ class BusLink:
 
         self.run_id = run_id
         self.control = Control(run_id, config)
-        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED + (self.REALTIME if realtime else ())]
+        watched = [keys.key(run_id, suffix) for suffix in self.WATCHED]
         self.sub = PassiveSubscriber(self.control.session, run_id, watched)
+        self.extra = None
+        if realtime:
+            self.watch(self.REALTIME)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
 
@@ -503,12 +513,27 @@ class BusLink:
     def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
         self.control.event(kind, node=node, text=text, tick=tick)
 
+    def watch(self, suffixes: Sequence[str]) -> None:
+        """Watch `suffixes` besides `WATCHED` from now on (none: stop watching them)."""
+        from bus import keys
+        from bus.lifecycle import PassiveSubscriber
+
+        if self.extra is not None:
+            self.extra.close()
+            self.extra = None
+        if suffixes:
+            exprs = [keys.key(self.run_id, s) for s in suffixes]
+            self.extra = PassiveSubscriber(self.control.session, self.run_id, exprs)
+
     def drain(self) -> list[tuple[str, bytes]]:
         n = len(self._prefix)
-        return [(key[n:], payload) for key, payload, _ in self.sub.drain() if key.startswith(self._prefix)]
+        items = self.sub.drain() + (self.extra.drain() if self.extra is not None else [])
+        return [(key[n:], payload) for key, payload, _ in items if key.startswith(self._prefix)]
 
     def close(self) -> None:
         try:
+            if self.extra is not None:
+                self.extra.close()
             self.sub.close()
         finally:
             self.control.close()

@@ -27,6 +27,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
+from bus.clock import base_ns
 from bus.messages import TOPICS
 from ops import launcher
 from ops import scenario as scenarios
@@ -207,8 +208,8 @@ class ManualRig:
         return start_ns
 
     def kill(self, name: str) -> int:
-        """SIGKILL one node's process group; the CLOCK_MONOTONIC instant of the kill [ns]."""
-        t = time.monotonic_ns()
+        """SIGKILL one node's process group; the instant of the kill on the time base (bus.clock.base_ns) [ns]."""
+        t = base_ns()
         os.killpg(self.procs[name].pid, signal.SIGKILL)
         self.procs[name].wait(timeout=10)
         self.killed_ns[name] = t

@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+from bus.clock import base_ns
 from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber, start_run
 from bus.messages import ClockTick, OpsEvent, RobotSensors
@@ -72,7 +73,7 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
             t0 = time.monotonic()
             start_ns = start_run(ctl, ["plant", "controller", "driver"], timeout_s=20, delay_s=0.0)
             assert ctl.alive() == {"plant", "controller", "driver"}
-            assert abs(start_ns - time.monotonic_ns()) < 1e9 and time.monotonic() - t0 < 20
+            assert abs(start_ns - base_ns()) < 1e9 and time.monotonic() - t0 < 20
             codes = [p.wait(20) for p in procs]
         finally:
             for p in procs:

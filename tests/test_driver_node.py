@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from bus import keys
+from bus.clock import base_ns
 from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber
 from bus.messages import Desired, DriverCommand, OpsEvent
@@ -153,14 +154,14 @@ def test_realtime_watchdog_on_wall_time(tmp_path):
                                  watchdog_timeout_s=0.1))
     try:
         start_ns = rig.ctl.start([NAME], delay_s=0.2)
-        while time.monotonic_ns() < start_ns:
+        while base_ns() < start_ns:
             time.sleep(0.001)
         t0 = time.monotonic()
         k = 0
         while time.monotonic() - t0 < 1.0:
             t = time.monotonic() - t0
             if not 0.3 <= t < 0.6:  # a 300 ms gap in the controller's stream
-                rig.out.publish("controller/desired", desired(k, np.full(12, 6.0)), time.monotonic_ns())
+                rig.out.publish("controller/desired", desired(k, np.full(12, 6.0)), base_ns())
             k += 1
             time.sleep(0.01)
         assert rig.proc.wait(timeout=10) == 0, rig.text()

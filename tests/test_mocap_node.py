@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from bus import keys
+from bus.clock import base_ns
 from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber
 from bus.messages import MocapPose, OpsEvent, Truth
@@ -160,7 +161,7 @@ def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
                 start_ns = ctl.start([NAME], delay_s=0.1)
                 k = 0
                 while proc.poll() is None and k < 200:  # truth at ~100 Hz of wall time, x = 0.2 m/s · t
-                    now = time.monotonic_ns()
+                    now = base_ns()
                     if now >= start_ns:
                         m = truth(0)
                         m.tick = k

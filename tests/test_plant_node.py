@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from bus import keys
+from bus.clock import base_ns
 from bus.codec import decode
 from bus.lifecycle import Control, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, Desired, DriverCommand, OpsEvent
@@ -253,12 +254,12 @@ def test_realtime_plant_holds_the_latest_command(tmp_path):
     rig = Rig(tmp_path, path, ["plant_emulator"], ["driver/command"])
     try:
         start_ns = rig.ctl.start(["plant_emulator"], delay_s=0.2)
-        while time.monotonic_ns() < start_ns + 300_000_000:
+        while base_ns() < start_ns + 300_000_000:
             time.sleep(0.01)
         # one command at ~0.3 s, then silence: the plant must keep applying it (zero-order hold)
         rig.out.publish("driver/command", DriverCommand(
             tick=0, thruster_command=[20.0] * 12, joint_torque=[0.0] * 8, joint_reference=[0.0] * 8,
-            armed=True, watchdog=False, desired_age_ns=0), time.monotonic_ns())
+            armed=True, watchdog=False, desired_age_ns=0), base_ns())
         codes = rig.finish()
     finally:
         rig.close()
