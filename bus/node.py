@@ -48,7 +48,7 @@ from bus.inputs import Inputs, Received, listed, tick_outputs
 from bus.lifecycle import Liveliness, Outlet, PassiveSubscriber
 from bus.messages import TOPICS, OpsEvent
 from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
-from bus.session import BusConfig, env_report, open_session
+from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
 CONTROL = "ops/control"
@@ -114,6 +114,8 @@ class Runner:
         self.timeline = Timeline.from_env()
         self._gates_met_ns = 0
         self._first_put_ns = 0
+        self.notes: list[str] = []
+        """Lines reported as ``info`` events once the session is open (e.g. `bus.session.env_report`)."""
 
     def _gate(self, g):
         suffix, offset, every = (tuple(g) + (1,))[:3]
@@ -352,7 +354,7 @@ class Runner:
         latency = CpuLatencyRequest(self.bus.cpu_latency_us)
         try:
             self.open()
-            for note in (sched_note, latency.note, env_report()):
+            for note in (sched_note, latency.note, *self.notes):
                 if note:
                     self.event("info", note)
             # Everything alive now (modules, the model, the node) lives for the whole run: freeze it out of

@@ -48,6 +48,11 @@ def main(name: str, description: str, build: Callable, report: Callable, argv=No
 
     node, kwargs = build(load_scenario(args.scenario, name))
     runner = Runner(node, args.run_id, kwargs.pop("mode"), **kwargs)
+    from bus.session import env_report
+
+    note = env_report(load_scenario(args.scenario, name).get("bus"))
+    if note:
+        runner.notes.append(note)
     code = runner.run()
     print(json.dumps({"node": name, "code": code, "ticks": runner.perf.ticks, **report(node, runner)}),
           flush=True)

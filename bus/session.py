@@ -175,13 +175,21 @@ class BusConfig:
         return cfg
 
 
-def env_report(env: Mapping[str, str] | None = None) -> str:
-    """'' or one line naming the bus settings this process takes from the environment instead of the
-    scenario's ``[bus]`` (so that an override is reported, not silent)."""
+def env_report(section: Mapping[str, Any] | None, env: Mapping[str, str] | None = None) -> str:
+    """'' or one line naming the bus settings this process takes from the environment over the scenario's
+    ``[bus]`` `section`, so that an override is reported, not silent: under ``ops run`` (which sets
+    ``AIAUV_ZENOH_ACCESS_DIR``) the endpoints that replace ones the scenario names; a process started on its
+    own (``ops node``) every setting it takes from the environment."""
     env = os.environ if env is None else env
-    got = [f"{var}={env[var].strip()}" for var in (ENV_LISTEN, ENV_CONNECT, ENV_CREDENTIALS, ENV_ACCESS_DIR)
-           if env.get(var, "").strip()]
-    return f"bus settings from the environment (over the scenario's [bus]): {', '.join(got)}" if got else ""
+    section = section or {}
+    by_launcher = bool(env.get(ENV_ACCESS_DIR, "").strip())
+    got = []
+    for var, key in ((ENV_LISTEN, "listen"), (ENV_CONNECT, "connect"), (ENV_CREDENTIALS, "credentials")):
+        value = env.get(var, "").strip()
+        if value and (not by_launcher or key in section and str(section[key]) != value):
+            got.append(f"{var}={value}" + (f" (the scenario's bus.{key}: {section[key]!r})" if key in section
+                                            else ""))
+    return f"bus settings from the environment over the scenario's [bus]: {', '.join(got)}" if got else ""
 
 
 def resolve(section: Mapping[str, Any] | None = None, env: Mapping[str, str] | None = None) -> BusConfig:

@@ -123,3 +123,16 @@ def test_gossip_gives_a_direct_mesh_that_outlives_the_hub():
             s_hub.close()
         for s in nodes:
             s.close()
+
+
+def test_env_overrides_of_the_scenarios_bus_are_reported():
+    from bus.session import env_report
+
+    launcher = {"AIAUV_ZENOH_ACCESS_DIR": "/r/access", "AIAUV_ZENOH_CONNECT": "tcp/127.0.0.1:7000"}
+    assert env_report({}, launcher) == ""  # ops run's own endpoints over a scenario that names none
+    text = env_report({"connect": ["tcp/10.0.0.2:7447"]}, launcher)
+    assert "AIAUV_ZENOH_CONNECT=tcp/127.0.0.1:7000 (the scenario's bus.connect: ['tcp/10.0.0.2:7447'])" in text
+    alone = {"AIAUV_ZENOH_CONNECT": "tcp/198.18.0.1:7447", "AIAUV_ZENOH_CREDENTIALS": "/r/access/c.json"}
+    text = env_report({}, alone)
+    assert "AIAUV_ZENOH_CONNECT=tcp/198.18.0.1:7447" in text and "AIAUV_ZENOH_CREDENTIALS=/r/access/c.json" in text
+    assert env_report({}, {}) == ""

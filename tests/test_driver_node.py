@@ -151,7 +151,7 @@ def test_disarm_zeroes_and_arm_restores(tmp_path):
 
 def test_realtime_watchdog_on_wall_time(tmp_path):
     rig = Rig(tmp_path, scenario(tmp_path, mode="realtime", duration_s=1.2, armed_on_start=True,
-                                 watchdog_timeout_s=0.1))
+                                 watchdog_timeout_s=0.1, latch_watchdog=False))  # re-arms by itself
     try:
         start_ns = rig.ctl.start([NAME], delay_s=0.2)
         while base_ns() < start_ns:

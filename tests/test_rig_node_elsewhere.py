@@ -56,6 +56,7 @@ def test_the_controller_joins_from_elsewhere_and_the_run_completes(tmp_path):
     assert ticks == list(range(201))
     assert {m.header.source for m in log.decoded("controller/desired")} == {"controller"}
     notes = [e.text for e in log.events("info", "controller") if e.text.startswith("bus settings")]
+    assert not [e for e in log.events("info", "plant_emulator") if e.text.startswith("bus settings")]
     assert notes and "AIAUV_ZENOH_CREDENTIALS=" in notes[0] and f"AIAUV_ZENOH_CONNECT={endpoint}" in notes[0]
 
 
