@@ -113,6 +113,8 @@ def test_real_time_across_the_link_runs_with_input_ages_measured(netns, tmp_path
     assert len(tel) > 200
     ages = np.array([m.input_age_ns["robot/sensors"] for m in tel if "robot/sensors" in m.input_age_ns]) * 1e-6
     assert len(ages) > 200 and np.all(np.isfinite(ages))
-    assert 0.0 <= np.median(ages) < 10.0, np.median(ages)  # the period's sensors, 2 ms phase after the plant
+    # measured: this period's sensors (< 2 ms) on a quiet host, the previous period's (~10.7 ms) when the two
+    # hops through the router take longer than the controller's 2 ms phase; more than 3 periods is broken
+    assert 0.0 <= np.median(ages) < 30.0, np.median(ages)
     offsets = [e.text for e in log.events("info") if e.text.startswith("clock offsets")]
     assert offsets and "controller" in offsets[0]
