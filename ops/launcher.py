@@ -706,11 +706,12 @@ def start_router(run_id: str, run_dir: Path, base: Any, python: str = sys.execut
     return proc, ops_cfg, node_cfg, access_dir
 
 
-def stop_router(proc: subprocess.Popen) -> None:
+def stop_router(proc: subprocess.Popen, grace_s: float = 0.5) -> None:
+    """SIGTERM to the router (every node has stopped: it has nothing to keep), SIGKILL after `grace_s`."""
     if proc.poll() is None:
         proc.terminate()
         try:
-            proc.wait(timeout=3.0)
+            proc.wait(timeout=grace_s)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=3.0)
