@@ -706,7 +706,7 @@ def start_router(run_id: str, run_dir: Path, base: Any, python: str = sys.execut
     return proc, ops_cfg, node_cfg, access_dir
 
 
-def stop_router(proc: subprocess.Popen, grace_s: float = 0.5) -> None:
+def stop_router(proc: subprocess.Popen, grace_s: float = 0.1) -> None:
     """SIGTERM to the router (every node has stopped: it has nothing to keep), SIGKILL after `grace_s`."""
     if proc.poll() is None:
         proc.terminate()
