@@ -49,7 +49,8 @@ def test_commands_follow_the_map_limits_and_watchdog():
             assert c.joint_torque == clamp_torque(np.array(d.joint_torque), 16.0).tolist()
         assert c.joint_reference == [0.1] * 8
         events = [e.text for e in out.get("ops/events", [])]
+        rearmed = ["watchdog rearmed: desired age 0.000 s (timeout 0.1 s)"]
         assert events == (["watchdog tripped: desired age 0.110 s (timeout 0.1 s)"] if k == 110 else
-                          ["watchdog rearmed: desired age 0.000 s (timeout 0.1 s)"] if k in (0, 125) else [])
+                          ["armed: arm from ops", *rearmed] if k == 0 else rearmed if k == 125 else [])
     assert max(max(abs(v) for v in c.thruster_command) for c in sent.values()) == 100.0
     assert node.driver.accepted == 200 - len(gap) and node.driver.watchdog.trips == 1
