@@ -171,7 +171,7 @@ def without_wall_clock(log, suffix):
 def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
     a, b, c = (lab_run(tmp_path, seed) for seed in (7, 7, 8))
     assert a.log.run_ids != b.log.run_ids
-    for suffix in set(TOPICS) - {"ops/events"}:  # ops/events: the runners' wall-clock perf counters
+    for suffix in set(TOPICS) - {"ops/events", "ops/control"}:  # wall-clock perf counters, stamps
         pa, pb = without_wall_clock(a.log, suffix), without_wall_clock(b.log, suffix)
         assert len(pa) == expected_count(a.resolved, suffix)
         assert pa == pb, f"{suffix}: same seed, different payloads"
