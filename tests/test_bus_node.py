@@ -205,7 +205,7 @@ class Ticker:
 class HalfRate:
     name = "half"
     rate_hz = 50.0
-    subscriptions = {"clock": ClockTick, "ops/events": OpsEvent}
+    subscriptions = {"clock": ClockTick, "ops/control": OpsEvent}
     publications = {}
     gates = [("clock", 0)]
 
@@ -214,7 +214,7 @@ class HalfRate:
 
     def on_tick(self, tick, t, inputs):
         self.seen[tick] = ([r.msg.tick for r in inputs.new["clock"]],
-                           [r.msg.kind for r in inputs.new["ops/events"] if r.msg.kind == "arm"],
+                           [r.msg.kind for r in inputs.new["ops/control"] if r.msg.kind == "arm"],
                            inputs.latest["clock"].age_ns, t)
         return {}
 
