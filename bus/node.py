@@ -41,7 +41,7 @@ import threading
 import time
 
 from bus import keys
-from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, realtime_scheduling
+from bus.clock import Clock, CpuLatencyRequest, LockstepClock, RealTimeClock, base_ns, realtime_scheduling
 from bus.codec import DecodeError, decode, peek_tick
 from bus.inbox import Inbox
 from bus.inputs import Inputs, Received, listed, tick_outputs
@@ -51,6 +51,8 @@ from bus.perf import TRACE_COLUMNS, TRACE_ENV, Perf, Timeline
 from bus.session import BusConfig, open_session
 
 EXIT_OK, EXIT_ERROR, EXIT_STALL, EXIT_NO_START = 0, 1, 3, 4
+CONTROL = "ops/control"
+"""The key suffix of the commands a runner obeys (start, stop) and hands to a node that subscribes to it."""
 
 
 class Stall(RuntimeError):
@@ -79,7 +81,7 @@ class Runner:
                     raise ValueError(f"node {self.name}: {what} {suffix!r} must carry "
                                      f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}")
         self.gates = [self._gate(g) for g in getattr(node, "gates", ())]
-        self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, "ops/events")}  # for DecodeErrors
+        self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, CONTROL)}  # for DecodeErrors
         rate = float(node.rate_hz)
         if not math.isfinite(rate) or rate <= 0:
             raise ValueError(f"node {self.name}: rate_hz must be positive, got {node.rate_hz!r}")
@@ -95,7 +97,7 @@ class Runner:
                 if not 0.0 <= phase < 1.0 / rate:
                     raise ValueError(f"node {self.name}: bus.phase_s.{self.name} = {phase:g} s must be in "
                                      f"[0, its period {1.0 / rate:g} s)")
-                clock = RealTimeClock(1.0 / rate, offset_s=phase)
+                clock = RealTimeClock(1.0 / rate, offset_s=phase, monotonic_ns=base_ns)
         self.clock, self.lockstep = clock, clock.lockstep
         self.budget_ns = round(1e9 / rate)
         self.perf = Perf()
@@ -112,6 +114,8 @@ class Runner:
         self.timeline = Timeline.from_env()
         self._gates_met_ns = 0
         self._first_put_ns = 0
+        self.notes: list[str] = []
+        """Lines reported as ``info`` events once the session is open (e.g. `bus.session.env_report`)."""
 
     def _gate(self, g):
         suffix, offset, every = (tuple(g) + (1,))[:3]
@@ -126,9 +130,9 @@ class Runner:
         """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8). Data
         topics arrive through Zenoh FIFO channels read on this thread, ops/events through a callback
         (`bus.inbox.Inbox`)."""
-        self.session = open_session(self.bus)
-        data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != "ops/events"}
-        self.inbox = Inbox(self.session, data, ("ops/events", keys.key(self.run_id, "ops/events")))
+        self.session = open_session(self.bus, self.name)
+        data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != CONTROL}
+        self.inbox = Inbox(self.session, data, (CONTROL, keys.key(self.run_id, CONTROL)))
         self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"],
                              check="first" if self.lockstep else "always",
                              drop=() if self.lockstep else self.pubs)  # real time: never wait for a peer
@@ -155,11 +159,11 @@ class Runner:
     # --- events ------------------------------------------------------------------------------------------
     def event(self, kind: str, text: str = "", tick: int = 0, node: str | None = None) -> None:
         msg = OpsEvent(kind=kind, node=self.name if node is None else node, text=text, tick=max(tick, 0))
-        self.outlet.publish("ops/events", msg, time.monotonic_ns())
+        self.outlet.publish("ops/events", msg, base_ns())
 
     def _ingest(self, item) -> None:
         suffix, payload, recv_ns = item
-        tp = OpsEvent if suffix == "ops/events" else self.subs[suffix]
+        tp = OpsEvent if suffix == CONTROL else self.subs[suffix]
         try:
             msg = decode(tp, payload, self._topic[suffix])
         except DecodeError as exc:
@@ -177,12 +181,15 @@ class Runner:
                 else:
                     self._deliver(suffix, None, tick)
             return
-        if suffix == "ops/events":
+        if suffix == CONTROL:  # commands: from ops alone (bus.access), never from ops/events
             if msg.node in ("", self.name):
                 if msg.kind == "start" and self.start_event is None:
                     self.start_event = msg
                 elif msg.kind == "stop":
                     self.stop_requested, self.stop_reason = True, msg.text or "stop event"
+                elif msg.kind == "probe":  # the launcher's clock probe: answer at once, stamped base_ns()
+                    self.outlet.publish("ops/events", OpsEvent(kind="probe", node=self.name,
+                                                               start_ns=msg.start_ns), base_ns())
             if suffix not in self.subs:
                 return
         r = Received(msg, recv_ns)
@@ -297,7 +304,7 @@ class Runner:
         if self.lockstep:
             if dt > self.budget_ns:
                 self.perf.deadline_misses += 1
-        elif time.monotonic_ns() > self.clock.deadline_ns(k + 1):
+        elif self.clock.now_ns() > self.clock.deadline_ns(k + 1):
             self.perf.deadline_misses += 1
 
     def _publish(self, out: dict | None, stamp: int, where: str) -> None:
@@ -348,7 +355,7 @@ class Runner:
         latency = CpuLatencyRequest(self.bus.cpu_latency_us)
         try:
             self.open()
-            for note in (sched_note, latency.note):
+            for note in (sched_note, latency.note, *self.notes):
                 if note:
                     self.event("info", note)
             # Everything alive now (modules, the model, the node) lives for the whole run: freeze it out of
@@ -363,9 +370,9 @@ class Runner:
                     self.event("error", str(exc))
                     print(f"{self.name}: {exc}", file=sys.stderr)
                     return EXIT_NO_START
-                start_ns = self.start_event.start_ns if self.start_event else time.monotonic_ns()
+                start_ns = self.start_event.start_ns if self.start_event else base_ns()
             else:
-                start_ns = time.monotonic_ns()
+                start_ns = base_ns()
             self.clock.begin(start_ns)
             if hasattr(self.node, "on_start"):
                 self.node.on_start(start_ns)

@@ -14,6 +14,8 @@
     ops analyze CAMPAIGN_DIR [--reanalyze]   campaign.csv and campaign.md (ops.campaign_report)
     ops monitor RUN_ID [--rerun ...]         attach Rerun to a live run (ops.monitor)
     ops replay FILE.mcap [--rerun ...]       send a finished log to Rerun (ops.monitor)
+    ops estop RUN / ops arm RUN              disarm / re-arm the driver of a live run (ops.operate)
+    ops node NAME --run RUN --connect EP     one rig node on its own, e.g. on another computer (ops.operate)
     ops export RUN --ros2 OUT.mcap           the log as ROS 2 messages (ops.export; extra [ros2])
     ops --version
 
@@ -106,7 +108,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(sc.summary(), file=sys.stderr)
     outcome, run_dir = launcher.run_scenario(
-        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet
+        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet,
+        without=tuple(args.without),
     )
     mcap = run_dir / launcher.MCAP_NAME
     analysis_failed = False
@@ -277,6 +280,8 @@ def find_live_run(run: str, runs_dir: str) -> tuple[str, dict, object]:
         scenario = json.loads((run_dir / "scenario.json").read_text())
     if (run_dir / BUS_FILE).is_file():
         bus = from_mapping(BusConfig, json.loads((run_dir / BUS_FILE).read_text()), "bus")
+        if (run_dir / "access" / "monitor.json").is_file():  # bus.access: join as the monitor
+            bus = bus.for_process("monitor", {"AIAUV_ZENOH_ACCESS_DIR": str(run_dir / "access")})
     return run_id, scenario, bus
 
 
@@ -372,6 +377,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true",
                    help="exit 1 when the run is degraded (diverged, left the volume, saturated, refused input)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--without", action="append", default=[], metavar="NODE",
+                   help="do not start NODE here: wait for it (`ops node NODE ...` on another computer)")
     add_json_flag(sub.add_parser("scenarios", help="list the scenarios"))
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
     c = sub.add_parser("campaign", help="run a campaign: a matrix of runs and its table (docs/campaigns.md)")
@@ -395,7 +402,16 @@ def parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export", help="write a run's log in another ecosystem's format")
     ex.add_argument("run", help="run directory or .mcap file")
     ex.add_argument("--ros2", metavar="OUT.mcap", help="ROS 2 messages (tf, joint states, poses, wrench)")
+    from ops import operate
+
+    operate.add_parsers(sub)
     return p
+
+
+def _operate_commands() -> dict:
+    from ops import operate
+
+    return operate.COMMANDS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -417,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
             "campaign": cmd_campaign,
             "campaigns": cmd_campaigns,
             "export": cmd_export,
+            **_operate_commands(),
         }[args.command](args)
     except ConfigError as exc:
         print(f"ops {args.command}: {exc}", file=sys.stderr)

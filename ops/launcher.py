@@ -54,6 +54,11 @@ STOP_RANKS = {
     "monitor": 2,
     "recorder": 3,
 }
+ARM_WAITS_FOR = {"plant_emulator": "clock", "mocap_bridge": "mocap/pose",
+                 "controller": "controller/telemetry", "thruster_driver": "driver/command"}
+"""Real time: the topic of each rig node the launcher must have received before it arms the driver."""
+DISARM_WAIT_S = 0.5
+"""How long a stop waits for the driver's first disarmed command before it signals the processes."""
 GRACE_S = {"normal": (2.0, 2.0, 3.0, 5.0), "failed": (0.25, 0.25, 0.3, 0.8)}
 """SIGTERM -> SIGKILL grace per stop rank; a failed run stops fast (the issue: exit within 2 s)."""
 
@@ -136,6 +141,9 @@ class Supervisor:
         progress: bool = True,
         out=None,
         hang_timeout_s: float = 0.0,
+        realtime: bool = False,
+        external: Sequence[str] = (),
+        clock_offset_bound_s: float | None = None,
     ):
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
@@ -166,6 +174,15 @@ class Supervisor:
         self._t0 = time.monotonic()
         self._last_plain = 0.0
         self._display: Display | None = None
+        self.realtime = realtime
+        self.external = tuple(external)
+        self.clock_offset_bound_s = clock_offset_bound_s
+        """Real time: each node's clock offset is measured before start and checked against this bound."""
+        self.clock_offsets: dict[str, tuple[int, int]] = {}
+        """Nodes started elsewhere (`ops node`): waited for at the start barrier, not spawned here."""
+        self.armed = False
+        self.published: set[str] = set()
+        self.disarmed_seen = False
 
     # -- processes --------------------------------------------------------------------------------------
     def spawn(self) -> None:
@@ -321,6 +338,58 @@ class Supervisor:
                 continue
             return node, f"{what} (log: logs/{node}.log)"
         return None
+    # -- time base --------------------------------------------------------------------------------------
+    def _check_clocks(self, link: RunLink, names: Sequence[str]) -> str:
+        """Real time: measure each node's clock offset (`bus.lifecycle.Control.probe`), log it as an event,
+        and give the failure reason when a node does not answer or is beyond the bound ('' otherwise)."""
+        from bus.clock import check_offsets
+
+        probe = getattr(link, "probe", None)
+        if self.clock_offset_bound_s is None or probe is None:
+            return ""
+        names = [n for n in names if n in ARM_WAITS_FOR]  # the rig's runners (the recorder does not answer)
+        self.clock_offsets = probe(names)
+        link.event("info", "", "clock offsets [ns, round trip ns]: " + json.dumps(self.clock_offsets,
+                                                                                 sort_keys=True))
+        silent = sorted(set(names) - set(self.clock_offsets))
+        if silent:
+            self.outcome.failed_node = silent[0]
+            return f"no answer to the clock probe from {', '.join(silent)}"
+        reason = check_offsets(self.clock_offsets, self.clock_offset_bound_s)
+        if reason:
+            self.outcome.failed_node = max(self.clock_offsets, key=lambda n: abs(self.clock_offsets[n][0]))
+        return reason
+
+    # -- arming -----------------------------------------------------------------------------------------
+    def _arm_when_publishing(self, link: RunLink) -> None:
+        """Real time: arm the driver once every rig node of this run has published (`ARM_WAITS_FOR`)."""
+        if self.armed or not self.realtime:
+            return
+        names = {s.name for s in self.specs} | set(self.external)
+        want = {ARM_WAITS_FOR[n] for n in names if n in ARM_WAITS_FOR}
+        if want <= self.published:
+            link.event("arm", "thruster_driver", "every node alive and publishing")
+            self.armed = True
+            watch = getattr(link, "watch", None)
+            if watch is not None:
+                watch(())  # the supervisor's drain stays as light as in lockstep
+
+    def _wait_disarmed(self, link: RunLink, timeout_s: float = DISARM_WAIT_S) -> None:
+        """After a disarm: wait (at most `timeout_s`) until the driver has published a disarmed command, so
+        that the plant's latest command is zero before anything is stopped."""
+        if not self.realtime or "thruster_driver" not in self.procs \
+                or self.procs["thruster_driver"].poll() is not None:
+            return
+        watch = getattr(link, "watch", None)
+        if watch is not None:
+            watch(("driver/command",))
+        end = time.monotonic() + timeout_s
+        while not self.disarmed_seen and time.monotonic() < end:
+            time.sleep(POLL_S / 4)
+            for suffix, payload in link.drain():
+                self.progress.feed(suffix, payload)
+                if suffix == "driver/command" and b'"armed":false' in payload:
+                    self.disarmed_seen = True
 
     # -- the run ----------------------------------------------------------------------------------------
     def _pump(self, link: RunLink) -> str:
@@ -331,6 +400,9 @@ class Supervisor:
             if node is not None:
                 self._last_output[node] = now
             self.progress.feed(suffix, payload)
+            self.published.add(suffix)
+            if suffix == "driver/command" and b'"armed":false' in payload:
+                self.disarmed_seen = True
         while self.progress.events:
             ev = self.progress.events.pop(0)
             if ev.kind in ("stall", "error"):
@@ -362,7 +434,7 @@ class Supervisor:
                 d = self.dead_child(started=False)
                 return d[1] if d else ""
 
-            waiting = [s.name for s in self.specs if s.alive_token]
+            waiting = [s.name for s in self.specs if s.alive_token] + list(self.external)
             missing = link.wait_alive(waiting, self.start_timeout_s, abort)
             dead = self.dead_child(started=False)
             if dead:
@@ -375,10 +447,18 @@ class Supervisor:
                     f"(see logs/{missing[0]}.log)"
                 )
                 return out
+            reason = self._check_clocks(link, waiting)
+            if reason:
+                out.reason = reason
+                return out
             time.sleep(SETTLE_S)
-            # Arm before start: the driver holds the event until its tick 0, so every run arms at tick 0
-            # (sent after start, it could land at tick 0 or 1 depending on scheduling: not deterministic).
-            link.event("arm", "thruster_driver")
+            # Lockstep: arm before start: the driver holds the event until its tick 0, so every run arms at
+            # tick 0 (sent after start, it could land at tick 0 or 1: not deterministic), and its tick 0 runs
+            # only once every node upstream has published tick 0 (the gates). Real time: arm once every node
+            # is alive and has published (ARM_WAITS_FOR), see _arm_when_publishing.
+            if not self.realtime:
+                link.event("arm", "thruster_driver", "every node alive; lockstep gates: armed from tick 0")
+                self.armed = True
             link.start()
             self.progress.started_wall = time.monotonic()
             self.progress.last_progress_wall = time.monotonic()
@@ -409,6 +489,7 @@ class Supervisor:
                 if hung:
                     out.failed_node, out.reason = hung
                     return out
+                self._arm_when_publishing(link)
                 rig = [s for s in self.specs if s.exits_at_end]
                 counted = [s for s in rig if s.name not in self._tolerated]  # a tolerated one is stopped
                 if counted and all(self.procs[s.name].poll() == 0 for s in counted):
@@ -450,7 +531,9 @@ class Supervisor:
             try:
                 if link is not None:
                     try:
+                        self.disarmed_seen = False
                         link.event("disarm", "thruster_driver", out.reason)
+                        self._wait_disarmed(link)
                         # the run status, for the log itself (ops.recorder attaches it as status.json)
                         link.event("info", "recorder", json.dumps({
                             "ok": out.ok, "reason": out.reason, "failed_node": out.failed_node,
@@ -514,10 +597,14 @@ class BusLink:
     0.6 ms of CPU per tick on 2 cores for the whole key space, a tenth of the rig's real-time factor)."""
 
     WATCHED = ("clock", "ops/events", "plant/truth", "controller/telemetry")
-    HANG_WATCHED = ("mocap/pose", "driver/command")
+    REALTIME = ("mocap/pose", "driver/command")
+    """Watched too in real time until the driver is armed: what arming waits for (ARM_WAITS_FOR); `watch`
+    changes them (a stop watches ``driver/command`` for the disarmed command; in lockstep the plant cannot
+    step without the driver's next command, which is disarmed)."""
+    HANG_WATCHED = REALTIME
     """Watched too when hangs are detected (real time): every rig node's output (`OUTPUTS`)."""
 
-    def __init__(self, run_id: str, config: Any, watch_hangs: bool = False):
+    def __init__(self, run_id: str, config: Any, realtime: bool = False, watch_hangs: bool = False):
         from bus import keys
         from bus.lifecycle import Control, PassiveSubscriber
 
@@ -527,6 +614,9 @@ class BusLink:
         topics = self.WATCHED + (self.HANG_WATCHED if watch_hangs else ())
         watched = [keys.key(run_id, suffix) for suffix in topics]
         self.sub = PassiveSubscriber(self.control.session, run_id, watched)
+        self.extra = None
+        if realtime:
+            self.watch(self.REALTIME)
         self._prefix = keys.run_prefix(run_id) + "/"
         self._nodes: list[str] = []
 
@@ -553,15 +643,33 @@ class BusLink:
             self.control.event("arm", node=name)
         return True
 
+    def probe(self, names: Sequence[str]) -> dict[str, tuple[int, int]]:
+        return self.control.probe(names)
+
     def event(self, kind: str, node: str = "", text: str = "", tick: int = 0) -> None:
         self.control.event(kind, node=node, text=text, tick=tick)
 
+    def watch(self, suffixes: Sequence[str]) -> None:
+        """Watch `suffixes` besides `WATCHED` from now on (none: stop watching them)."""
+        from bus import keys
+        from bus.lifecycle import PassiveSubscriber
+
+        if self.extra is not None:
+            self.extra.close()
+            self.extra = None
+        if suffixes:
+            exprs = [keys.key(self.run_id, s) for s in suffixes]
+            self.extra = PassiveSubscriber(self.control.session, self.run_id, exprs)
+
     def drain(self) -> list[tuple[str, bytes]]:
         n = len(self._prefix)
-        return [(key[n:], payload) for key, payload, _ in self.sub.drain() if key.startswith(self._prefix)]
+        items = self.sub.drain() + (self.extra.drain() if self.extra is not None else [])
+        return [(key[n:], payload) for key, payload, _ in items if key.startswith(self._prefix)]
 
     def close(self) -> None:
         try:
+            if self.extra is not None:
+                self.extra.close()
             self.sub.close()
         finally:
             self.control.close()
@@ -646,6 +754,7 @@ def run_scenario(
     progress: bool = True,
     out=None,
     run_id: str | None = None,
+    without: Sequence[str] = (),
 ) -> tuple[Outcome, Path]:
     """Launch one validated `ops.scenario.Scenario`: write the run directory (resolved scenario, logs,
     processes.json, status.json, run.mcap), supervise, stop. Returns (outcome, run directory). `run_id`
@@ -671,13 +780,34 @@ def run_scenario(
                                         rerun_target=rerun_target)
         return outcome, run_dir
     base = scenario.configs.get("bus") or BusConfig()
-    hub, node_cfg = launcher_configs(base=base)
-    env = {**env_for(node_cfg), "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
-    # How an outside process (`ops monitor RUN_ID`, `python -m bus.echo`) joins this run while it is live.
+    router = None
+    if base.connect:
+        print(f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects "
+              "to the run's own endpoint", file=out or sys.stderr)
+    if base.access_control:  # bus.access: credentials per run, a router that authenticates and filters
+        router, hub, node_cfg, access_dir = start_router(run_id, run_dir, base)
+        env = env_for(node_cfg, str(access_dir))
+    else:
+        hub, node_cfg = launcher_configs(base=base)
+        env = env_for(node_cfg)
+    env = {**env, "PYTHONUNBUFFERED": "1", "RERUN_DISABLE_ANALYTICS": "1"}
+    # How an outside process (`ops monitor RUN_ID`, `python -m bus.echo`) joins this run while it is live: the
+    # endpoints, no secret (the credentials are in RUN/access/, which only the run's user can read).
     (run_dir / BUS_FILE).write_text(json.dumps(to_mapping(node_cfg), indent=2) + "\n")
     s = scenario.scenario
+    unknown = sorted(set(without) - set(RIG))
+    if unknown:
+        raise ValueError(f"--without: not a rig node: {', '.join(unknown)} (nodes: {', '.join(RIG)})")
+    specs = [sp for sp in plan(run_id, run_dir, resolved, rerun, rerun_target) if sp.name not in without]
+    if without:
+        endpoint = ", ".join(node_cfg.connect)
+        for name in without:
+            print(f"waiting for {name}: on its computer, with a copy of {run_dir} (scenario.json, "
+                  f"access/{name}.json): ops node {name} --run {run_id} --connect {endpoint} (this host's "
+                  "address in place of 127.0.0.1: [bus] listen = [\"tcp/0.0.0.0:PORT\"] in the scenario)",
+                  file=out or sys.stderr, flush=True)
     sup = Supervisor(
-        plan(run_id, run_dir, resolved, rerun, rerun_target),
+        specs,
         run_dir,
         duration_s=s.duration_s,
         period_s=scenario.rates.period_s,
@@ -688,6 +818,59 @@ def run_scenario(
         progress=progress,
         out=out,
         hang_timeout_s=s.hang_timeout_s if s.mode == "realtime" else 0.0,
+        realtime=s.mode == "realtime",
+        external=tuple(without),
+        clock_offset_bound_s=base.clock_offset_bound_s if s.mode == "realtime" else None,
     )
-    outcome = sup.run(lambda: BusLink(run_id, hub, watch_hangs=s.mode == "realtime"))
+    try:
+        outcome = sup.run(lambda: BusLink(run_id, hub, realtime=s.mode == "realtime",
+                                          watch_hangs=s.mode == "realtime"))
+    finally:
+        if router is not None:
+            stop_router(router)
     return outcome, run_dir
+
+
+ROUTER_START_S = 10.0
+
+
+def start_router(run_id: str, run_dir: Path, base: Any, python: str = sys.executable):
+    """Credentials for the run (``RUN/access/``, 0700) and its router (``python -m bus.router``, log
+    ``RUN/logs/router.log``), waited for until it listens. Returns (process, the launcher's config with the
+    ``ops`` credentials, every node's config, the access directory); RuntimeError naming the log if the router
+    does not come up."""
+    from bus.access import credentials_path, write_credentials
+    from bus.session import access_configs
+
+    access_dir = write_credentials(run_dir)
+    router_cfg, node_cfg = access_configs(base=base)
+    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
+    log_path = run_dir / "logs" / "router.log"
+    argv = [python, "-m", "bus.router", "--run-id", run_id, "--access-dir", str(access_dir)]
+    for ep in router_cfg.listen:
+        argv += ["--listen", ep]
+    if not base.low_latency:
+        argv.append("--no-low-latency")
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True, preexec_fn=_die_with_parent,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    end = time.monotonic() + ROUTER_START_S
+    while b"router listening on" not in log_path.read_bytes():
+        if proc.poll() is not None or time.monotonic() > end:
+            stop_router(proc)
+            raise RuntimeError(f"the run's router did not start (log: {log_path})")
+        time.sleep(0.02)
+    ops_cfg = dataclasses.replace(node_cfg, credentials=str(credentials_path(run_dir, "ops")))
+    return proc, ops_cfg, node_cfg, access_dir
+
+
+def stop_router(proc: subprocess.Popen, grace_s: float = 0.1) -> None:
+    """SIGTERM to the router (every node has stopped: it has nothing to keep), SIGKILL after `grace_s`."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=3.0)

@@ -528,7 +528,7 @@ def main(argv: list[str] | None = None) -> int:
 
     mode = resolved.get("scenario", {}).get("mode", "lockstep")
     realtime_scheduling(bus.lockstep_priority if mode == "lockstep" else bus.realtime_priority)
-    session = open_session(bus)
+    session = open_session(bus, "recorder")
     write_error = ""
     try:
         sub = PassiveSubscriber(session, args.run_id)

@@ -213,7 +213,7 @@ class Ticker:
 class HalfRate:
     name = "half"
     rate_hz = 50.0
-    subscriptions = {"clock": ClockTick, "ops/events": OpsEvent}
+    subscriptions = {"clock": ClockTick, "ops/control": OpsEvent}
     publications = {}
     gates = [("clock", 0)]
 
@@ -222,7 +222,7 @@ class HalfRate:
 
     def on_tick(self, tick, t, inputs):
         self.seen[tick] = ([r.msg.tick for r in inputs.new["clock"]],
-                           [r.msg.kind for r in inputs.new["ops/events"] if r.msg.kind == "arm"],
+                           [r.msg.kind for r in inputs.new["ops/control"] if r.msg.kind == "arm"],
                            inputs.latest["clock"].age_ns, t)
         return {}
 
@@ -348,7 +348,7 @@ def test_after_tick_outputs_follow_on_ticks_with_the_same_stamp(tmp_path, monkey
         assert not th.is_alive()
         samples = collect(sub, lambda g: sum(k.endswith("/clock") for k, _, _ in g) >= 8, what="8 clocks")
         got = [(k.rsplit("/", 1)[-1], json.loads(p)) for k, p, _ in samples
-               if not k.endswith("ops/events") or json.loads(p)["text"] == "after"]
+               if not k.endswith(("ops/events", "ops/control")) or json.loads(p)["text"] == "after"]
     assert logic.after == list(range(8))
     data = [(name, m["tick"], m["header"]["stamp_ns"]) for name, m in got]
     expected = []

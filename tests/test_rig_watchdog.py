@@ -1,9 +1,10 @@
 """The driver's watchdog end to end (issue 4): the rig in real time, lab profile (the slightly heavy robot
 needs thrust to hold its depth), the controller killed with SIGKILL mid-run while everything else keeps
-running; the thruster driver commands zero thrust after the kill, flagged as the watchdog's doing (still
-armed), not before the last desired command is older than the timeout, and keeps it zero to the end of the
-run. Before the kill the watchdog is set only where the driver saw a stale desired command (a stall it
-reports as a trip); each trip is said once on ops/events.
+running; the thruster driver commands zero thrust after the kill, flagged as the watchdog's doing, not
+before the last desired command is older than the timeout; the trip latches (issue 12): from the first trip on
+the driver is disarmed, zero thrust and torque to the end of the run. The watchdog flag is set exactly where
+the driver saw a stale desired command; a stall before the kill (a busy host) is a trip too, reported, and
+latches as early; each trip is said once on ops/events.
 
 The scenario's watchdog timeout is 50 ms: the driver zeroes thrust when the last desired command is older than
 the timeout, checked on its own 100 Hz ticks, so on a quiet host the zero command comes about timeout + one
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from rig_helpers import ManualRig, load
 from waiting import collect
+
 
 pytestmark = pytest.mark.slow
 
@@ -57,32 +59,28 @@ def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp
     after = [m for m in commands if m.header.stamp_ns > kill_ns]
     assert len(after) > 50  # the driver ran on both sides of the kill
     # before: the controller's commands went through, armed, real thrust (holding depth); all along the run
-    # the watchdog is set on exactly the commands whose desired was older than the timeout (a controller
-    # that stalled on a busy host, or the dead one), once the first desired has arrived
+    # the watchdog is set on exactly the commands whose desired was older than the timeout
     armed = [m for m in before if m.armed]
     assert sum(not m.watchdog for m in armed) >= GOOD_BEFORE_KILL
     first_fresh = next(i for i, m in enumerate(commands) if m.armed and not m.watchdog)
-    for m in commands[first_fresh:]:
+    run = commands[first_fresh:]
+    for m in run:
         assert m.watchdog == (m.desired_age_ns * 1e-9 > WATCHDOG_S + 1e-9), m
-    late_before = armed[len(armed) // 2:]
-    assert np.median([np.abs(m.thruster_command).max() for m in late_before if not m.watchdog]) > 1.0
-    # after the controller's last message: the first zero-thrust command, from the watchdog, armed; after the
-    # kill, unless the controller had already stalled for longer than the timeout before it
+    good = [m for m in armed if not m.watchdog]
+    assert np.median([np.abs(m.thruster_command).max() for m in good[len(good) // 2:]]) > 1.0
+    # the first trip latches: from it on disarmed, zero thrust and torque, to the end of the run
+    first = next(i for i, m in enumerate(run) if m.watchdog)
+    zero = run[first]
+    assert all(m.armed for m in run[:first])
+    assert all(not m.armed and not any(m.thruster_command) and not any(m.joint_torque) for m in run[first:])
+    assert zero.desired_age_ns * 1e-9 > WATCHDOG_S  # it is the watchdog's
+    # the kill's trip: not before the last desired is older than the timeout, and stale to the end
     tail = [m for m in commands if m.header.stamp_ns > last_desired_ns]
-    first = next(i for i, m in enumerate(tail) if m.watchdog)
-    zero = tail[first]
-    assert zero.armed
-    assert np.all(np.array(zero.thruster_command) == 0.0) and np.all(np.array(zero.joint_torque) == 0.0)
-    # it is the watchdog: not before the last desired is older than the timeout
-    assert (zero.header.stamp_ns - last_desired_ns) * 1e-9 >= WATCHDOG_S
-    assert zero.desired_age_ns * 1e-9 > WATCHDOG_S
-    assert all(not m.watchdog for m in tail[:first])
-    # ... and zero to the end of the run
-    assert all(m.watchdog and m.armed and not any(m.thruster_command) for m in tail[first:])
-    # the driver said so once per trip: the kill's, plus one for every stall it saw before (each re-armed by a
-    # fresh desired: a trip is a clear -> set transition of the flag)
+    late = next(i for i, m in enumerate(tail) if m.watchdog)
+    assert (tail[late].header.stamp_ns - last_desired_ns) * 1e-9 >= WATCHDOG_S
+    assert all(not m.watchdog for m in tail[:late]) and all(m.watchdog for m in tail[late:])
+    # the driver said so once per trip (a clear -> set transition of the flag), the first one latched
     trips = [e for e in log.events("info", "thruster_driver") if "watchdog tripped" in e.text]
-    assert len(trips) == len(_transitions(commands[first_fresh:])), \
-        [e.text for e in log.events("info", "thruster_driver")]
-    assert trips[-1].tick == zero.tick
+    assert len(trips) == len(_transitions(run)), [e.text for e in log.events("info", "thruster_driver")]
+    assert trips[0].tick == zero.tick and "disarmed until the operator re-arms" in trips[0].text
     # how soon after the kill is a timing bar (issue 4: within 100 ms): benchmarks/bench_failover.py
