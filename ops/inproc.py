@@ -215,13 +215,19 @@ def build(resolved: Mapping[str, Any], run_id: str, log=None, tap=None,
         r.attach(wire)
         runners[name], reports[name] = r, package.report
         ticks = max(ticks, r.duration_ticks)
-    ops = _Outlet(wire, run_id, "ops", ["ops/events"])
+    ops = _Outlet(wire, run_id, "ops", ["ops/control", "ops/events"])
     return Rig(runners, reports, wire, ops, ticks, runners["plant_emulator"].clock.period_s)
 
 
 def _event(rig: Rig, kind: str, node: str = "", text: str = "", tick: int = 0, **fields) -> None:
-    rig.ops.publish("ops/events", OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields),
-                    time.monotonic_ns())
+    """As `bus.lifecycle.Control.event`: a command (`COMMANDS`) on ``ops/control`` and a copy on
+    ``ops/events``; any other kind on ``ops/events`` only."""
+    from bus.lifecycle import COMMANDS
+
+    now = time.monotonic_ns()
+    if kind in COMMANDS:
+        rig.ops.publish("ops/control", OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields), now)
+    rig.ops.publish("ops/events", OpsEvent(kind=kind, node=node, text=text, tick=tick, **fields), now)
 
 
 def _fault_text(fault: Any) -> str:

@@ -27,7 +27,7 @@ from ops.recorder import read_messages, read_summary
 
 ROOT = Path(__file__).resolve().parents[1]
 FOXGLOVE = ["/foxglove/scene", "/foxglove/transforms"]  # derived by the recorder from plant/truth
-DATA_TOPICS = sorted(set(TOPICS) - {"ops/events"}) + FOXGLOVE
+DATA_TOPICS = sorted(set(TOPICS) - {"ops/events", "ops/control"}) + FOXGLOVE
 RECORDED = set(TOPICS) | set(FOXGLOVE)
 
 
@@ -234,7 +234,7 @@ def test_the_study_api_arrays_are_the_recorded_messages(tmp_path):
     assert json.loads((res.run_dir / "status.json").read_text())["ok"]
     assert (res.run_dir / "scenario.json").is_file()
     recorded = by_suffix(res.run_dir / launcher.MCAP_NAME)
-    for suffix in sorted(set(TOPICS) - {"ops/events"}):
+    for suffix in sorted(set(TOPICS) - {"ops/events", "ops/control"}):
         assert [encode(m) for m in res.messages[suffix]] == recorded[suffix], suffix
     truth = [msgspec.json.decode(p) for p in recorded["plant/truth"]]
     assert res.position.tolist() == [t["position"] for t in truth] and len(res.t) == 101

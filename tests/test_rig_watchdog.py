@@ -18,7 +18,6 @@ import pytest
 from rig_helpers import ManualRig, load
 from waiting import collect
 
-
 pytestmark = pytest.mark.slow
 
 WATCHDOG_S = 0.05
