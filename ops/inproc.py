@@ -157,7 +157,7 @@ class _Runner(Runner):
 
     def attach(self, wire: _Wire) -> None:
         self.inbox = _Inbox()
-        wire.subscribe(self.inbox, [*(s for s in self.subs if s != "ops/events"), "ops/events"])
+        wire.subscribe(self.inbox, list(self.subs))  # commands arrive on ops/control, as on Zenoh
         self.outlet = _Outlet(wire, self.run_id, self.name, [*self.pubs, "ops/events"], check="first")
 
     def step(self, k: int) -> None:
