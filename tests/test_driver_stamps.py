@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from test_driver_node import NAME, Rig, desired, scenario
 
+from bus.clock import base_ns
 from thruster_driver.config import DriverConfig
 from thruster_driver.driver import Driver
 
@@ -45,13 +46,13 @@ def test_realtime_driver_rejects_commands_from_the_future_and_keeps_thrust_zero(
                                  watchdog_timeout_s=0.1))
     try:
         start_ns = rig.ctl.start([NAME], delay_s=0.2)
-        while time.monotonic_ns() < start_ns:
+        while base_ns() < start_ns:  # the start instant is on the time base (CLOCK_REALTIME)
             time.sleep(0.001)
         t0 = time.monotonic()
         k = 0
         while time.monotonic() - t0 < 0.8:
             ahead_ns = 0 if time.monotonic() - t0 < 0.3 else 2_000_000_000  # from 0.3 s on: 2 s ahead
-            rig.out.publish("controller/desired", desired(k, np.full(12, 6.0)), time.monotonic_ns() + ahead_ns)
+            rig.out.publish("controller/desired", desired(k, np.full(12, 6.0)), base_ns() + ahead_ns)
             k += 1
             time.sleep(0.01)
         assert rig.proc.wait(timeout=10) == 0, rig.text()
