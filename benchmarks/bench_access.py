@@ -61,8 +61,12 @@ def realtime(access: bool, wall_s: float, out_dir: Path) -> dict:
     log = run.log
     desired = log.decoded("controller/desired")
     start_ns = log.events("start")[0].start_ns
-    return figures(np.array([m.tick for m in desired]), np.array([m.header.stamp_ns for m in desired]),
-                   start_ns, log.perf("controller"))
+    return figures(
+        np.array([m.tick for m in desired]),
+        np.array([m.header.stamp_ns for m in desired]),
+        start_ns,
+        log.perf("controller"),
+    )
 
 
 def hop_latency(n: int = 300, rounds: int = 3) -> dict:
@@ -153,32 +157,51 @@ def main(argv=None) -> int:
             order = (True, False) if i % 2 == 0 else (False, True)
             for access in order:
                 res[access]["rtf"].append(lockstep(access, args.lockstep_s, Path(tmp)))
-                print(f"round {i + 1}: lockstep, access control {'on ' if access else 'off'}: "
-                      f"{res[access]['rtf'][-1]:.2f}x", flush=True)
+                print(
+                    f"round {i + 1}: lockstep, access control {'on ' if access else 'off'}: "
+                    f"{res[access]['rtf'][-1]:.2f}x",
+                    flush=True,
+                )
             for access in reversed(order):
                 res[access]["rt"].append(realtime(access, args.realtime_s, Path(tmp)))
                 f = res[access]["rt"][-1]
-                print(f"round {i + 1}: real time, access control {'on ' if access else 'off'}: jitter p99 "
-                      f"{f['jitter_p99']:.3f} ms, misses {f['misses']}", flush=True)
+                print(
+                    f"round {i + 1}: real time, access control {'on ' if access else 'off'}: jitter p99 "
+                    f"{f['jitter_p99']:.3f} ms, misses {f['misses']}",
+                    flush=True,
+                )
     steal = steal_share(t0, cpu_times())
-    cmd = (f"/work/venv/bin/python benchmarks/bench_access.py --rounds {args.rounds} --lockstep-s "
-           f"{args.lockstep_s:g} --realtime-s {args.realtime_s:g}")
+    cmd = (
+        f"/work/venv/bin/python benchmarks/bench_access.py --rounds {args.rounds} --lockstep-s "
+        f"{args.lockstep_s:g} --realtime-s {args.realtime_s:g}"
+    )
     on, off = statistics.median(res[True]["rtf"]), statistics.median(res[False]["rtf"])
     j_on = statistics.median(f["jitter_p99"] for f in res[True]["rt"])
     j_off = statistics.median(f["jitter_p99"] for f in res[False]["rt"])
     out = {
-        "figure": on, "baseline": off, "ratio": on / off, "bar": BAR_RATIO, "command": cmd,
+        "figure": on,
+        "baseline": off,
+        "ratio": on / off,
+        "bar": BAR_RATIO,
+        "command": cmd,
         "what": "lockstep real-time factor of inspection_2020 (median of the rounds), bus.access_control "
-                "on (figure) / off (baseline)",
+        "on (figure) / off (baseline)",
         "rounds": {"on": res[True]["rtf"], "off": res[False]["rtf"]},
         "realtime": {
-            "figure": j_on, "baseline": j_off, "ratio": j_on / j_off if j_off else float("nan"),
-            "bar": BAR_JITTER_P99_MS, "command": cmd,
+            "figure": j_on,
+            "baseline": j_off,
+            "ratio": j_on / j_off if j_off else float("nan"),
+            "bar": BAR_JITTER_P99_MS,
+            "command": cmd,
             "what": "controller output jitter p99 [ms] of inspection_2020_lab at 100 Hz, access on / off",
-            "misses": {"on": [f["misses"] for f in res[True]["rt"]],
-                       "off": [f["misses"] for f in res[False]["rt"]]},
-            "late_p99_ms": {"on": [f["late_p99"] for f in res[True]["rt"]],
-                            "off": [f["late_p99"] for f in res[False]["rt"]]},
+            "misses": {
+                "on": [f["misses"] for f in res[True]["rt"]],
+                "off": [f["misses"] for f in res[False]["rt"]],
+            },
+            "late_p99_ms": {
+                "on": [f["late_p99"] for f in res[True]["rt"]],
+                "off": [f["late_p99"] for f in res[False]["rt"]],
+            },
         },
         "hop_us": hops,
         "host_steal": describe(steal),

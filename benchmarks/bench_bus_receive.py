@@ -81,6 +81,7 @@ def child(mode: str, run: str, n: int, work_us: float) -> None:
 
         def get():
             return q.get()[0]
+
     token = session.liveliness().declare_token(f"{run}/alive")
     puts = []
     first = get()  # the parent's first ping (warm-up, not counted)
@@ -93,8 +94,16 @@ def child(mode: str, run: str, n: int, work_us: float) -> None:
         pub.put(data)
         puts.append(time.perf_counter_ns() - t0)
     cpu = _cpu_ns() - cpu0
-    print(json.dumps({"cpu_per_msg_us": cpu / n / 1e3 - work_us, "put_p50_us": np.percentile(puts, 50) / 1e3,
-                      "put_p99_us": np.percentile(puts, 99) / 1e3}), flush=True)
+    print(
+        json.dumps(
+            {
+                "cpu_per_msg_us": cpu / n / 1e3 - work_us,
+                "put_p50_us": np.percentile(puts, 50) / 1e3,
+                "put_p99_us": np.percentile(puts, 99) / 1e3,
+            }
+        ),
+        flush=True,
+    )
     token.undeclare()
     sub.undeclare()
     session.close()
@@ -111,11 +120,16 @@ def measure(mode: str, n: int, work_us: float) -> dict:
     session = open_session(hub)
     pub = _publisher(session, f"{run}/ping")
     sub = session.declare_subscriber(f"{run}/pong", zenoh.handlers.FifoChannel(1024))
-    alive = session.liveliness().declare_subscriber(f"{run}/alive", zenoh.handlers.FifoChannel(16),
-                                                    history=True)
+    alive = session.liveliness().declare_subscriber(
+        f"{run}/alive", zenoh.handlers.FifoChannel(16), history=True
+    )
     env = {**os.environ, **env_for(node)}
-    proc = subprocess.Popen([sys.executable, __file__, "--child", mode, run, str(n), str(work_us)], env=env,
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, __file__, "--child", mode, run, str(n), str(work_us)],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     alive.recv()
     time.sleep(0.3)  # the pong subscription has reached the child
     payload = b"x" * 600
@@ -133,8 +147,13 @@ def measure(mode: str, n: int, work_us: float) -> dict:
     session.close()
     r = json.loads(out.strip().splitlines()[-1])
     hop = (np.array(rtt) / 1e3 - work_us) / 2.0
-    return {"mode": mode, "work_us": work_us, "hop_p50_us": float(np.percentile(hop, 50)),
-            "hop_p99_us": float(np.percentile(hop, 99)), **r}
+    return {
+        "mode": mode,
+        "work_us": work_us,
+        "hop_p50_us": float(np.percentile(hop, 50)),
+        "hop_p99_us": float(np.percentile(hop, 99)),
+        **r,
+    }
 
 
 def main(argv=None) -> int:
@@ -161,19 +180,29 @@ def main(argv=None) -> int:
             med = {k: float(np.median([r[k] for r in results[m]])) for k in results[m][0] if k != "mode"}
             base = base or med
             cpu, ratio = med["cpu_per_msg_us"], med["cpu_per_msg_us"] / base["cpu_per_msg_us"]
-            rows.append(f"| {m} | {work:g} | {med['hop_p50_us']:.0f} | {med['hop_p99_us']:.0f} | "
-                        f"{cpu:.0f} | {ratio:.2f} | {med['put_p50_us']:.0f} | {med['put_p99_us']:.0f} |")
+            rows.append(
+                f"| {m} | {work:g} | {med['hop_p50_us']:.0f} | {med['hop_p99_us']:.0f} | "
+                f"{cpu:.0f} | {ratio:.2f} | {med['put_p50_us']:.0f} | {med['put_p99_us']:.0f} |"
+            )
     cmd = ".venv/bin/python benchmarks/bench_bus_receive.py"
-    section = "\n".join([
-        HEADING, "",
-        f"Ping-pong between two processes on 127.0.0.1, {args.n} round trips per measurement, {args.rounds} "
-        f"interleaved rounds per mode (median), 600-byte payloads, the rig's publishers; the echo child "
-        f"burns `work` µs of CPU per message before it answers (a stand-in for on_tick). Hop = (round trip - "
-        f"work) / 2; CPU = the child's user+system time per message minus the work. 2 cores shared with the "
-        f"rest of the team's work (load average {load:.1f} at the start). Baseline: `callback` (the runner's "
-        f"receive path before). Reproduce: `{cmd}`.", "",
-        "| child receives by | work [µs] | hop p50 [µs] | hop p99 [µs] | CPU per message [µs] | "
-        "CPU / callback | put p50 [µs] | put p99 [µs] |", "|---|---|---|---|---|---|---|---|", *rows, ""])
+    section = "\n".join(
+        [
+            HEADING,
+            "",
+            f"Ping-pong between two processes on 127.0.0.1, {args.n} round trips per measurement, {args.rounds} "
+            f"interleaved rounds per mode (median), 600-byte payloads, the rig's publishers; the echo child "
+            f"burns `work` µs of CPU per message before it answers (a stand-in for on_tick). Hop = (round trip - "
+            f"work) / 2; CPU = the child's user+system time per message minus the work. 2 cores shared with the "
+            f"rest of the team's work (load average {load:.1f} at the start). Baseline: `callback` (the runner's "
+            f"receive path before). Reproduce: `{cmd}`.",
+            "",
+            "| child receives by | work [µs] | hop p50 [µs] | hop p99 [µs] | CPU per message [µs] | "
+            "CPU / callback | put p50 [µs] | put p99 [µs] |",
+            "|---|---|---|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
+    )
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:

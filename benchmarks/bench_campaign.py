@@ -145,8 +145,10 @@ def main() -> int:
     )
     if FAILURES:
         emit()
-        emit(f"{len(FAILURES)} run(s) failed and are left out of the figures (single runs were redone): "
-             + "; ".join(sorted(set(FAILURES))))
+        emit(
+            f"{len(FAILURES)} run(s) failed and are left out of the figures (single runs were redone): "
+            + "; ".join(sorted(set(FAILURES)))
+        )
     emit()
     emit("| campaign | runs | sim s | estimated wall, 1 worker | estimated wall, 2 workers |")
     emit("|---|---|---|---|---|")

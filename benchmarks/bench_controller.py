@@ -51,8 +51,12 @@ CASES = [
 
 MODES = {  # name: (sleep before each tick [us], SCHED_FIFO priority, description)
     "busy": (0.0, 0, "ticks back to back, ordinary scheduling (descheduled whenever another process runs)"),
-    "paced": (1000.0, 10, "a 1 ms wait before each tick and SCHED_FIFO 10, as the node runs in real time "
-              "(it sleeps until its inputs arrive; bus.realtime_priority = 10)"),
+    "paced": (
+        1000.0,
+        10,
+        "a 1 ms wait before each tick and SCHED_FIFO 10, as the node runs in real time "
+        "(it sleeps until its inputs arrive; bus.realtime_priority = 10)",
+    ),
 }
 
 
@@ -196,8 +200,10 @@ def main(argv=None) -> int:
                 print(f"{name} [{label}, {mode}]: controller wall p50 {pct(tc)[0]:.0f} p99 {pct(tc)[1]:.0f} "
                       f"us, cpu p50 {pct(cc)[0]:.0f} p99 {pct(cc)[1]:.0f} us; plant wall p50 "
                       f"{pct(tp)[0]:.0f} p99 {pct(tp)[1]:.0f} us")  # fmt: skip
-    print(f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
-          f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}")
+    print(
+        f"EKF step: ours p50 {pct(ours)[0]:.0f} us p99 {pct(ours)[1]:.0f}; "
+        f"filterpy EKF p50 {pct(theirs)[0]:.0f} us p99 {pct(theirs)[1]:.0f}"
+    )
     pin = f"pinned to CPU {args.cpu}" if args.cpu >= 0 else "not pinned"
     lines = [
         HEADING, "",
@@ -235,8 +241,18 @@ def main(argv=None) -> int:
     print(text)
     print("reproduce:", CMD_BASE + (f" --before {args.before}" if args.before else ""))
     if not args.no_write:
-        results_rows = [row(f"controller tick p99 ({name})", w99, "µs", "the plant step p99", pw99,
-                            "p99 ≤ 1000 µs", CMD_BASE) for name, (_w50, w99), (_pw50, pw99), _c, _ in rows]
+        results_rows = [
+            row(
+                f"controller tick p99 ({name})",
+                w99,
+                "µs",
+                "the plant step p99",
+                pw99,
+                "p99 ≤ 1000 µs",
+                CMD_BASE,
+            )
+            for name, (_w50, w99), (_pw50, pw99), _c, _ in rows
+        ]
         save(__file__, HEADING, text, results_rows)
     if tmp is not None:
         tmp.cleanup()

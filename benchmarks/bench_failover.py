@@ -39,8 +39,14 @@ def watchdog_round(out_dir: Path) -> tuple[float, float]:
 
     from bus.lifecycle import PassiveSubscriber
 
-    sc = load("inspection_2020_short", scenario__mode="realtime", scenario__duration_s=6.0,
-              plant__profile="lab", mocap__profile="lab", driver__watchdog_timeout_s=WATCHDOG_S)
+    sc = load(
+        "inspection_2020_short",
+        scenario__mode="realtime",
+        scenario__duration_s=6.0,
+        plant__profile="lab",
+        mocap__profile="lab",
+        driver__watchdog_timeout_s=WATCHDOG_S,
+    )
     with ManualRig(sc, out_dir) as rig:
         sub = PassiveSubscriber(rig.ctl.session, rig.run_id, f"aiauv/{rig.run_id}/driver/command")
         rig.start()
@@ -96,31 +102,55 @@ def main(argv=None) -> int:
                 d = Path(tmp) / f"{how}{i}"
                 d.mkdir()
                 acc.append(end_round(d, how))
-            print(f"round {i + 1}/{rounds}: watchdog {wd[-1] * 1e3:.1f} ms (allowed {bound[-1] * 1e3:.1f}), "
-                  f"kill to end {kill[-1]:.2f} s, Ctrl-C to end {stop[-1]:.2f} s", flush=True)
+            print(
+                f"round {i + 1}/{rounds}: watchdog {wd[-1] * 1e3:.1f} ms (allowed {bound[-1] * 1e3:.1f}), "
+                f"kill to end {kill[-1]:.2f} s, Ctrl-C to end {stop[-1]:.2f} s",
+                flush=True,
+            )
     med = {k: float(np.median(v)) for k, v in (("wd", wd), ("bound", bound), ("kill", kill), ("stop", stop))}
     load = os.getloadavg()[0]
-    detail = "\n".join([
-        HEADING, "",
-        f"{rounds} interleaved rounds, medians; 1-min load average at the end {load:.1f}. Watchdog: real "
-        f"time, lab profiles, timeout {WATCHDOG_S * 1e3:g} ms, controller SIGKILLed once 100 commands went "
-        f"through. Kill to end: `ops run` (lockstep, 600 s), mocap bridge SIGKILLed, against Ctrl-C. "
-        f"Reproduce: `{CMD}`.",
-        "", "| figure | median | per round |", "|---|---|---|",
-        f"| kill -> zero thrust (watchdog) | {med['wd'] * 1e3:.1f} ms | "
-        f"{', '.join(f'{x * 1e3:.1f}' for x in wd)} |",
-        f"| timeout + driver period (baseline) | {med['bound'] * 1e3:.1f} ms | "
-        f"{', '.join(f'{x * 1e3:.1f}' for x in bound)} |",
-        f"| child SIGKILL -> ops run exits | {med['kill']:.2f} s | {', '.join(f'{x:.2f}' for x in kill)} |",
-        f"| Ctrl-C -> ops run exits (baseline) | {med['stop']:.2f} s | "
-        f"{', '.join(f'{x:.2f}' for x in stop)} |",
-        ""])
+    detail = "\n".join(
+        [
+            HEADING,
+            "",
+            f"{rounds} interleaved rounds, medians; 1-min load average at the end {load:.1f}. Watchdog: real "
+            f"time, lab profiles, timeout {WATCHDOG_S * 1e3:g} ms, controller SIGKILLed once 100 commands went "
+            f"through. Kill to end: `ops run` (lockstep, 600 s), mocap bridge SIGKILLed, against Ctrl-C. "
+            f"Reproduce: `{CMD}`.",
+            "",
+            "| figure | median | per round |",
+            "|---|---|---|",
+            f"| kill -> zero thrust (watchdog) | {med['wd'] * 1e3:.1f} ms | "
+            f"{', '.join(f'{x * 1e3:.1f}' for x in wd)} |",
+            f"| timeout + driver period (baseline) | {med['bound'] * 1e3:.1f} ms | "
+            f"{', '.join(f'{x * 1e3:.1f}' for x in bound)} |",
+            f"| child SIGKILL -> ops run exits | {med['kill']:.2f} s | {', '.join(f'{x:.2f}' for x in kill)} |",
+            f"| Ctrl-C -> ops run exits (baseline) | {med['stop']:.2f} s | "
+            f"{', '.join(f'{x:.2f}' for x in stop)} |",
+            "",
+        ]
+    )
     print(detail)
-    save(__file__, HEADING, detail, [
-        row("controller killed -> zero thrust from the watchdog", med["wd"] * 1e3, "ms",
-            "timeout + driver period", med["bound"] * 1e3, "≤ 100 ms", CMD),
-        row("child killed -> ops run exits", med["kill"], "s", "Ctrl-C -> exit", med["stop"], "≤ 2 s", CMD),
-    ], quick=args.quick)
+    save(
+        __file__,
+        HEADING,
+        detail,
+        [
+            row(
+                "controller killed -> zero thrust from the watchdog",
+                med["wd"] * 1e3,
+                "ms",
+                "timeout + driver period",
+                med["bound"] * 1e3,
+                "≤ 100 ms",
+                CMD,
+            ),
+            row(
+                "child killed -> ops run exits", med["kill"], "s", "Ctrl-C -> exit", med["stop"], "≤ 2 s", CMD
+            ),
+        ],
+        quick=args.quick,
+    )
     return 0
 
 

@@ -43,22 +43,45 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 CASES = [
     ("baseline (no fault)", "realtime", None),
-    ("controller hung (pause, stop)", "realtime",
-     '{kind = "pause", node = "controller", at_s = 2.0, duration_s = 3.0}'),
-    ("controller killed (continue)", "realtime",
-     '{kind = "kill", node = "controller", at_s = 2.0, on_failure = "continue"}'),
-    ("driver hung (pause, continue)", "realtime",
-     '{kind = "pause", node = "thruster_driver", at_s = 2.0, duration_s = 2.0, on_failure = "continue"}'),
-    ("mocap outliers 0.3 m", "lockstep", '{kind = "mocap_outliers", value = 0.3, at_s = 2.0, duration_s = 1.0}'),
+    (
+        "controller hung (pause, stop)",
+        "realtime",
+        '{kind = "pause", node = "controller", at_s = 2.0, duration_s = 3.0}',
+    ),
+    (
+        "controller killed (continue)",
+        "realtime",
+        '{kind = "kill", node = "controller", at_s = 2.0, on_failure = "continue"}',
+    ),
+    (
+        "driver hung (pause, continue)",
+        "realtime",
+        '{kind = "pause", node = "thruster_driver", at_s = 2.0, duration_s = 2.0, on_failure = "continue"}',
+    ),
+    (
+        "mocap outliers 0.3 m",
+        "lockstep",
+        '{kind = "mocap_outliers", value = 0.3, at_s = 2.0, duration_s = 1.0}',
+    ),
     ("mocap frozen", "lockstep", '{kind = "mocap_frozen", at_s = 2.0, duration_s = 1.0}'),
     ("mocap blackout", "lockstep", '{kind = "mocap_blackout", at_s = 2.0, duration_s = 1.0}'),
     ("sensors frozen", "lockstep", '{kind = "sensor_freeze", at_s = 2.0, duration_s = 1.0}'),
-    ("thruster 0 stuck at 60", "lockstep",
-     '{kind = "thruster_stuck", index = 0, value = 60.0, at_s = 2.0, duration_s = 2.0}'),
-    ("thruster 1 reversed", "lockstep", '{kind = "thruster_reversed", index = 1, at_s = 2.0, duration_s = 2.0}'),
+    (
+        "thruster 0 stuck at 60",
+        "lockstep",
+        '{kind = "thruster_stuck", index = 0, value = 60.0, at_s = 2.0, duration_s = 2.0}',
+    ),
+    (
+        "thruster 1 reversed",
+        "lockstep",
+        '{kind = "thruster_reversed", index = 1, at_s = 2.0, duration_s = 2.0}',
+    ),
     ("current step 0.2 m/s", "lockstep", '{kind = "current_step", value = 0.2, at_s = 2.0}'),
-    ("recorder stopped (SIGSTOP) 12 s", "realtime",
-     '{kind = "pause", node = "recorder", at_s = 1.0, duration_s = 12.0}'),
+    (
+        "recorder stopped (SIGSTOP) 12 s",
+        "realtime",
+        '{kind = "pause", node = "recorder", at_s = 1.0, duration_s = 12.0}',
+    ),
 ]
 LONG = {"recorder stopped (SIGSTOP) 12 s": 16.0}
 """Cases that need a longer run than --duration (the recorder's stop must outlast the old ~7 s of buffers)."""
@@ -69,15 +92,28 @@ def _run(tmp: Path, mode: str, fault: str | None, duration: float) -> dict:
     from ops import analysis as an
 
     out = tmp / str(len(list(tmp.iterdir())))
-    argv = [sys.executable, "-m", "ops", "run", "--mode", mode, "--duration", str(duration), "--out", str(out),
-            "--quiet"]
+    argv = [
+        sys.executable,
+        "-m",
+        "ops",
+        "run",
+        "--mode",
+        mode,
+        "--duration",
+        str(duration),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     if fault:
         argv += ["--set", f"faults.events=[{fault}]"]
     r = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=600)
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     status = json.loads((run_dir / "status.json").read_text())
     log = an.read_mcap(run_dir / "run.mcap")
-    metrics = json.loads((run_dir / "metrics.json").read_text()) if (run_dir / "metrics.json").exists() else {}
+    metrics = (
+        json.loads((run_dir / "metrics.json").read_text()) if (run_dir / "metrics.json").exists() else {}
+    )
     ctrl = _exit_report(run_dir / "logs" / "controller.log")
     return {"rc": r.returncode, "status": status, "log": log, "metrics": metrics, "ctrl": ctrl}
 
@@ -119,8 +155,11 @@ def _row(name: str, res: dict, base_rmse: float) -> dict:
             detected, action = "yes", "hang named, run went on (degraded)"
             ttd = float(findings.split("hung: no ")[1].split(" for ")[1].split(" s")[0])
         if zero is not None and "thruster_driver" in findings:  # the driver itself is gone: the plant acts
-            detected, ttd, action = "yes", ttd if ttd is not None else zero, \
-                f"hang named; plant command timeout zeroed thrust after {zero:.2f} s"
+            detected, ttd, action = (
+                "yes",
+                ttd if ttd is not None else zero,
+                f"hang named; plant command timeout zeroed thrust after {zero:.2f} s",
+            )
         elif wd is not None:
             detected, ttd, action = "yes", ttd if ttd is not None else wd, "driver watchdog zeroed thrust"
         elif rejected:
@@ -129,19 +168,31 @@ def _row(name: str, res: dict, base_rmse: float) -> dict:
             detected, action = "yes", "frames marked invalid, EKF predicted"
         else:
             detected, action = "no", "none (the controller does not watch for it)"
-    lost = sum(v.get("seq_gaps", 0) for k, v in res["metrics"].get("integrity", {}).get("topics", {}).items()
-               if k in SURVIVORS)
+    lost = sum(
+        v.get("seq_gaps", 0)
+        for k, v in res["metrics"].get("integrity", {}).get("topics", {}).items()
+        if k in SURVIVORS
+    )
     rmse = res["metrics"].get("tracking", {}).get("position", {}).get("rmse", float("nan"))
     misses = res["ctrl"].get("deadline_misses")
     if "recorder" in name:  # the observer's own loss is the hole in its log, not a survivor's
         holes = [f["text"] for f in status.get("findings", []) if f["kind"] == "log_holes"]
-        detected, action = ("yes", "recorder lost messages (counted), the loop did not wait") if holes \
-            else ("no", "-")
+        detected, action = (
+            ("yes", "recorder lost messages (counted), the loop did not wait") if holes else ("no", "-")
+        )
     diverged = any(f["kind"] == "diverged" for f in status.get("findings", []))
     del an
-    return {"fault": name, "status": status.get("status", "?"), "detected": detected,
-            "ttd_s": ttd, "action": action, "lost": lost, "rmse_ratio": rmse / base_rmse if base_rmse else None,
-            "bounds": "no (diverged)" if diverged else "yes", "misses": misses}
+    return {
+        "fault": name,
+        "status": status.get("status", "?"),
+        "detected": detected,
+        "ttd_s": ttd,
+        "action": action,
+        "lost": lost,
+        "rmse_ratio": rmse / base_rmse if base_rmse else None,
+        "bounds": "no (diverged)" if diverged else "yes",
+        "misses": misses,
+    }
 
 
 def fuzz(n: int, seed: int = 1) -> list[dict]:
@@ -156,7 +207,9 @@ def fuzz(n: int, seed: int = 1) -> list[dict]:
     rows = []
     for tp in sorted({tp for tp in m.TOPICS.values()}, key=lambda t: t.__name__):
         tried = crashes = accepted = 0
-        base = json.loads(json.dumps(__import__("bus.codec", fromlist=["to_builtins"]).to_builtins(sample(tp, rng))))
+        base = json.loads(
+            json.dumps(__import__("bus.codec", fromlist=["to_builtins"]).to_builtins(sample(tp, rng)))
+        )
         for k in range(n):
             how = k % 4
             if how == 0:
@@ -171,8 +224,11 @@ def fuzz(n: int, seed: int = 1) -> list[dict]:
                     obj[key] = [None, "x", 1e308, -1, [], {}][int(rng.integers(6))]
                 text = json.dumps(obj)
                 if how == 3:
-                    text = text.replace(",", ', "extra": NaN,', 1) if rng.random() < 0.5 else text[: int(
-                        rng.integers(len(text)))]
+                    text = (
+                        text.replace(",", ', "extra": NaN,', 1)
+                        if rng.random() < 0.5
+                        else text[: int(rng.integers(len(text)))]
+                    )
                 payload = text.encode()
             tried += 1
             try:
@@ -202,8 +258,14 @@ def fuzz(n: int, seed: int = 1) -> list[dict]:
             pass
         except Exception:  # noqa: BLE001
             crashes += 1
-    rows.append({"decoder": "ops.mcapfile.scan (truncated, bit-flipped)", "tried": tried, "accepted": None,
-                 "crashes": crashes})
+    rows.append(
+        {
+            "decoder": "ops.mcapfile.scan (truncated, bit-flipped)",
+            "tried": tried,
+            "accepted": None,
+            "crashes": crashes,
+        }
+    )
     return rows
 
 
@@ -230,20 +292,26 @@ def main() -> int:
             row["mode"] = mode
             rows.append(row)
             print(f"{name}: {row} ({time.monotonic() - t:.0f} s)", file=sys.stderr, flush=True)
-    print("| fault | mode | status | detected | time to detect [s] | what the rig did | lost (survivors) "
-          "| position RMSE / baseline | within bounds | controller deadline misses |")
+    print(
+        "| fault | mode | status | detected | time to detect [s] | what the rig did | lost (survivors) "
+        "| position RMSE / baseline | within bounds | controller deadline misses |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ttd = "-" if r["ttd_s"] is None else f"{r['ttd_s']:.2f}"
         ratio = "-" if r["rmse_ratio"] is None else f"{r['rmse_ratio']:.2f}"
-        print(f"| {r['fault']} | {r['mode']} | {r['status']} | {r['detected']} | {ttd} | {r['action']} "
-              f"| {r['lost']} | {ratio} | {r['bounds']} | {r['misses'] if r['misses'] is not None else '-'} |")
+        print(
+            f"| {r['fault']} | {r['mode']} | {r['status']} | {r['detected']} | {ttd} | {r['action']} "
+            f"| {r['lost']} | {ratio} | {r['bounds']} | {r['misses'] if r['misses'] is not None else '-'} |"
+        )
     print()
     print("| decoder | payloads tried | accepted | crashes |")
     print("|---|---|---|---|")
     for r in fuzz(args.fuzz):
-        print(f"| {r['decoder']} | {r['tried']} | {'-' if r['accepted'] is None else r['accepted']} "
-              f"| {r['crashes']} |")
+        print(
+            f"| {r['decoder']} | {r['tried']} | {'-' if r['accepted'] is None else r['accepted']} "
+            f"| {r['crashes']} |"
+        )
     return 0
 
 

@@ -57,8 +57,9 @@ def bare_rtf(duration_s: float) -> tuple[float, float]:
     desc = vehicle.by_name(veh["model"], veh["base_link"])
     plant = Plant(desc, PlantConfig.from_mapping(sc["plant"]))
     plant.reset(**initial_state(sc, desc.n_joints), t=0.0)
-    ctrl = Controller(desc, ControllerConfig.from_mapping(sc["controller"]),
-                      Schedule.from_mapping(sc["reference"]))
+    ctrl = Controller(
+        desc, ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(sc["reference"])
+    )
     s = plant.state
     ctrl.reset(np.concatenate([s.position, s.quaternion, s.q]), None, 0.0)
     hz = sc["rates"]["controller_hz"]
@@ -146,16 +147,22 @@ def main(argv=None) -> int:
     med = {k: statistics.median(x for x in v if x == x) for k, v in rows.items() if any(x == x for x in v)}
     cpu_us = {k: statistics.median(v) * 1e6 for k, v in cpu.items()}
     # same round, interleaved: per-round ratios, then their median
-    wall_ratio = {k: statistics.median(a / b for a, b in zip(rows[k], rows["bare"], strict=True))
-                  for k in ("study", "inproc")}
-    cpu_ratio = {k: statistics.median(b / a for a, b in zip(cpu[k], cpu["bare"], strict=True))
-                 for k in ("study", "inproc")}
+    wall_ratio = {
+        k: statistics.median(a / b for a, b in zip(rows[k], rows["bare"], strict=True))
+        for k in ("study", "inproc")
+    }
+    cpu_ratio = {
+        k: statistics.median(b / a for a, b in zip(cpu[k], cpu["bare"], strict=True))
+        for k in ("study", "inproc")
+    }
     ratio = cpu_ratio["inproc"]
     cmd = "python benchmarks/bench_inproc.py"
     cmd += f" --duration {args.duration:g}" if args.duration != 10 else ""
     cmd += (f" --rounds {args.rounds}" if args.rounds != 3 else "") + (" --no-zenoh" if args.no_zenoh else "")
-    print(f"\n{SCENARIO}, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
-          f"(load average {load:.1f} at the start); medians:\n")
+    print(
+        f"\n{SCENARIO}, {args.duration:g} s of sim time per run, {args.rounds} interleaved rounds "
+        f"(load average {load:.1f} at the start); medians:\n"
+    )
     print(f"| {'what':<62} | {'RTF':>7} | {'CPU us/tick':>11} | {'bare / this (CPU)':>17} |")
     print(f"|{'-' * 64}|{'-' * 9}|{'-' * 13}|{'-' * 19}|")
     for k, v in med.items():
@@ -163,16 +170,33 @@ def main(argv=None) -> int:
         r = f"{cpu_ratio[k]:17.3f}" if k in cpu_ratio else f"{'':17}"
         print(f"| {NAMES[k]:<62} | {v:6.2f}x | {c} | {r} |")
     verdict = "meets" if ratio >= BAR else "misses"
-    print(f"\nin-process transport / bare loop: {ratio:.3f} in CPU time per tick (its real-time factor "
-          f"over the bare loop's: {wall_ratio['inproc']:.3f}, per-round medians); bar {BAR:g}: {verdict}")
-    print(f"without the log (the study loop): {cpu_ratio['study']:.3f} in CPU time "
-          f"({wall_ratio['study']:.3f} in real-time factor)")
+    print(
+        f"\nin-process transport / bare loop: {ratio:.3f} in CPU time per tick (its real-time factor "
+        f"over the bare loop's: {wall_ratio['inproc']:.3f}, per-round medians); bar {BAR:g}: {verdict}"
+    )
+    print(
+        f"without the log (the study loop): {cpu_ratio['study']:.3f} in CPU time "
+        f"({wall_ratio['study']:.3f} in real-time factor)"
+    )
     print(f"reproduce: {cmd}")
-    out = {"figure": cpu_us["inproc"], "baseline": cpu_us["bare"], "ratio": ratio, "bar": BAR, "command": cmd,
-           "unit": "CPU us per tick (ratio = bare / in-process: the in-process speed in bare-loop units)",
-           "scenario": SCENARIO, "duration_s": args.duration, "rtf": med, "rtf_rounds": rows,
-           "cpu_us_per_tick": cpu_us, "cpu_rounds": cpu, "rtf_ratio": wall_ratio, "cpu_ratio": cpu_ratio,
-           "inproc_over_zenoh_rtf": med["inproc"] / med["zenoh"] if "zenoh" in med else None, "load": load}
+    out = {
+        "figure": cpu_us["inproc"],
+        "baseline": cpu_us["bare"],
+        "ratio": ratio,
+        "bar": BAR,
+        "command": cmd,
+        "unit": "CPU us per tick (ratio = bare / in-process: the in-process speed in bare-loop units)",
+        "scenario": SCENARIO,
+        "duration_s": args.duration,
+        "rtf": med,
+        "rtf_rounds": rows,
+        "cpu_us_per_tick": cpu_us,
+        "cpu_rounds": cpu,
+        "rtf_ratio": wall_ratio,
+        "cpu_ratio": cpu_ratio,
+        "inproc_over_zenoh_rtf": med["inproc"] / med["zenoh"] if "zenoh" in med else None,
+        "load": load,
+    }
     (ROOT / "benchmarks" / "out").mkdir(exist_ok=True)
     (ROOT / "benchmarks" / "out" / "bench_inproc.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -66,10 +66,15 @@ def main(argv=None) -> int:
     b = rng.normal(size=14)
     rows = [("np.linalg.solve 14x14 (baseline)", lambda: np.linalg.solve(A, b))]
     rows.append(("surfaces.tracking_error (2.9)", lambda: surfaces.tracking_error(*args_te)))
-    cases = [("sta_adaptive", "table_6_2", err), ("gsta", "table_6_3", err),
-             ("gsta_adaptive", "table_6_1", err), ("pid", "table_6_4", err),
-             ("gsta_adaptive", "table_7_2", err_sr), ("smc", "section_7_4_2_smc", err_sr),
-             ("fl", "section_7_4_2_fl", err_sr)]
+    cases = [
+        ("sta_adaptive", "table_6_2", err),
+        ("gsta", "table_6_3", err),
+        ("gsta_adaptive", "table_6_1", err),
+        ("pid", "table_6_4", err),
+        ("gsta_adaptive", "table_7_2", err_sr),
+        ("smc", "section_7_4_2_smc", err_sr),
+        ("fl", "section_7_4_2_fl", err_sr),
+    ]
     for name, preset, e in cases:
         law = laws.make(name, preset, model=(model, data))
         label = f"{name} ({preset}, surface {law.surface})"
@@ -84,13 +89,17 @@ def main(argv=None) -> int:
 
     results = [(label, timed(fn, args.n)) for label, fn in rows]
     base50, base99 = np.percentile(results[0][1], 50), np.percentile(results[0][1], 99)
-    lines = [HEADING, "",
-             f"Per call, {args.n} calls each after 500 warm-up calls, 2020 robot in the C-shape, "
-             "14 coordinates; 2 cores shared with the rest of the team's work. Baseline: one 14x14 "
-             "`np.linalg.solve` in the same run. Reproduce: "
-             f"`.venv/bin/python benchmarks/bench_laws.py --n {args.n}`.", "",
-             "| item | p50 [µs] | p99 [µs] | p50 / baseline p50 | p99 / baseline p99 |",
-             "|---|---|---|---|---|"]
+    lines = [
+        HEADING,
+        "",
+        f"Per call, {args.n} calls each after 500 warm-up calls, 2020 robot in the C-shape, "
+        "14 coordinates; 2 cores shared with the rest of the team's work. Baseline: one 14x14 "
+        "`np.linalg.solve` in the same run. Reproduce: "
+        f"`.venv/bin/python benchmarks/bench_laws.py --n {args.n}`.",
+        "",
+        "| item | p50 [µs] | p99 [µs] | p50 / baseline p50 | p99 / baseline p99 |",
+        "|---|---|---|---|---|",
+    ]
     for label, t in results:
         p50, p99 = np.percentile(t, 50), np.percentile(t, 99)
         lines.append(f"| {label} | {p50:.1f} | {p99:.1f} | {p50 / base50:.1f} | {p99 / base99:.1f} |")

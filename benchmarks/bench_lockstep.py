@@ -72,9 +72,14 @@ def demo_per_tick(ticks: int) -> float:
     names = ["plant", "mocap", "controller", "driver"]
     with Control(run_id, hub) as ctl:
         rec = PassiveSubscriber(ctl.session, run_id)
-        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, "--run-id", run_id, "--ticks",
-                                   str(ticks), "--with-mocap"], env=env, stdout=subprocess.DEVNULL)
-                 for r in names]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, TOY_CHAIN, r, "--run-id", run_id, "--ticks", str(ticks), "--with-mocap"],
+                env=env,
+                stdout=subprocess.DEVNULL,
+            )
+            for r in names
+        ]
         ctl.wait_for(names, 60)
         n = 0
         ctl.start(names, delay_s=0.0)
@@ -126,15 +131,27 @@ def rig(duration_s: float, out_dir: Path, **overrides) -> dict:
     parts = {}
     for i, node in enumerate(CHAIN):
         up = CHAIN[i - 1]
-        hop = (seg(node, "first_put_end", "gates_met", up=up, k_off=1) if i == 0
-               else seg(node, "first_put_end", "gates_met", up=up))
-        parts[node] = {"hop": hop, "on_tick": seg(node, "on_tick_start", "on_tick_end"),
-                       "put": seg(node, "on_tick_end", "first_put_end"),
-                       "runner": seg(node, "gates_met", "on_tick_start"),
-                       "after": seg(node, "puts_end", "after_end")}
+        hop = (
+            seg(node, "first_put_end", "gates_met", up=up, k_off=1)
+            if i == 0
+            else seg(node, "first_put_end", "gates_met", up=up)
+        )
+        parts[node] = {
+            "hop": hop,
+            "on_tick": seg(node, "on_tick_start", "on_tick_end"),
+            "put": seg(node, "on_tick_end", "first_put_end"),
+            "runner": seg(node, "gates_met", "on_tick_start"),
+            "after": seg(node, "puts_end", "after_end"),
+        }
     period = seg(CHAIN[0], "gates_met", "gates_met", up=CHAIN[0], k_off=1)
-    return {"rtf": sim / wall, "per_tick": wall / (ticks - 1), "ticks": ticks, "total_wall": total_wall,
-            "parts": parts, "period_us": period}
+    return {
+        "rtf": sim / wall,
+        "per_tick": wall / (ticks - 1),
+        "ticks": ticks,
+        "total_wall": total_wall,
+        "parts": parts,
+        "period_us": period,
+    }
 
 
 def main(argv=None) -> int:
@@ -167,9 +184,11 @@ def main(argv=None) -> int:
     steal = steal_share(t0, cpu_times())
     rtfs = sorted(r["rtf"] for r in runs)
     r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
-    cmd = ".venv/bin/python benchmarks/bench_lockstep.py" + (
-        f" --duration {args.duration:g}" if args.duration != 60.0 else "") + (
-        f" --rounds {args.rounds}" if args.rounds != 3 else "")
+    cmd = (
+        ".venv/bin/python benchmarks/bench_lockstep.py"
+        + (f" --duration {args.duration:g}" if args.duration != 60.0 else "")
+        + (f" --rounds {args.rounds}" if args.rounds != 3 else "")
+    )
     rows = [
         f"| the same nodes in one process, no bus (`ops.inproc`, baseline) | {10.0 / off:.2f} | {off:.1f}x | "
         f"{r['rtf'] / off:.2f} |",
@@ -188,41 +207,74 @@ def main(argv=None) -> int:
         med = {k: float(np.median(v)) for k, v in p.items()}
         chain = med["hop"] + med["runner"] + med["on_tick"] + med["put"]
         total += chain
-        seg_rows.append(f"| {node} | {med['hop']:.0f} | {med['runner']:.0f} | {med['on_tick']:.0f} | "
-                        f"{med['put']:.0f} | {chain:.0f} | {med['after']:.0f} |")
+        seg_rows.append(
+            f"| {node} | {med['hop']:.0f} | {med['runner']:.0f} | {med['on_tick']:.0f} | "
+            f"{med['put']:.0f} | {chain:.0f} | {med['after']:.0f} |"
+        )
     period = float(np.median(r["period_us"]))
     verdict = "meets" if r["rtf"] >= BAR else "misses"
-    section = "\n".join([
-        HEADING, "",
-        f"`{SCENARIO}` (2020 robot, ideal profile, adaptive GSTA with the EKF, 100 Hz ticks), "
-        f"{args.duration:g} s of sim time ({r['ticks']} ticks) per run, {len(runs)} runs (real-time factors "
-        f"{', '.join(f'{x:.2f}x' for x in rtfs)}; the median run is shown), each measured between the "
-        f"recorder's receipt of the first and the last clock tick; 2 cores shared with the rest of the "
-        f"team's work (load average {load:.1f} at the start; {describe(steal)} of the VM's CPU time over the "
-        f"whole benchmark, /proc/stat). Baselines in the same run: the in-process "
-        f"transport ({args.inproc_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
-        f"Reproduce: `{cmd}`.", "",
-        "| what | wall per tick [ms] | real-time factor | rig RTF / this |", "|---|---|---|---|", *rows, "",
-        f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.2f}x, median; the whole `ops run` "
-        f"of that round, start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
-        f"{args.duration:g} s). The pipelined rig, a loop with one tick of command delay, ran at "
-        f"{piped['rtf']:.2f}x.",
-        "",
-        "Where a tick goes (median run, p50 per segment in µs, from the runners' timeline traces): hop = end "
-        "of the upstream node's first put to this node's gates met; runner = gates met to on_tick; put = the "
-        "first output on the wire; after_tick runs off the chain.", "",
-        "| node | hop | runner | on_tick | put | on the chain | after_tick (off it) |",
-        "|---|---|---|---|---|---|---|", *seg_rows,
-        f"| sum (p50s) | | | | | {total:.0f} | |",
-        f"| the plant's tick period (p50) | | | | | {period:.0f} | |", ""])
+    section = "\n".join(
+        [
+            HEADING,
+            "",
+            f"`{SCENARIO}` (2020 robot, ideal profile, adaptive GSTA with the EKF, 100 Hz ticks), "
+            f"{args.duration:g} s of sim time ({r['ticks']} ticks) per run, {len(runs)} runs (real-time factors "
+            f"{', '.join(f'{x:.2f}x' for x in rtfs)}; the median run is shown), each measured between the "
+            f"recorder's receipt of the first and the last clock tick; 2 cores shared with the rest of the "
+            f"team's work (load average {load:.1f} at the start; {describe(steal)} of the VM's CPU time over the "
+            f"whole benchmark, /proc/stat). Baselines in the same run: the in-process "
+            f"transport ({args.inproc_duration:g} s) and the bus demo chain ({args.demo_ticks} ticks). "
+            f"Reproduce: `{cmd}`.",
+            "",
+            "| what | wall per tick [ms] | real-time factor | rig RTF / this |",
+            "|---|---|---|---|",
+            *rows,
+            "",
+            f"The bar is {BAR:g}x real time: the rig {verdict} it ({r['rtf']:.2f}x, median; the whole `ops run` "
+            f"of that round, start-up and shutdown included, took {r['total_wall']:.1f} s of wall time for "
+            f"{args.duration:g} s). The pipelined rig, a loop with one tick of command delay, ran at "
+            f"{piped['rtf']:.2f}x.",
+            "",
+            "Where a tick goes (median run, p50 per segment in µs, from the runners' timeline traces): hop = end "
+            "of the upstream node's first put to this node's gates met; runner = gates met to on_tick; put = the "
+            "first output on the wire; after_tick runs off the chain.",
+            "",
+            "| node | hop | runner | on_tick | put | on the chain | after_tick (off it) |",
+            "|---|---|---|---|---|---|---|",
+            *seg_rows,
+            f"| sum (p50s) | | | | | {total:.0f} | |",
+            f"| the plant's tick period (p50) | | | | | {period:.0f} | |",
+            "",
+        ]
+    )
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        save(__file__, HEADING, section, [
-            row(f"lockstep rig, {SCENARIO}, median of {len(runs)}", r["rtf"], "x real time",
-                "offline loop, no bus", off, f"≥ {BAR:g}x real time", cmd),
-            row("lockstep rig, pipelined (command_delay_ticks = 1)", piped["rtf"], "x real time",
-                "the sequential rig (median run)", r["rtf"], "", cmd)])
+        save(
+            __file__,
+            HEADING,
+            section,
+            [
+                row(
+                    f"lockstep rig, {SCENARIO}, median of {len(runs)}",
+                    r["rtf"],
+                    "x real time",
+                    "offline loop, no bus",
+                    off,
+                    f"≥ {BAR:g}x real time",
+                    cmd,
+                ),
+                row(
+                    "lockstep rig, pipelined (command_delay_ticks = 1)",
+                    piped["rtf"],
+                    "x real time",
+                    "the sequential rig (median run)",
+                    r["rtf"],
+                    "",
+                    cmd,
+                ),
+            ],
+        )
     return 0
 
 

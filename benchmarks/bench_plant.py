@@ -200,8 +200,17 @@ def main(argv=None) -> int:
     if not args.no_write:
         us, aba = r["ideal"][0], r["aba"][0]
         figure = f"Plant.step, ideal profile ({r['dt'] / (us * 1e-6):.1f}x real time on one core)"
-        rows = [row(figure, us, "µs", "pinocchio.aba", aba, f"≥ 20x real time ({r['dt'] * 1e6 / 20:.0f} µs)",
-                    COMMAND)]
+        rows = [
+            row(
+                figure,
+                us,
+                "µs",
+                "pinocchio.aba",
+                aba,
+                f"≥ 20x real time ({r['dt'] * 1e6 / 20:.0f} µs)",
+                COMMAND,
+            )
+        ]
         save(__file__, HEADING, text, rows, quick=args.quick)
     return 0
 

@@ -84,8 +84,10 @@ def baseline(duration_s: float) -> dict:
     with Control(run_id, hub) as ctl:
         sub = PassiveSubscriber(ctl.session, run_id)
         argv = ["--run-id", run_id, "--mode", "realtime", "--ticks", str(ticks)]
-        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, *argv], env=env,
-                                  stdout=subprocess.DEVNULL) for r in names]
+        procs = [
+            subprocess.Popen([sys.executable, TOY_CHAIN, r, *argv], env=env, stdout=subprocess.DEVNULL)
+            for r in names
+        ]
         ctl.wait_for(names, 60)
         start_ns = ctl.start(names)
         for p in procs:
@@ -114,20 +116,28 @@ def rig(duration_s: float, out_dir: Path) -> dict:
     log = run.log
     desired = log.decoded("controller/desired")
     start_ns = log.events("start")[0].start_ns
-    f = figures(np.array([m.tick for m in desired]), np.array([m.header.stamp_ns for m in desired]), start_ns,
-                log.perf("controller"))
+    f = figures(
+        np.array([m.tick for m in desired]),
+        np.array([m.header.stamp_ns for m in desired]),
+        start_ns,
+        log.perf("controller"),
+    )
     tel = log.decoded("controller/telemetry")
     f["telemetry_misses"] = tel[-1].deadline_misses if tel else -1
-    f["age_p99"] = {s: float(np.percentile([m.input_age_ns.get(s, 0) for m in tel], 99)) * 1e-6
-                    for s in ("robot/sensors", "mocap/pose")}
+    f["age_p99"] = {
+        s: float(np.percentile([m.input_age_ns.get(s, 0) for m in tel], 99)) * 1e-6
+        for s in ("robot/sensors", "mocap/pose")
+    }
     return f
 
 
 def row(name: str, f: dict, base: dict | None) -> str:
     ratio = f"{f['jitter_p99'] / base['jitter_p99']:.2f}" if base else "1.00"
-    return (f"| {name} | {f['n']} | {f['jitter_p50']:.3f} | {f['jitter_p99']:.3f} | {f['jitter_max']:.1f} | "
-            f"{f['late_p50']:.2f} | {f['late_p99']:.2f} | {f['misses']} ({100 * f['miss_ratio']:.3f} %) | "
-            f"{f['skipped']} | {ratio} |")
+    return (
+        f"| {name} | {f['n']} | {f['jitter_p50']:.3f} | {f['jitter_p99']:.3f} | {f['jitter_max']:.1f} | "
+        f"{f['late_p50']:.2f} | {f['late_p99']:.2f} | {f['misses']} ({100 * f['miss_ratio']:.3f} %) | "
+        f"{f['skipped']} | {ratio} |"
+    )
 
 
 def main(argv=None) -> int:
@@ -144,36 +154,65 @@ def main(argv=None) -> int:
         r = rig(args.duration, Path(tmp))
     steal = (steal_share(t0, t1), steal_share(t1, cpu_times()))
     cmd = ".venv/bin/python benchmarks/bench_realtime.py" + (
-        f" --duration {args.duration:g}" if args.duration != 300.0 else "")
+        f" --duration {args.duration:g}" if args.duration != 300.0 else ""
+    )
     ok_j = r["jitter_p99"] <= BAR_JITTER_P99_MS
     ok_m = r["miss_ratio"] <= BAR_MISS_RATIO
-    section = "\n".join([
-        HEADING, "",
-        f"`{SCENARIO}` (real time at 100 Hz, lab profiles, adaptive GSTA with the EKF), {args.duration:g} s "
-        f"of wall time; baseline in the same run: the toy chain plant -> controller -> driver in real "
-        f"time ({args.baseline_duration:g} s). Jitter: |Δ stamp − Δtick · 10 ms| between consecutive "
-        f"`controller/desired` messages (stamped at publication, CLOCK_MONOTONIC); lateness: stamp − "
-        f"deadline (the tick's compute included); misses: the controller runner's count (work ended after "
-        f"the next deadline). 2 cores shared with the rest of the team's work (load average {load:.1f} at "
-        f"the start); {describe(steal[0])} of the VM's CPU time during the baseline, {describe(steal[1])} "
-        f"during the rig's run (/proc/stat, `benchmarks/hoststeal.py`). Reproduce: `{cmd}`.", "",
-        "| chain | ticks | jitter p50 [ms] | jitter p99 [ms] | jitter max [ms] | lateness p50 [ms] | "
-        "lateness p99 [ms] | deadline misses | skipped | jitter p99 / baseline |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-        row("`tests/toy_chain.py` chain (baseline)", base, None), row("**the rig (`ops run`)**", r, base), "",
-        f"Bars: jitter p99 ≤ {BAR_JITTER_P99_MS:g} ms: {'met' if ok_j else 'MISSED'} "
-        f"({r['jitter_p99']:.2f} ms); deadline misses ≤ {100 * BAR_MISS_RATIO:g} %: "
-        f"{'met' if ok_m else 'MISSED'} ({100 * r['miss_ratio']:.3f} %). Controller compute per tick: "
-        f"p50 {r['compute_p50']:.2f} ms, p99 {r['compute_p99']:.2f} ms; input age p99: robot/sensors "
-        f"{r['age_p99']['robot/sensors']:.1f} ms, mocap/pose {r['age_p99']['mocap/pose']:.1f} ms.", ""])
+    section = "\n".join(
+        [
+            HEADING,
+            "",
+            f"`{SCENARIO}` (real time at 100 Hz, lab profiles, adaptive GSTA with the EKF), {args.duration:g} s "
+            f"of wall time; baseline in the same run: the toy chain plant -> controller -> driver in real "
+            f"time ({args.baseline_duration:g} s). Jitter: |Δ stamp − Δtick · 10 ms| between consecutive "
+            f"`controller/desired` messages (stamped at publication, CLOCK_MONOTONIC); lateness: stamp − "
+            f"deadline (the tick's compute included); misses: the controller runner's count (work ended after "
+            f"the next deadline). 2 cores shared with the rest of the team's work (load average {load:.1f} at "
+            f"the start); {describe(steal[0])} of the VM's CPU time during the baseline, {describe(steal[1])} "
+            f"during the rig's run (/proc/stat, `benchmarks/hoststeal.py`). Reproduce: `{cmd}`.",
+            "",
+            "| chain | ticks | jitter p50 [ms] | jitter p99 [ms] | jitter max [ms] | lateness p50 [ms] | "
+            "lateness p99 [ms] | deadline misses | skipped | jitter p99 / baseline |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+            row("`tests/toy_chain.py` chain (baseline)", base, None),
+            row("**the rig (`ops run`)**", r, base),
+            "",
+            f"Bars: jitter p99 ≤ {BAR_JITTER_P99_MS:g} ms: {'met' if ok_j else 'MISSED'} "
+            f"({r['jitter_p99']:.2f} ms); deadline misses ≤ {100 * BAR_MISS_RATIO:g} %: "
+            f"{'met' if ok_m else 'MISSED'} ({100 * r['miss_ratio']:.3f} %). Controller compute per tick: "
+            f"p50 {r['compute_p50']:.2f} ms, p99 {r['compute_p99']:.2f} ms; input age p99: robot/sensors "
+            f"{r['age_p99']['robot/sensors']:.1f} ms, mocap/pose {r['age_p99']['mocap/pose']:.1f} ms.",
+            "",
+        ]
+    )
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:
-        save(__file__, HEADING, section, [
-            result_row("real time 100 Hz: controller jitter p99", r["jitter_p99"], "ms", "toy chain",
-                       base["jitter_p99"], f"≤ {BAR_JITTER_P99_MS:g} ms", cmd),
-            result_row("real time 100 Hz: deadline misses", 100 * r["miss_ratio"], "%", "toy chain",
-                       100 * base["miss_ratio"], f"≤ {100 * BAR_MISS_RATIO:g} %", cmd)])
+        save(
+            __file__,
+            HEADING,
+            section,
+            [
+                result_row(
+                    "real time 100 Hz: controller jitter p99",
+                    r["jitter_p99"],
+                    "ms",
+                    "toy chain",
+                    base["jitter_p99"],
+                    f"≤ {BAR_JITTER_P99_MS:g} ms",
+                    cmd,
+                ),
+                result_row(
+                    "real time 100 Hz: deadline misses",
+                    100 * r["miss_ratio"],
+                    "%",
+                    "toy chain",
+                    100 * base["miss_ratio"],
+                    f"≤ {100 * BAR_MISS_RATIO:g} %",
+                    cmd,
+                ),
+            ],
+        )
     return 0
 
 

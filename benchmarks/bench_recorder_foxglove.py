@@ -56,10 +56,15 @@ def main(argv: list[str] | None = None) -> int:
                 res[name].append(us)
                 size[name] = b
     med = {k: statistics.median(v) for k, v in res.items()}
-    out = {"us_per_tick": med, "ratio_with_over_without": med["with"] / med["without"],
-           "file_bytes_per_tick": {k: v / args.ticks for k, v in size.items()}, "ticks": args.ticks,
-           "rounds": args.rounds, "machine": platform.machine(),
-           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    out = {
+        "us_per_tick": med,
+        "ratio_with_over_without": med["with"] / med["without"],
+        "file_bytes_per_tick": {k: v / args.ticks for k, v in size.items()},
+        "ticks": args.ticks,
+        "rounds": args.rounds,
+        "machine": platform.machine(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
     print(json.dumps(out, indent=2))
     return 0
 

@@ -49,12 +49,17 @@ def main(argv: list[str] | None = None) -> int:
                 monitor.replay(log, sink=f"save {rrd}", columns=columns)
                 times[name].append(time.perf_counter() - t0)
                 sizes[name] = rrd.stat().st_size
-                out = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True,
-                                     check=True).stdout
+                out = subprocess.run(
+                    [rerun, "rrd", "print", str(rrd)], capture_output=True, text=True, check=True
+                ).stdout
                 chunks[name] = out.count("Chunk(")
     med = {k: statistics.median(v) for k, v in times.items()}
     result = {
-        "ticks": args.ticks, "rounds": args.rounds, "wall_s": med, "rrd_bytes": sizes, "chunks": chunks,
+        "ticks": args.ticks,
+        "rounds": args.rounds,
+        "wall_s": med,
+        "rrd_bytes": sizes,
+        "chunks": chunks,
         "ratio_per_message_over_columns": med["per_message"] / med["columns"],
         "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),

@@ -36,8 +36,13 @@ ROOT = Path(__file__).resolve().parents[1]
 HEADING = "## Rig performance work"
 SCENARIO = "inspection_2020"
 OWNED = ("bus", "plant_emulator/node.py", "mocap_bridge/node.py", "thruster_driver/node.py")
-PROCS = {"plant_emulator": "plant", "mocap_bridge": "mocap", "controller": "controller",
-         "thruster_driver": "driver", "ops.recorder": "recorder"}
+PROCS = {
+    "plant_emulator": "plant",
+    "mocap_bridge": "mocap",
+    "controller": "controller",
+    "thruster_driver": "driver",
+    "ops.recorder": "recorder",
+}
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -107,9 +112,13 @@ def run_once(duration_s: float, scenario: str) -> dict:
         clock = [r.publish_ns for r in run.log.by_suffix["clock"]]  # receive instants
         nodes = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
         perf = {n: run.log.perf(n) for n in nodes}
-    return {"wall": wall, "cpu": dict(last), "ticks": len(clock) - 1,
-            "rtf_recorder": (len(clock) - 1) * 0.01 / ((clock[-1] - clock[0]) * 1e-9),
-            "compute_p50_us": {n: p["compute_p50_ns"] / 1e3 for n, p in perf.items() if p}}
+    return {
+        "wall": wall,
+        "cpu": dict(last),
+        "ticks": len(clock) - 1,
+        "rtf_recorder": (len(clock) - 1) * 0.01 / ((clock[-1] - clock[0]) * 1e-9),
+        "compute_p50_us": {n: p["compute_p50_ns"] / 1e3 for n, p in perf.items() if p},
+    }
 
 
 def round_child(duration_s: float, scenario: str = SCENARIO, short_s: float = 5.0) -> dict:
@@ -119,13 +128,19 @@ def round_child(duration_s: float, scenario: str = SCENARIO, short_s: float = 5.
     from rig_helpers import load
 
     import ops.launcher  # noqa: F401  (the launcher's imports: not in the launcher's per-run CPU)
+
     load(scenario)  # the scenario's validation imports every package's config (pinocchio, scipy)
     a, b = run_once(short_s, scenario), run_once(duration_s, scenario)
     ticks = b["ticks"] - a["ticks"]
     cpu = {n: (b["cpu"][n] - a["cpu"][n]) / ticks / 1e3 for n in b["cpu"] if n in a["cpu"]}
     wall = b["wall"] - a["wall"]
-    return {"rtf": ticks * 0.01 / wall, "per_tick_ms": wall / ticks * 1e3, "cpu_us": cpu,
-            "rtf_recorder": b["rtf_recorder"], "compute_p50_us": b["compute_p50_us"]}
+    return {
+        "rtf": ticks * 0.01 / wall,
+        "per_tick_ms": wall / ticks * 1e3,
+        "cpu_us": cpu,
+        "rtf_recorder": b["rtf_recorder"],
+        "compute_p50_us": b["compute_p50_us"],
+    }
 
 
 def build_tree(dest: Path, ref_for_owned: str | None, owned=OWNED) -> None:
@@ -146,17 +161,31 @@ def build_tree(dest: Path, ref_for_owned: str | None, owned=OWNED) -> None:
             else:
                 shutil.copy2(src, target)
         else:
-            data = subprocess.run(["git", "archive", ref_for_owned, path], cwd=ROOT, check=True,
-                                  capture_output=True).stdout
+            data = subprocess.run(
+                ["git", "archive", ref_for_owned, path], cwd=ROOT, check=True, capture_output=True
+            ).stdout
             subprocess.run(["tar", "-x", "-C", str(dest)], input=data, check=True)
 
 
 def run_round(tree: Path, duration_s: float, scenario: str = SCENARIO, short_s: float = 5.0) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, __file__, "--child", str(duration_s), "--scenario", scenario,
-                          "--short", str(short_s)],
-                         env=env, cwd=tree,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--child",
+            str(duration_s),
+            "--scenario",
+            scenario,
+            "--short",
+            str(short_s),
+        ],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if out.returncode != 0:
         raise SystemExit(f"round failed in {tree}:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -164,12 +193,16 @@ def run_round(tree: Path, duration_s: float, scenario: str = SCENARIO, short_s: 
 
 def summarize(rounds: list[dict]) -> dict:
     names = sorted({n for r in rounds for n in r["cpu_us"]})
-    return {"rtf": float(np.median([r["rtf"] for r in rounds])),
-            "per_tick_ms": float(np.median([r["per_tick_ms"] for r in rounds])),
-            "cpu_us": {n: float(np.median([r["cpu_us"].get(n, np.nan) for r in rounds])) for n in names},
-            "rtf_recorder": float(np.median([r["rtf_recorder"] for r in rounds])),
-            "compute_p50_us": {n: float(np.median([r["compute_p50_us"].get(n, np.nan) for r in rounds]))
-                               for n in rounds[0]["compute_p50_us"]}}
+    return {
+        "rtf": float(np.median([r["rtf"] for r in rounds])),
+        "per_tick_ms": float(np.median([r["per_tick_ms"] for r in rounds])),
+        "cpu_us": {n: float(np.median([r["cpu_us"].get(n, np.nan) for r in rounds])) for n in names},
+        "rtf_recorder": float(np.median([r["rtf_recorder"] for r in rounds])),
+        "compute_p50_us": {
+            n: float(np.median([r["compute_p50_us"].get(n, np.nan) for r in rounds]))
+            for n in rounds[0]["compute_p50_us"]
+        },
+    }
 
 
 def main(argv=None) -> int:
@@ -181,8 +214,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-doc", action="store_true")
     ap.add_argument("--scenario", default=SCENARIO, help="scenario (run in lockstep whatever its mode)")
     ap.add_argument("--short", type=float, default=5.0, help="sim time of the short run of each round [s]")
-    ap.add_argument("--owned", nargs="+", default=list(OWNED),
-                    help="the paths taken from --base-ref in 'before' (default: the bus and the node wiring)")
+    ap.add_argument(
+        "--owned",
+        nargs="+",
+        default=list(OWNED),
+        help="the paths taken from --base-ref in 'before' (default: the bus and the node wiring)",
+    )
     ap.add_argument("--child", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child is not None:
@@ -201,39 +238,58 @@ def main(argv=None) -> int:
                 cpu = {k: round(v) for k, v in r["cpu_us"].items()}
                 print(f"{name}: RTF {r['rtf']:.2f}x, cpu {json.dumps(cpu)}", flush=True)
     s = {k: summarize(v) for k, v in res.items()}
-    names = [n for n in ("plant", "mocap", "controller", "driver", "recorder", "launcher")
-             if n in s["before"]["cpu_us"]]
-    head = ("| variant | RTF | wall per tick [ms] | " + " | ".join(f"{n} CPU" for n in names)
-            + " | total CPU |")
+    names = [
+        n
+        for n in ("plant", "mocap", "controller", "driver", "recorder", "launcher")
+        if n in s["before"]["cpu_us"]
+    ]
+    head = (
+        "| variant | RTF | wall per tick [ms] | " + " | ".join(f"{n} CPU" for n in names) + " | total CPU |"
+    )
     rows = [head, "|---" * (len(names) + 4) + "|"]
     for v in ("before", "after"):
         c = s[v]["cpu_us"]
-        rows.append(f"| {v} | {s[v]['rtf']:.2f}x | {s[v]['per_tick_ms']:.2f} | "
-                    + " | ".join(f"{c[n]:.0f}" for n in names) + f" | {sum(c[n] for n in names):.0f} |")
-    rows += ["", "| variant | RTF from the recorder's clock stamps | "
-             + " | ".join(f"{n} on_tick p50 [µs]" for n in s["before"]["compute_p50_us"]) + " |",
-             "|---" * (2 + len(s["before"]["compute_p50_us"])) + "|"]
+        rows.append(
+            f"| {v} | {s[v]['rtf']:.2f}x | {s[v]['per_tick_ms']:.2f} | "
+            + " | ".join(f"{c[n]:.0f}" for n in names)
+            + f" | {sum(c[n] for n in names):.0f} |"
+        )
+    rows += [
+        "",
+        "| variant | RTF from the recorder's clock stamps | "
+        + " | ".join(f"{n} on_tick p50 [µs]" for n in s["before"]["compute_p50_us"])
+        + " |",
+        "|---" * (2 + len(s["before"]["compute_p50_us"])) + "|",
+    ]
     for v in ("before", "after"):
-        rows.append(f"| {v} | {s[v]['rtf_recorder']:.2f}x | "
-                    + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values()) + " |")
+        rows.append(
+            f"| {v} | {s[v]['rtf_recorder']:.2f}x | "
+            + " | ".join(f"{c:.0f}" for c in s[v]["compute_p50_us"].values())
+            + " |"
+        )
     ratio = s["after"]["rtf"] / s["before"]["rtf"]
-    cmd = (f".venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
-           f"{args.duration:g} --rounds {args.rounds}"
-           + ("" if list(args.owned) == list(OWNED) else " --owned " + " ".join(args.owned))
-           + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else ""))
-    text = " ".join([
-        f"`{args.scenario}` lockstep, {args.rounds} interleaved rounds per variant (median);",
-        f"each round is an `ops run` of {args.short:g} s and one of {args.duration:g} s of sim time, and the",
-        "figures are their differences (start-up and shutdown cancel): RTF = extra sim time / extra wall",
-        "time of the whole run, CPU per tick = each process's extra CPU (/proc utime+stime at its end) /",
-        "extra ticks, in µs; \"launcher\" is the `ops run` process (its passive subscription to the run and",
-        "its supervision). The RTF from the recorder's first and last clock stamps (the measure of",
-        "benchmarks/bench_lockstep.py) is beside it: with the nodes on SCHED_FIFO the recorder (ordinary",
-        "scheduling) can fall behind and stamp some ticks late, so that figure can be off either way.",
-        f"Before: {', '.join(f'`{p}`' for p in args.owned)} at `{args.base_ref}`; after: the working tree;"
-        " all other files",
-        f"identical. Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
-        f"Reproduce: `{cmd}`."])
+    cmd = (
+        f".venv/bin/python benchmarks/bench_rig_cpu.py --base-ref {args.base_ref} --duration "
+        f"{args.duration:g} --rounds {args.rounds}"
+        + ("" if list(args.owned) == list(OWNED) else " --owned " + " ".join(args.owned))
+        + (f" --scenario {args.scenario}" if args.scenario != SCENARIO else "")
+    )
+    text = " ".join(
+        [
+            f"`{args.scenario}` lockstep, {args.rounds} interleaved rounds per variant (median);",
+            f"each round is an `ops run` of {args.short:g} s and one of {args.duration:g} s of sim time, and the",
+            "figures are their differences (start-up and shutdown cancel): RTF = extra sim time / extra wall",
+            "time of the whole run, CPU per tick = each process's extra CPU (/proc utime+stime at its end) /",
+            'extra ticks, in µs; "launcher" is the `ops run` process (its passive subscription to the run and',
+            "its supervision). The RTF from the recorder's first and last clock stamps (the measure of",
+            "benchmarks/bench_lockstep.py) is beside it: with the nodes on SCHED_FIFO the recorder (ordinary",
+            "scheduling) can fall behind and stamp some ticks late, so that figure can be off either way.",
+            f"Before: {', '.join(f'`{p}`' for p in args.owned)} at `{args.base_ref}`; after: the working tree;"
+            " all other files",
+            f"identical. Load average {load:.1f} at the start (2 shared cores). RTF after / before: {ratio:.2f}.",
+            f"Reproduce: `{cmd}`.",
+        ]
+    )
     block = "\n".join([text, "", *rows, ""])
     print(block)
     if args.label and not args.no_doc:

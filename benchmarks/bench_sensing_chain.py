@@ -54,9 +54,14 @@ def run_baseline(ticks: int) -> float:
     hub, node_cfg = launcher_configs()
     env = {**os.environ, **env_for(node_cfg)}
     with Control(run_id, hub) as ctl:
-        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", run_id, "--ticks",
-                                   str(ticks)], env=env, stdout=subprocess.DEVNULL)
-                 for role in ("plant", "controller", "driver")]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, TOY_CHAIN, role, "--run-id", run_id, "--ticks", str(ticks)],
+                env=env,
+                stdout=subprocess.DEVNULL,
+            )
+            for role in ("plant", "controller", "driver")
+        ]
         ctl.wait_for(["plant", "controller", "driver"], timeout_s=30)
         t0 = time.perf_counter()
         ctl.start(["plant", "controller", "driver"])
@@ -66,11 +71,15 @@ def run_baseline(ticks: int) -> float:
 
 
 def run_chain(ticks: int, tmp: Path, profile: str) -> tuple[float, dict]:
-    sc = {"scenario": {"name": "bench", "mode": "lockstep", "duration_s": (ticks - 1) / 100.0, "seed": 1},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "truth_hz": 100.0, "mocap_hz": 100.0},
-          "plant": {"profile": profile}, "mocap": {"profile": profile}, "driver": {"armed_on_start": True},
-          "reference": {"shape": "c_shape"}}
+    sc = {
+        "scenario": {"name": "bench", "mode": "lockstep", "duration_s": (ticks - 1) / 100.0, "seed": 1},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "truth_hz": 100.0, "mocap_hz": 100.0},
+        "plant": {"profile": profile},
+        "mocap": {"profile": profile},
+        "driver": {"armed_on_start": True},
+        "reference": {"shape": "c_shape"},
+    }
     path = tmp / "scenario.json"
     path.write_text(json.dumps(sc))
     run_id = f"b-{uuid.uuid4().hex[:8]}"
@@ -81,8 +90,14 @@ def run_chain(ticks: int, tmp: Path, profile: str) -> tuple[float, dict]:
     with Control(run_id, hub) as ctl:
         out = Outlet(ctl.session, run_id, "controller", ["controller/desired"])
         sub = PassiveSubscriber(ctl.session, run_id)
-        procs = [subprocess.Popen([sys.executable, "-m", n, "--scenario", str(path), "--run-id", run_id],
-                                  env=env, stdout=subprocess.DEVNULL) for n in NODES]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-m", n, "--scenario", str(path), "--run-id", run_id],
+                env=env,
+                stdout=subprocess.DEVNULL,
+            )
+            for n in NODES
+        ]
         ctl.wait_for(NODES, timeout_s=60)
         seen: dict[str, int] = {"robot/sensors": -1, "mocap/pose": -1}
         t0 = time.perf_counter()
@@ -93,7 +108,7 @@ def run_chain(ticks: int, tmp: Path, profile: str) -> tuple[float, dict]:
             if item is None:
                 raise SystemExit(f"chain stalled at tick {k}")
             key, payload, _ = item
-            suffix = key[len(prefix):]
+            suffix = key[len(prefix) :]
             if suffix in seen:
                 seen[suffix] = max(seen[suffix], json.loads(payload)["tick"])
             elif suffix == "ops/events":
@@ -101,8 +116,11 @@ def run_chain(ticks: int, tmp: Path, profile: str) -> tuple[float, dict]:
                 if ev.kind == "info" and ev.text.startswith("{"):
                     perf[ev.node] = json.loads(ev.text)
             while min(seen.values()) >= k and k < ticks:
-                out.publish("controller/desired", Desired(tick=k, thrust=[0.0] * 12, joint_torque=[0.0] * 8,
-                                                          joint_reference=[0.0] * 8), k * 10_000_000)
+                out.publish(
+                    "controller/desired",
+                    Desired(tick=k, thrust=[0.0] * 12, joint_torque=[0.0] * 8, joint_reference=[0.0] * 8),
+                    k * 10_000_000,
+                )
                 k += 1
         for p in procs:
             p.wait(timeout=60)
@@ -124,33 +142,63 @@ def _truth(k: int) -> Truth:
     t = k * 0.01
     p = [0.1 * t, 0.05 * np.sin(t), -1.0 + 0.02 * t]
     q = [float(np.sin(0.15 * t)), 0.0, 0.0, float(np.cos(0.15 * t))]
-    m = Truth(tick=k, position=p, quaternion=q, q=[0.0] * 8, v=[0.1, 0, 0], omega=[0.3, 0, 0],
-              qdot=[0.0] * 8, thrust=[0.0] * 12, joint_torque=[0.0] * 8,
-              link_position=[[p[0] + 0.6 * (i - 4), p[1], p[2]] for i in range(9)], link_quaternion=[q] * 9)
+    m = Truth(
+        tick=k,
+        position=p,
+        quaternion=q,
+        q=[0.0] * 8,
+        v=[0.1, 0, 0],
+        omega=[0.3, 0, 0],
+        qdot=[0.0] * 8,
+        thrust=[0.0] * 12,
+        joint_torque=[0.0] * 8,
+        link_position=[[p[0] + 0.6 * (i - 4), p[1], p[2]] for i in range(9)],
+        link_quaternion=[q] * 9,
+    )
     m.header = Header(seq=k, stamp_ns=k * 10_000_000, source="plant_emulator")
     return decode(Truth, encode(m))
 
 
 def _desired(k: int) -> Desired:
     t = k * 0.01
-    d = Desired(tick=k, thrust=(75.0 * np.sin(t + np.arange(12))).tolist(),
-                joint_torque=(20.0 * np.cos(t + np.arange(8))).tolist(), joint_reference=[0.0] * 8)
+    d = Desired(
+        tick=k,
+        thrust=(75.0 * np.sin(t + np.arange(12))).tolist(),
+        joint_torque=(20.0 * np.cos(t + np.arange(8))).tolist(),
+        joint_reference=[0.0] * 8,
+    )
     d.header = Header(seq=k, stamp_ns=k * 10_000_000, source="controller")
     return decode(Desired, encode(d))
 
 
 def _pose_copy(tick, t, inputs):
     m = inputs.new["plant/truth"][-1].msg
-    return {"mocap/pose": MocapPose(tick=tick, frame=tick, sample_ns=m.header.stamp_ns, valid=True,
-                                    position=list(m.position), quaternion=list(m.quaternion), reason="")}
+    return {
+        "mocap/pose": MocapPose(
+            tick=tick,
+            frame=tick,
+            sample_ns=m.header.stamp_ns,
+            valid=True,
+            position=list(m.position),
+            quaternion=list(m.quaternion),
+            reason="",
+        )
+    }
 
 
 def _command_copy(tick, t, inputs):
     m = inputs.new["controller/desired"][-1].msg
-    return {"driver/command": DriverCommand(tick=tick, thruster_command=list(m.thrust),
-                                            joint_torque=list(m.joint_torque),
-                                            joint_reference=list(m.joint_reference), armed=True,
-                                            watchdog=False, desired_age_ns=0)}
+    return {
+        "driver/command": DriverCommand(
+            tick=tick,
+            thruster_command=list(m.thrust),
+            joint_torque=list(m.joint_torque),
+            joint_reference=list(m.joint_reference),
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
+    }
 
 
 def hot_loop(n: int = 2000, rounds: int = 5) -> list[tuple[str, float, float]]:
@@ -178,20 +226,25 @@ def hot_loop(n: int = 2000, rounds: int = 5) -> list[tuple[str, float, float]]:
         node.driver.arm()
         return node.on_tick, "controller/desired", desireds
 
-    items = [("baseline: copy the truth's pose into a MocapPose",
-              lambda: (_pose_copy, "plant/truth", truths)),
-             ("mocap_bridge on_tick, ideal profile", lambda: mocap("ideal")),
-             ("mocap_bridge on_tick, lab profile", lambda: mocap("lab")),
-             ("baseline: copy the desired lists into a DriverCommand",
-              lambda: (_command_copy, "controller/desired", desireds)),
-             ("thruster_driver on_tick", driver)]
+    items = [
+        ("baseline: copy the truth's pose into a MocapPose", lambda: (_pose_copy, "plant/truth", truths)),
+        ("mocap_bridge on_tick, ideal profile", lambda: mocap("ideal")),
+        ("mocap_bridge on_tick, lab profile", lambda: mocap("lab")),
+        (
+            "baseline: copy the desired lists into a DriverCommand",
+            lambda: (_command_copy, "controller/desired", desireds),
+        ),
+        ("thruster_driver on_tick", driver),
+    ]
     rows = []
     for name, make in items:
         best = None
         for _ in range(rounds):
             on_tick, suffix, msgs = make()
-            ins = [Inputs({}, {suffix: [Received(m, 0)], "ops/events": []}, Perf(), k)
-                   for k, m in enumerate(msgs)]
+            ins = [
+                Inputs({}, {suffix: [Received(m, 0)], "ops/events": []}, Perf(), k)
+                for k, m in enumerate(msgs)
+            ]
             ts = np.empty(n)
             for k in range(n):
                 t0 = time.perf_counter_ns()
@@ -215,33 +268,56 @@ def main() -> None:
         for profile in ("ideal", "lab"):
             chains[profile] = run_chain(args.ticks, Path(tmp), profile)
     cmd = ".venv/bin/python benchmarks/bench_sensing_chain.py" + (
-        f" --ticks {args.ticks}" if args.ticks != 500 else "")
+        f" --ticks {args.ticks}" if args.ticks != 500 else ""
+    )
     rows = [f"| `tests/toy_chain.py` toy chain (baseline) | {base * 1e3:.2f} | {0.01 / base:.1f}x | 1.00 |"]
-    rows += [f"| plant + mocap bridge + driver, {p} profiles (+ this script as controller) | {w * 1e3:.2f} | "
-             f"{0.01 / w:.1f}x | {w / base:.2f} |" for p, (w, _) in chains.items()]
-    comp = [f"| {n} | {p} | {perf[n].get('on_tick_p50_ns', perf[n]['compute_p50_ns']) / 1e3:.0f} | "
-            f"{perf[n].get('on_tick_p99_ns', perf[n]['compute_p99_ns']) / 1e3:.0f} | "
-            f"{perf[n]['compute_p50_ns'] / 1e3:.0f} |"
-            for p, (_, perf) in chains.items() for n in NODES if n in perf]
+    rows += [
+        f"| plant + mocap bridge + driver, {p} profiles (+ this script as controller) | {w * 1e3:.2f} | "
+        f"{0.01 / w:.1f}x | {w / base:.2f} |"
+        for p, (w, _) in chains.items()
+    ]
+    comp = [
+        f"| {n} | {p} | {perf[n].get('on_tick_p50_ns', perf[n]['compute_p50_ns']) / 1e3:.0f} | "
+        f"{perf[n].get('on_tick_p99_ns', perf[n]['compute_p99_ns']) / 1e3:.0f} | "
+        f"{perf[n]['compute_p50_ns'] / 1e3:.0f} |"
+        for p, (_, perf) in chains.items()
+        for n in NODES
+        if n in perf
+    ]
     hot_rows, floor = [], hot[0][1]
     for name, p50, p99 in hot:
         if name.startswith("baseline"):  # each node's rows follow their baseline
             floor = p50
         hot_rows.append(f"| {name} | {p50:.1f} | {p99:.1f} | {p50 / floor:.1f} |")
-    section = "\n".join([
-        HEADING, "",
-        f"Lockstep, {args.ticks} ticks at 100 Hz, 2020 robot, ideal (the inspection_2020 scenario's) and lab "
-        "profiles (plant at its default step), 2 cores shared with the rest of the team's work. Reproduce: `"
-        + cmd + "`.", "",
-        "| chain | wall per tick [ms] | real-time factor | / baseline |", "|---|---|---|---|", *rows, "",
-        "Per node inside the rig (the runner's perf counters; on_tick is the lockstep chain's share, compute "
-        "adds after_tick):", "",
-        "| node | profiles | on_tick p50 [µs] | on_tick p99 [µs] | compute p50 [µs] |",
-        "|---|---|---|---|---|",
-        *comp, "",
-        "The bridge's and the driver's on_tick in one process, back to back (2000 ticks, best of 5 rounds), "
-        "inspection_2020 scenario; baseline: only copying the input into the output message:", "",
-        "| item | p50 [µs] | p99 [µs] | p50 / baseline |", "|---|---|---|---|", *hot_rows, ""])
+    section = "\n".join(
+        [
+            HEADING,
+            "",
+            f"Lockstep, {args.ticks} ticks at 100 Hz, 2020 robot, ideal (the inspection_2020 scenario's) and lab "
+            "profiles (plant at its default step), 2 cores shared with the rest of the team's work. Reproduce: `"
+            + cmd
+            + "`.",
+            "",
+            "| chain | wall per tick [ms] | real-time factor | / baseline |",
+            "|---|---|---|---|",
+            *rows,
+            "",
+            "Per node inside the rig (the runner's perf counters; on_tick is the lockstep chain's share, compute "
+            "adds after_tick):",
+            "",
+            "| node | profiles | on_tick p50 [µs] | on_tick p99 [µs] | compute p50 [µs] |",
+            "|---|---|---|---|---|",
+            *comp,
+            "",
+            "The bridge's and the driver's on_tick in one process, back to back (2000 ticks, best of 5 rounds), "
+            "inspection_2020 scenario; baseline: only copying the input into the output message:",
+            "",
+            "| item | p50 [µs] | p99 [µs] | p50 / baseline |",
+            "|---|---|---|---|",
+            *hot_rows,
+            "",
+        ]
+    )
     print(section)
     print(f"reproduce: {cmd}")
     if not args.no_doc:

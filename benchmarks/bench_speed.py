@@ -260,7 +260,8 @@ def main(argv=None) -> int:
     t_start = time.time()
     try:
         items = [("plant", ["plant", str(args.steps)])] + [
-            (f"controller_{c}", ["controller", c, str(args.ticks)]) for c in CONTROLLERS]
+            (f"controller_{c}", ["controller", c, str(args.ticks)]) for c in CONTROLLERS
+        ]
         for rnd in range(args.rounds):
             order = list(trees.items()) if rnd % 2 == 0 else list(reversed(trees.items()))
             for item, what in items:
@@ -279,17 +280,25 @@ def main(argv=None) -> int:
             for label, root in order:
                 for stage, us in run_child(root, ["stages", str(args.ticks)]).items():
                     stages.setdefault((stage, label), []).append(us)
-            print(f"round {rnd + 1}/{args.rounds}: " + ", ".join(
-                f"{item} cpu p50 {samples[(item, 'cpu', 50, 'baseline')][-1]:.0f} -> "
-                f"{samples[(item, 'cpu', 50, 'this')][-1]:.0f} us" for item, _ in items), flush=True)
+            print(
+                f"round {rnd + 1}/{args.rounds}: "
+                + ", ".join(
+                    f"{item} cpu p50 {samples[(item, 'cpu', 50, 'baseline')][-1]:.0f} -> "
+                    f"{samples[(item, 'cpu', 50, 'this')][-1]:.0f} us"
+                    for item, _ in items
+                ),
+                flush=True,
+            )
         rig = {}
         if args.rig:
             for rnd in range(args.rig_rounds):
                 order = list(trees.items()) if rnd % 2 == 0 else list(reversed(trees.items()))
                 for label, root in order:
                     rig.setdefault(label, []).append(run_child(root, ["rig", str(args.rig_duration)])["rtf"])
-                print(f"rig round {rnd + 1}: " + ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rig.items()),
-                      flush=True)
+                print(
+                    f"rig round {rnd + 1}: " + ", ".join(f"{k} {v[-1]:.2f}x" for k, v in rig.items()),
+                    flush=True,
+                )
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False,
                        capture_output=True)  # fmt: skip
@@ -297,10 +306,11 @@ def main(argv=None) -> int:
 
     med = {k: statistics.median(v) for k, v in samples.items()}
     bars = {("plant", 50): 1.5, ("controller_srmtp", 50): 2.0, ("controller_srmtp", 99): 2.0}
-    names = {"plant": "plant step (inspection_2020, RKMK4 10 ms)",
-             "controller_srmtp": "controller tick (adaptive GSTA + EKF + SRMTP + allocation)",
-             "controller_inspection":
-             "controller tick (inspection_2020: adaptive GSTA 6.1 + EKF + allocation)"}
+    names = {
+        "plant": "plant step (inspection_2020, RKMK4 10 ms)",
+        "controller_srmtp": "controller tick (adaptive GSTA + EKF + SRMTP + allocation)",
+        "controller_inspection": "controller tick (inspection_2020: adaptive GSTA 6.1 + EKF + allocation)",
+    }
     figures = []
     for item, _ in items:
         for clock in ("cpu", "wall"):
@@ -309,10 +319,18 @@ def main(argv=None) -> int:
                     continue
                 b, t = med[(item, clock, q, "baseline")], med[(item, clock, q, "this")]
                 bar = bars.get((item, q)) if clock == "cpu" else None
-                figures.append({"figure": f"{names[item]}, {clock} p{q}", "value": round(t, 1),
-                                "baseline": round(b, 1), "ratio": round(b / t, 3), "unit": "us",
-                                "bar": None if bar is None else f"ratio >= {bar:g}",
-                                "met": None if bar is None else b / t >= bar, "command": command})
+                figures.append(
+                    {
+                        "figure": f"{names[item]}, {clock} p{q}",
+                        "value": round(t, 1),
+                        "baseline": round(b, 1),
+                        "ratio": round(b / t, 3),
+                        "unit": "us",
+                        "bar": None if bar is None else f"ratio >= {bar:g}",
+                        "met": None if bar is None else b / t >= bar,
+                        "command": command,
+                    }
+                )
     if args.rig:
         b, t = statistics.median(rig["baseline"]), statistics.median(rig["this"])
         figures.append({"figure": f"lockstep rig real-time factor (inspection_2020, d = 0, "
@@ -332,8 +350,10 @@ def main(argv=None) -> int:
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
     w = max(len(f["figure"]) for f in figures)
     for f in figures:
-        print(f"{f['figure']:<{w}}  {f['baseline']:>8} -> {f['value']:>8} {f['unit']}  ratio {f['ratio']:.2f}"
-              + (f"  (bar {f['bar']}: {'met' if f['met'] else 'MISSED'})" if f["bar"] else ""))
+        print(
+            f"{f['figure']:<{w}}  {f['baseline']:>8} -> {f['value']:>8} {f['unit']}  ratio {f['ratio']:.2f}"
+            + (f"  (bar {f['bar']}: {'met' if f['met'] else 'MISSED'})" if f["bar"] else "")
+        )
     for st in doc["stages_cpu_us"]:
         print(f"  {st['stage']:<60} {st['baseline']:>8} -> {st['this']:>8} us per tick")
     print(f"end states of the two trees agree within {doc['end_state_difference']}")

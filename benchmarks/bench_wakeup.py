@@ -49,7 +49,7 @@ def measure(mode: str, steps: int, wait_s: float, other: str) -> float:
             a = time.perf_counter_ns()
             plant.step(u, tq, 0.01)
             res.append(time.perf_counter_ns() - a)
-        return float(np.percentile(np.array(res[steps // 6:]) / 1e3, 50))
+        return float(np.percentile(np.array(res[steps // 6 :]) / 1e3, 50))
     r1, w1 = os.pipe()
     r2, w2 = os.pipe()
     pid = os.fork()
@@ -87,7 +87,7 @@ def measure(mode: str, steps: int, wait_s: float, other: str) -> float:
     finally:
         req.close()
         os.waitpid(pid, 0)
-    return float(np.percentile(np.array(res[steps // 6:]) / 1e3, 50))
+    return float(np.percentile(np.array(res[steps // 6 :]) / 1e3, 50))
 
 
 def main(argv=None) -> int:
@@ -108,16 +108,24 @@ def main(argv=None) -> int:
             rows.append(f"| {mode} | {other} | {us:.0f} | {us / hot:.2f} |")
             print(rows[-1], flush=True)
     cmd = ".venv/bin/python benchmarks/bench_wakeup.py"
-    section = "\n".join([
-        HEADING, "",
-        f"One `Plant.step` (2020, ideal, 10 ms) right after the process wakes from a wait of "
-        f"{args.wait_ms:g} ms during which a second process works (busy) or sleeps, p50 of {args.steps} "
-        f"steps (the first sixth dropped), against the same step in a hot loop in the same run; 2 cores, "
-        f"load average {load:.1f} at the start."
-        + ("" if can_request else f" ({CPU_LATENCY_DEVICE} not writable: no request row.)")
-        + f" Reproduce: `{cmd}`.", "",
-        "| the parent waits by | the other process | step p50 [µs] | / hot loop |", "|---|---|---|---|",
-        f"| hot loop, no wait (baseline) | | {hot:.0f} | 1.00 |", *rows, ""])
+    section = "\n".join(
+        [
+            HEADING,
+            "",
+            f"One `Plant.step` (2020, ideal, 10 ms) right after the process wakes from a wait of "
+            f"{args.wait_ms:g} ms during which a second process works (busy) or sleeps, p50 of {args.steps} "
+            f"steps (the first sixth dropped), against the same step in a hot loop in the same run; 2 cores, "
+            f"load average {load:.1f} at the start."
+            + ("" if can_request else f" ({CPU_LATENCY_DEVICE} not writable: no request row.)")
+            + f" Reproduce: `{cmd}`.",
+            "",
+            "| the parent waits by | the other process | step p50 [µs] | / hot loop |",
+            "|---|---|---|---|",
+            f"| hot loop, no wait (baseline) | | {hot:.0f} | 1.00 |",
+            *rows,
+            "",
+        ]
+    )
     print(section)
     if not args.no_doc:
         save(__file__, HEADING, section)

@@ -46,11 +46,21 @@ HEADING = "## Zenoh hop latency"
 
 
 def _payload() -> bytes:
-    return encode(Truth(tick=1234, position=[1.234567, -0.5, -1.0],
-                        quaternion=[0.0, 0.0, 0.3826834, 0.9238795], q=[0.7853981] * 8,
-                        v=[0.1, 0.0, 0.0], omega=[0.0, 0.0, 0.01], qdot=[0.0] * 8,
-                        thrust=[12.5] * 12, joint_torque=[1.5] * 8, link_position=[[0.1, 0.2, -1.0]] * 9,
-                        link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * 9))
+    return encode(
+        Truth(
+            tick=1234,
+            position=[1.234567, -0.5, -1.0],
+            quaternion=[0.0, 0.0, 0.3826834, 0.9238795],
+            q=[0.7853981] * 8,
+            v=[0.1, 0.0, 0.0],
+            omega=[0.0, 0.0, 0.01],
+            qdot=[0.0] * 8,
+            thrust=[12.5] * 12,
+            joint_torque=[1.5] * 8,
+            link_position=[[0.1, 0.2, -1.0]] * 9,
+            link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * 9,
+        )
+    )
 
 
 def child(kind: str, where: str, n: int, interval_s: float) -> None:
@@ -63,8 +73,12 @@ def child(kind: str, where: str, n: int, interval_s: float) -> None:
         import zenoh
 
         session = open_session(BusConfig().with_env())
-        pub = session.declare_publisher("bench/hop", congestion_control=zenoh.CongestionControl.BLOCK,
-                                        reliability=zenoh.Reliability.RELIABLE, express=True)
+        pub = session.declare_publisher(
+            "bench/hop",
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+            express=True,
+        )
         time.sleep(0.5)  # let the subscription reach us
         send = pub.put
     next_t = time.monotonic() + 0.05
@@ -82,8 +96,10 @@ def child(kind: str, where: str, n: int, interval_s: float) -> None:
 
 
 def _spawn(kind, where, n, interval_s, env=None):
-    return subprocess.Popen([sys.executable, __file__, "--child", kind, where, "--n", str(n),
-                             "--interval-s", str(interval_s)], env=env)
+    return subprocess.Popen(
+        [sys.executable, __file__, "--child", kind, where, "--n", str(n), "--interval-s", str(interval_s)],
+        env=env,
+    )
 
 
 def measure_tcp(n, interval_s) -> np.ndarray:
@@ -110,6 +126,7 @@ def measure_zenoh(n, interval_s) -> tuple[np.ndarray, np.ndarray]:
     q: queue.SimpleQueue = queue.SimpleQueue()
     at_callback = []
     with open_session(hub) as session:
+
         def callback(sample):
             t = time.monotonic_ns()
             data = sample.payload.to_bytes()
@@ -139,8 +156,14 @@ def lockstep_chain(ticks: int = 1000, with_mocap: bool = False) -> float:
     extra = ["--with-mocap"] if with_mocap else []
     with Control("bench_chain", hub) as ctl:
         rec = PassiveSubscriber(ctl.session, "bench_chain") if with_mocap else None
-        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, r, "--run-id", "bench_chain", "--ticks",
-                                   str(ticks), *extra], env=env, stdout=subprocess.PIPE) for r in names]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, TOY_CHAIN, r, "--run-id", "bench_chain", "--ticks", str(ticks), *extra],
+                env=env,
+                stdout=subprocess.PIPE,
+            )
+            for r in names
+        ]
         ctl.wait_for(names, 30)
         t0 = time.perf_counter()
         ctl.start(names, delay_s=0.0)
@@ -154,8 +177,12 @@ def lockstep_chain(ticks: int = 1000, with_mocap: bool = False) -> float:
 
 def _stats(lat_ns: np.ndarray, warmup: int) -> dict:
     x = lat_ns[warmup:] / 1e3
-    return {"p50_us": float(np.percentile(x, 50)), "p99_us": float(np.percentile(x, 99)),
-            "max_us": float(x.max()), "n": int(x.size)}
+    return {
+        "p50_us": float(np.percentile(x, 50)),
+        "p99_us": float(np.percentile(x, 99)),
+        "max_us": float(x.max()),
+        "n": int(x.size),
+    }
 
 
 def main(argv=None) -> int:
@@ -181,35 +208,78 @@ def main(argv=None) -> int:
     per_tick4 = lockstep_chain(with_mocap=True)
     import importlib.metadata as md
 
-    rows = [("raw TCP socket (baseline)", tcp), ("Zenoh put -> subscriber callback", zen),
-            ("Zenoh put -> runner's queue (node thread)", zq)]
-    lines = [HEADING, "",
-             f"One-way latency, two processes on 127.0.0.1, {args.n} messages of {len(_payload()) + 8} bytes "
-             f"(a `plant/truth` JSON message) every {args.interval_s * 1e3:g} ms, first {warm} dropped as "
-             f"warm-up; eclipse-zenoh {md.version('eclipse-zenoh')}, {os.cpu_count()} cores shared with the "
-             f"rest of the team's work. Reproduce: `{cmd}`.", "",
-             "| path | p50 [µs] | p99 [µs] | max [µs] | p50 / TCP p50 | p99 / TCP p99 |",
-             "|---|---|---|---|---|---|"]
+    rows = [
+        ("raw TCP socket (baseline)", tcp),
+        ("Zenoh put -> subscriber callback", zen),
+        ("Zenoh put -> runner's queue (node thread)", zq),
+    ]
+    lines = [
+        HEADING,
+        "",
+        f"One-way latency, two processes on 127.0.0.1, {args.n} messages of {len(_payload()) + 8} bytes "
+        f"(a `plant/truth` JSON message) every {args.interval_s * 1e3:g} ms, first {warm} dropped as "
+        f"warm-up; eclipse-zenoh {md.version('eclipse-zenoh')}, {os.cpu_count()} cores shared with the "
+        f"rest of the team's work. Reproduce: `{cmd}`.",
+        "",
+        "| path | p50 [µs] | p99 [µs] | max [µs] | p50 / TCP p50 | p99 / TCP p99 |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, s in rows:
-        lines.append(f"| {name} | {s['p50_us']:.0f} | {s['p99_us']:.0f} | {s['max_us']:.0f} | "
-                     f"{s['p50_us'] / tcp['p50_us']:.2f} | {s['p99_us'] / tcp['p99_us']:.2f} |")
-    lines += ["", f"Lockstep demo chain (`tests/toy_chain.py`: plant -> controller -> driver -> plant, 3 "
-              f"hops and three small on_ticks per tick, 1000 ticks): {per_tick * 1e3:.2f} ms of wall time "
-              f"per tick, {0.01 / per_tick:.1f}x real time at 100 Hz. With the rig's topology (plant -> "
-              f"mocap -> controller -> driver -> plant, 4 sequential hops, `plant/truth` on the wire, a "
-              f"recorder-like subscriber to everything): {per_tick4 * 1e3:.2f} ms per tick, "
-              f"{0.01 / per_tick4:.1f}x real time (the bus's share of the 2 ms-per-tick budget of 5x real "
-              f"time).", ""]
+        lines.append(
+            f"| {name} | {s['p50_us']:.0f} | {s['p99_us']:.0f} | {s['max_us']:.0f} | "
+            f"{s['p50_us'] / tcp['p50_us']:.2f} | {s['p99_us'] / tcp['p99_us']:.2f} |"
+        )
+    lines += [
+        "",
+        f"Lockstep demo chain (`tests/toy_chain.py`: plant -> controller -> driver -> plant, 3 "
+        f"hops and three small on_ticks per tick, 1000 ticks): {per_tick * 1e3:.2f} ms of wall time "
+        f"per tick, {0.01 / per_tick:.1f}x real time at 100 Hz. With the rig's topology (plant -> "
+        f"mocap -> controller -> driver -> plant, 4 sequential hops, `plant/truth` on the wire, a "
+        f"recorder-like subscriber to everything): {per_tick4 * 1e3:.2f} ms per tick, "
+        f"{0.01 / per_tick4:.1f}x real time (the bus's share of the 2 ms-per-tick budget of 5x real "
+        f"time).",
+        "",
+    ]
     text = "\n".join(lines)
     print(text)
-    print(json.dumps({"tcp": tcp, "zenoh": zen, "zenoh_queue": zq, "chain_ms_per_tick": per_tick * 1e3,
-                      "chain4_ms_per_tick": per_tick4 * 1e3}))
+    print(
+        json.dumps(
+            {
+                "tcp": tcp,
+                "zenoh": zen,
+                "zenoh_queue": zq,
+                "chain_ms_per_tick": per_tick * 1e3,
+                "chain4_ms_per_tick": per_tick4 * 1e3,
+            }
+        )
+    )
     if not args.no_write:
-        save(__file__, HEADING, text, [
-            row("one Zenoh hop between two processes, p50", zen["p50_us"], "µs", "raw loopback TCP",
-                tcp["p50_us"], "", cmd),
-            row("one Zenoh hop between two processes, p99", zen["p99_us"], "µs", "raw loopback TCP",
-                tcp["p99_us"], "", cmd)], quick=args.quick)
+        save(
+            __file__,
+            HEADING,
+            text,
+            [
+                row(
+                    "one Zenoh hop between two processes, p50",
+                    zen["p50_us"],
+                    "µs",
+                    "raw loopback TCP",
+                    tcp["p50_us"],
+                    "",
+                    cmd,
+                ),
+                row(
+                    "one Zenoh hop between two processes, p99",
+                    zen["p99_us"],
+                    "µs",
+                    "raw loopback TCP",
+                    tcp["p99_us"],
+                    "",
+                    cmd,
+                ),
+            ],
+            quick=args.quick,
+        )
     return 0
 
 

@@ -35,21 +35,47 @@ def machine() -> dict:
     except OSError:
         pass
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "load_1min": round(load, 2)}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "load_1min": round(load, 2),
+    }
 
 
-def row(figure: str, value: float, unit: str, baseline: str, baseline_value: float, bar: str = "",
-        command: str = "", ratio: float | None = None) -> dict:
+def row(
+    figure: str,
+    value: float,
+    unit: str,
+    baseline: str,
+    baseline_value: float,
+    bar: str = "",
+    command: str = "",
+    ratio: float | None = None,
+) -> dict:
     """One line of the table: a figure, its same-run baseline, their ratio (value / baseline unless given)."""
     if ratio is None:
         ratio = value / baseline_value if baseline_value else float("nan")
-    return {"figure": figure, "value": float(value), "unit": unit, "baseline": baseline,
-            "baseline_value": float(baseline_value), "ratio": float(ratio), "bar": bar, "command": command}
+    return {
+        "figure": figure,
+        "value": float(value),
+        "unit": unit,
+        "baseline": baseline,
+        "baseline_value": float(baseline_value),
+        "ratio": float(ratio),
+        "bar": bar,
+        "command": command,
+    }
 
 
-def save(script: str, heading: str, detail: str, rows: list[dict] | None = None, quick: bool = False,
-         out_dir: Path | None = None) -> Path:
+def save(
+    script: str,
+    heading: str,
+    detail: str,
+    rows: list[dict] | None = None,
+    quick: bool = False,
+    out_dir: Path | None = None,
+) -> Path:
     """Write ``<out_dir>/<script stem>.json`` (see the module docstring); returns its path."""
     rows = list(rows or ())
     for r in rows:
@@ -59,7 +85,14 @@ def save(script: str, heading: str, detail: str, rows: list[dict] | None = None,
     out_dir = OUT if out_dir is None else Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / (Path(script).stem + ".json")
-    data = {"script": Path(script).name, "heading": heading.lstrip("# ").strip(), "detail": detail,
-            "rows": rows, "machine": machine(), "date": datetime.date.today().isoformat(), "quick": quick}
+    data = {
+        "script": Path(script).name,
+        "heading": heading.lstrip("# ").strip(),
+        "detail": detail,
+        "rows": rows,
+        "machine": machine(),
+        "date": datetime.date.today().isoformat(),
+        "quick": quick,
+    }
     path.write_text(json.dumps(data, indent=2) + "\n")
     return path

@@ -50,8 +50,17 @@ PUBLISHES: dict[str, tuple[str, ...]] = {
 NO_TOKEN = ("ops",)
 """Names that declare no liveliness token (the launcher and the operator's commands)."""
 OBSERVE = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")
-EGRESS = ("put", "delete", "declare_subscriber", "declare_queryable", "query", "reply", "liveliness_token",
-          "declare_liveliness_subscriber", "liveliness_query")
+EGRESS = (
+    "put",
+    "delete",
+    "declare_subscriber",
+    "declare_queryable",
+    "query",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+)
 
 
 class CredentialsError(ValueError):
@@ -74,11 +83,17 @@ class Credentials:
         except (OSError, json.JSONDecodeError) as exc:
             raise CredentialsError(f"credentials file {p}: cannot read it: {exc}") from exc
         if mode & (stat.S_IRWXG | stat.S_IRWXO):
-            raise CredentialsError(f"credentials file {p}: mode {stat.S_IMODE(mode):04o} lets others read it "
-                                   "(chmod 600)")
-        if not (isinstance(data, Mapping) and isinstance(data.get("user"), str)
-                and isinstance(data.get("password"), str) and data["user"] and data["password"]):
-            raise CredentialsError(f"credentials file {p}: expected {{\"user\": ..., \"password\": ...}}")
+            raise CredentialsError(
+                f"credentials file {p}: mode {stat.S_IMODE(mode):04o} lets others read it (chmod 600)"
+            )
+        if not (
+            isinstance(data, Mapping)
+            and isinstance(data.get("user"), str)
+            and isinstance(data.get("password"), str)
+            and data["user"]
+            and data["password"]
+        ):
+            raise CredentialsError(f'credentials file {p}: expected {{"user": ..., "password": ...}}')
         return cls(data["user"], data["password"])
 
 
@@ -116,10 +131,20 @@ def acl(run_id: str, names: Iterable[str] = PUBLISHES) -> dict[str, Any]:
     p = keys.run_prefix(run_id)
     names = list(names)
     rules: list[dict[str, Any]] = [
-        {"id": "egress", "messages": list(EGRESS), "flows": ["egress"], "permission": "allow",
-         "key_exprs": [f"{p}/**"]},
-        {"id": "observe", "messages": list(OBSERVE), "flows": ["ingress"], "permission": "allow",
-         "key_exprs": [f"{p}/**"]},
+        {
+            "id": "egress",
+            "messages": list(EGRESS),
+            "flows": ["egress"],
+            "permission": "allow",
+            "key_exprs": [f"{p}/**"],
+        },
+        {
+            "id": "observe",
+            "messages": list(OBSERVE),
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": [f"{p}/**"],
+        },
     ]
     subjects: list[dict[str, Any]] = [{"id": "members", "usernames": names}]
     policies: list[dict[str, Any]] = [{"rules": ["egress", "observe"], "subjects": ["members"]}]
@@ -127,15 +152,34 @@ def acl(run_id: str, names: Iterable[str] = PUBLISHES) -> dict[str, Any]:
         own = [f"{p}/{s}" for s in PUBLISHES[name]]
         ids = []
         if own:
-            rules.append({"id": f"put-{name}", "messages": ["put"], "flows": ["ingress"],
-                          "permission": "allow", "key_exprs": own})
+            rules.append(
+                {
+                    "id": f"put-{name}",
+                    "messages": ["put"],
+                    "flows": ["ingress"],
+                    "permission": "allow",
+                    "key_exprs": own,
+                }
+            )
             ids.append(f"put-{name}")
         if name not in NO_TOKEN:
-            rules.append({"id": f"token-{name}", "messages": ["liveliness_token"], "flows": ["ingress"],
-                          "permission": "allow", "key_exprs": [keys.alive_key(run_id, name)]})
+            rules.append(
+                {
+                    "id": f"token-{name}",
+                    "messages": ["liveliness_token"],
+                    "flows": ["ingress"],
+                    "permission": "allow",
+                    "key_exprs": [keys.alive_key(run_id, name)],
+                }
+            )
             ids.append(f"token-{name}")
         if ids:
             subjects.append({"id": f"user-{name}", "usernames": [name]})
             policies.append({"rules": ids, "subjects": [f"user-{name}"]})
-    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
-            "policies": policies}
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }

@@ -104,13 +104,23 @@ class RealTimeClock(Clock):
 
     lockstep = False
 
-    def __init__(self, period_s: float, spin_s: float = 0.0002, poll_s: float = 0.05,
-                 monotonic_ns=time.monotonic_ns, sleep=time.sleep, offset_s: float = 0.0):
+    def __init__(
+        self,
+        period_s: float,
+        spin_s: float = 0.0002,
+        poll_s: float = 0.05,
+        monotonic_ns=time.monotonic_ns,
+        sleep=time.sleep,
+        offset_s: float = 0.0,
+    ):
         super().__init__(period_s)
         if not math.isfinite(spin_s) or spin_s < 0:
             raise ValueError(f"clock spin_s must be >= 0, got {spin_s!r}")
-        if not isinstance(offset_s, int | float) or not math.isfinite(offset_s) \
-                or not 0 <= offset_s * 1e9 < self.period_ns:
+        if (
+            not isinstance(offset_s, int | float)
+            or not math.isfinite(offset_s)
+            or not 0 <= offset_s * 1e9 < self.period_ns
+        ):
             raise ValueError(f"clock offset_s must be in [0, period {self.period_s:g} s), got {offset_s!r}")
         self.offset_ns = round(offset_s * 1e9)
         self.spin_ns = round(spin_s * 1e9)
@@ -185,10 +195,13 @@ def check_offsets(offsets: dict[str, tuple[int, int]], bound_s: float) -> str:
     bad = {n: (o, r) for n, (o, r) in offsets.items() if abs(o) - r / 2 > bound_s * 1e9}
     if not bad:
         return ""
-    what = ", ".join(f"{n} {o * 1e-6:+.3f} ms (round trip {r * 1e-6:.3f} ms)"
-                     for n, (o, r) in sorted(bad.items()))
-    return (f"clock offset beyond bus.clock_offset_bound_s = {bound_s * 1e3:g} ms: {what}; sync the hosts' "
-            "clocks (chrony or PTP)")
+    what = ", ".join(
+        f"{n} {o * 1e-6:+.3f} ms (round trip {r * 1e-6:.3f} ms)" for n, (o, r) in sorted(bad.items())
+    )
+    return (
+        f"clock offset beyond bus.clock_offset_bound_s = {bound_s * 1e3:g} ms: {what}; sync the hosts' "
+        "clocks (chrony or PTP)"
+    )
 
 
 def realtime_scheduling(priority: int) -> tuple[int, str]:

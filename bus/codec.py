@@ -126,8 +126,7 @@ def encode(msg: msgspec.Struct, check: bool = True) -> bytes:
 
 
 def decode(tp: type[T], payload: bytes | bytearray | memoryview, topic: str = "") -> T:
-    """The message of type `tp` in `payload`; DecodeError naming `topic` and the field when it is not valid.
-    """
+    """The message of type `tp` in `payload`; DecodeError naming `topic` and the field when it is not valid."""
     topic = topic or tp.__name__
     try:
         msg = _decoder(tp).decode(payload)

@@ -55,8 +55,10 @@ def _table(name: str, schema: dict) -> list[str]:
         default = "" if field in required else f"default {json.dumps(prop.get('default'))}"
         if field == "header":
             default = "filled by the runner"
-        lines.append(f"| `{field}` | {_type_of(prop, defs)} | {'yes' if field in required else default} "
-                     f"| {desc.replace(chr(10), ' ')} |")
+        lines.append(
+            f"| `{field}` | {_type_of(prop, defs)} | {'yes' if field in required else default} "
+            f"| {desc.replace(chr(10), ' ')} |"
+        )
     return lines
 
 
@@ -72,8 +74,16 @@ def generate() -> str:
         out += ["", f"### `{suffix}`: {tp.__name__}", ""]
         out += [" ".join((tp.__doc__ or "").split()), ""]
         out += _table(tp.__name__, schema)
-        out += ["", "<details><summary>JSON Schema</summary>", "", "```json",
-                json.dumps(schema, indent=1, sort_keys=True, ensure_ascii=False), "```", "", "</details>"]
+        out += [
+            "",
+            "<details><summary>JSON Schema</summary>",
+            "",
+            "```json",
+            json.dumps(schema, indent=1, sort_keys=True, ensure_ascii=False),
+            "```",
+            "",
+            "</details>",
+        ]
     out += ["", END]
     return "\n".join(out)
 

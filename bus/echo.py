@@ -56,8 +56,9 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     session = open_session(cfg)
-    subs = ([PassiveSubscriber(session, args.run_id, keys.key(args.run_id, t)) for t in args.topic]
-            or [PassiveSubscriber(session, args.run_id)])
+    subs = [PassiveSubscriber(session, args.run_id, keys.key(args.run_id, t)) for t in args.topic] or [
+        PassiveSubscriber(session, args.run_id)
+    ]
     end = time.monotonic() + args.timeout_s if args.timeout_s > 0 else float("inf")
     n = 0
     try:

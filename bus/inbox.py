@@ -51,8 +51,7 @@ class Waker:
         self._thread: threading.Thread | None = None
 
     def arm(self, key: str, deadline: float | None) -> None:
-        """The calling thread is about to block on `key` until `deadline` (time.monotonic()); None: for ever.
-        """
+        """The calling thread is about to block on `key` until `deadline` (time.monotonic()); None: for ever."""
         if self._thread is None:
             self._thread = threading.Thread(target=self._watch, name="bus-waker", daemon=True)
             self._thread.start()
@@ -89,12 +88,18 @@ class Inbox:
     `poll()` -> every waiting (suffix, payload, recv_ns), events first; `wait(suffix, deadline)` blocks on one
     channel until a sample (returned), a wake or the deadline (None); `wake()` from any thread."""
 
-    def __init__(self, session: zenoh.Session, keys: dict[str, str], events: tuple[str, str] | None = None,
-                 capacity: int = FIFO_CAPACITY):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: dict[str, str],
+        events: tuple[str, str] | None = None,
+        capacity: int = FIFO_CAPACITY,
+    ):
         self.session = session
         self.events: queue.SimpleQueue = queue.SimpleQueue()
-        self._subs = {s: session.declare_subscriber(k, zenoh.handlers.FifoChannel(capacity))
-                      for s, k in keys.items()}
+        self._subs = {
+            s: session.declare_subscriber(k, zenoh.handlers.FifoChannel(capacity)) for s, k in keys.items()
+        }
         self._keys = dict(keys)
         self._items = list(self._subs.items())
         self.waker = Waker(session)

@@ -59,4 +59,4 @@ def split(run_id: str, full_key: str) -> str:
     prefix = run_prefix(run_id) + "/"
     if not full_key.startswith(prefix):
         raise ValueError(f"key {full_key!r} is not under {prefix!r}")
-    return full_key[len(prefix):]
+    return full_key[len(prefix) :]

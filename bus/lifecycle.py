@@ -54,8 +54,15 @@ class Outlet:
     topic and then only refuses non-finite numbers (the lockstep runner's choice: every subscriber's decoder
     validates anyway, and ≈ 5 µs per message stay off the critical path)."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, source: str, suffixes: Iterable[str] = (),
-                 check: str = "always", drop: Iterable[str] = ()):
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str,
+        source: str,
+        suffixes: Iterable[str] = (),
+        check: str = "always",
+        drop: Iterable[str] = (),
+    ):
         if check not in ("always", "first"):
             raise ValueError(f"Outlet check must be 'always' or 'first', got {check!r}")
         self.session, self.run_id, self.source = session, keys.check_run_id(run_id), source
@@ -84,8 +91,9 @@ class Outlet:
         if suffix not in self._pubs:
             self.declare(suffix)
         if type(msg) is not self._types[suffix]:
-            raise ValueError(f"topic {suffix!r} carries {self._types[suffix].__name__}, "
-                             f"got {type(msg).__name__}")
+            raise ValueError(
+                f"topic {suffix!r} carries {self._types[suffix].__name__}, got {type(msg).__name__}"
+            )
         seq = self.seq[suffix]
         msg.header = Header(seq=seq, stamp_ns=int(stamp_ns), source=self.source)  # type: ignore[attr-defined]
         data = encode(msg, check=self.check_all or seq == 0)
@@ -110,7 +118,7 @@ class Liveliness:
         prefix = keys.run_prefix(run_id) + "/alive/"
 
         def callback(sample: zenoh.Sample) -> None:
-            name = str(sample.key_expr)[len(prefix):]
+            name = str(sample.key_expr)[len(prefix) :]
             with self._lock:
                 if sample.kind == zenoh.SampleKind.PUT:
                     self._alive.add(name)
@@ -151,10 +159,19 @@ class PassiveSubscriber:
     sample, blocking in Zenoh's ``recv()`` (stamped on arrival), interrupted at the timeout by a
     `bus.inbox.Waker`; with several key expressions it polls every `poll_s` instead."""
 
-    def __init__(self, session: zenoh.Session, run_id: str, key_expr: str | Iterable[str] | None = None,
-                 capacity: int = PASSIVE_CAPACITY, poll_s: float = 0.0005):
-        exprs = [key_expr or keys.run_all(run_id)] if key_expr is None or isinstance(key_expr, str) \
+    def __init__(
+        self,
+        session: zenoh.Session,
+        run_id: str,
+        key_expr: str | Iterable[str] | None = None,
+        capacity: int = PASSIVE_CAPACITY,
+        poll_s: float = 0.0005,
+    ):
+        exprs = (
+            [key_expr or keys.run_all(run_id)]
+            if key_expr is None or isinstance(key_expr, str)
             else list(key_expr)
+        )
         self._exprs = exprs
         self._subs = [session.declare_subscriber(k, zenoh.handlers.FifoChannel(capacity)) for k in exprs]
         self._waker = Waker(session)
@@ -214,8 +231,13 @@ class Control:
     ...     ctl.start(["plant", "controller"])
     """
 
-    def __init__(self, run_id: str, config: BusConfig | None = None, session: zenoh.Session | None = None,
-                 source: str = "ops"):
+    def __init__(
+        self,
+        run_id: str,
+        config: BusConfig | None = None,
+        session: zenoh.Session | None = None,
+        source: str = "ops",
+    ):
         self.run_id = keys.check_run_id(run_id)
         self._own = session is None
         self.session = open_session(config, "ops") if session is None else session
@@ -262,8 +284,9 @@ class Control:
         self.event("start", start_ns=start_ns, nodes=sorted(nodes))
         return start_ns
 
-    def probe(self, nodes: Iterable[str], rounds: int = 5,
-              timeout_s: float = 2.0) -> dict[str, tuple[int, int]]:
+    def probe(
+        self, nodes: Iterable[str], rounds: int = 5, timeout_s: float = 2.0
+    ) -> dict[str, tuple[int, int]]:
         """Each node's clock offset to this process's `bus.clock.base_ns` [ns] and its round trip, NTP-style
         (`bus.clock.estimate_offset`), the sample of least round trip of `rounds` probes (``ops/control``
         kind "probe"; a runner answers on ``ops/events`` at once). Nodes that never answer are left out."""

@@ -39,8 +39,12 @@ Gen = Annotated[
 Wrench = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6, description="[force; moment]")]
 PerThruster = Annotated[list[float], msgspec.Meta(description="one per thruster (m = 12 or 7)")]
 Command = Annotated[float, msgspec.Meta(ge=-100.0, le=100.0)]
-Tick = Annotated[int, msgspec.Meta(ge=0, description="lockstep tick k (t_k = k * period); in real time the "
-                                                     "publisher's own tick counter")]
+Tick = Annotated[
+    int,
+    msgspec.Meta(
+        ge=0, description="lockstep tick k (t_k = k * period); in real time the publisher's own tick counter"
+    ),
+]
 
 
 def D(tp, text: str):
@@ -55,8 +59,9 @@ class Header(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     version."""
 
     seq: D(Annotated[int, msgspec.Meta(ge=0)], "per publisher and topic, from 0, +1 per message") = 0
-    stamp_ns: D(int, "[ns] sim time (lockstep) or the time base bus.clock.base_ns (real time) at "
-                     "publication") = 0
+    stamp_ns: D(
+        int, "[ns] sim time (lockstep) or the time base bus.clock.base_ns (real time) at publication"
+    ) = 0
     source: D(str, "name of the publishing node") = ""
     v: D(int, "schema version (SCHEMA_VERSION)") = SCHEMA_VERSION
 
@@ -90,10 +95,14 @@ class Truth(_Msg, kw_only=True):
     qdot: D(Joints, "[rad/s] joint rates")
     thrust: D(PerThruster, "[N] thrust actually produced, per thruster")
     joint_torque: D(Joints, "[Nm] joint torque actually applied")
-    link_position: D(Annotated[list[Vec3], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
-                     "[m] centres of links 1..9, inertial frame")
-    link_quaternion: D(Annotated[list[Quat], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
-                       "orientations of links 1..9, body -> inertial, [x, y, z, w]")
+    link_position: D(
+        Annotated[list[Vec3], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
+        "[m] centres of links 1..9, inertial frame",
+    )
+    link_quaternion: D(
+        Annotated[list[Quat], msgspec.Meta(min_length=N_LINKS, max_length=N_LINKS)],
+        "orientations of links 1..9, body -> inertial, [x, y, z, w]",
+    )
 
 
 class RobotSensors(_Msg, kw_only=True):
@@ -117,7 +126,7 @@ class MocapPose(_Msg, kw_only=True):
     valid: D(bool, "false when the frame was lost: ignore the pose")
     position: D(Vec3, "[m] base link centre, inertial frame")
     quaternion: D(Quat, "base link orientation, body -> inertial, [x, y, z, w]")
-    reason: D(Literal["", "dropout", "volume", "surface"], "why the frame is invalid (\"\" when valid)") = ""
+    reason: D(Literal["", "dropout", "volume", "surface"], 'why the frame is invalid ("" when valid)') = ""
 
 
 class Desired(_Msg, kw_only=True):
@@ -154,16 +163,22 @@ class ControllerTelemetry(_Msg, kw_only=True):
     tau: D(Gen, "commanded generalized force [force (N); moment (Nm); joint torques (Nm)]")
     wrench_error: D(Wrench, "allocation residual, requested - achieved base wrench [N; Nm]")
     task_error: D(list[list[float]], "SRMTP task errors, one list per task") = msgspec.field(
-        default_factory=list)
-    compute_ns: D(int, "[ns] compute time of this tick: on_tick, plus its estimation and reference done "
-                  "ahead in the previous tick's after_tick") = 0
+        default_factory=list
+    )
+    compute_ns: D(
+        int,
+        "[ns] compute time of this tick: on_tick, plus its estimation and reference done "
+        "ahead in the previous tick's after_tick",
+    ) = 0
     budget_ns: D(int, "[ns] per-tick time budget") = 0
     deadline_misses: D(int, "deadline misses so far") = 0
     ticks_skipped: D(int, "ticks skipped so far") = 0
     input_age_ns: D(dict[str, int], "[ns] age of each input (topic suffix -> age)") = msgspec.field(
-        default_factory=dict)
+        default_factory=dict
+    )
     stale: D(list[str], "inputs dropped as stale this tick (topic suffixes)") = msgspec.field(
-        default_factory=list)
+        default_factory=list
+    )
     mocap_valid: D(bool, "the mocap frame used this tick was valid") = True
 
 
@@ -196,11 +211,14 @@ class OpsEvent(_Msg, kw_only=True):
     deterministic)."""
 
     kind: D(EventKind, "event kind")
-    node: D(str, "node concerned (\"\" = every node / none)") = ""
+    node: D(str, 'node concerned ("" = every node / none)') = ""
     text: D(str, "free text; kind=info from a runner: its perf counters as JSON") = ""
     tick: D(Annotated[int, msgspec.Meta(ge=0)], "tick the event refers to / applies from") = 0
-    start_ns: D(int, "[ns] kind=start: common start instant (bus.clock.base_ns); kind=probe: the probe's send "
-                     "instant, echoed by the answer") = 0
+    start_ns: D(
+        int,
+        "[ns] kind=start: common start instant (bus.clock.base_ns); kind=probe: the probe's send "
+        "instant, echoed by the answer",
+    ) = 0
     nodes: D(list[str], "kind=start: names of every node of the run") = msgspec.field(default_factory=list)
 
 
@@ -229,8 +247,7 @@ def type_for(suffix: str) -> type[msgspec.Struct]:
 
 
 def json_schema(tp: type[msgspec.Struct]) -> dict:
-    """The JSON Schema (draft 2020-12) of one message type, self-contained (definitions inlined under $defs).
-    """
+    """The JSON Schema (draft 2020-12) of one message type, self-contained (definitions inlined under $defs)."""
     schema = msgspec.json.schema(tp)
     schema.setdefault("$schema", "https://json-schema.org/draft/2020-12/schema")
     return schema

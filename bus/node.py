@@ -63,9 +63,19 @@ class Runner:
     """Runs one node on the bus. `mode` "lockstep" or "realtime"; `tick_hz` the run's tick rate in lockstep
     (default the node's rate; the node's rate must divide it)."""
 
-    def __init__(self, node, run_id: str, mode: str = "lockstep", *, tick_hz: float | None = None,
-                 bus: BusConfig | None = None, duration_ticks: int | None = None, wait_start: bool = True,
-                 max_input_age_s: float | None = None, clock: Clock | None = None):
+    def __init__(
+        self,
+        node,
+        run_id: str,
+        mode: str = "lockstep",
+        *,
+        tick_hz: float | None = None,
+        bus: BusConfig | None = None,
+        duration_ticks: int | None = None,
+        wait_start: bool = True,
+        max_input_age_s: float | None = None,
+        clock: Clock | None = None,
+    ):
         self.node, self.run_id, self.name = node, keys.check_run_id(run_id), str(node.name)
         keys.alive_key(run_id, self.name)
         if mode not in ("lockstep", "realtime"):
@@ -78,8 +88,10 @@ class Runner:
         for what, table in (("subscription", self.subs), ("publication", self.pubs)):
             for suffix, tp in table.items():
                 if TOPICS.get(suffix) is not tp:
-                    raise ValueError(f"node {self.name}: {what} {suffix!r} must carry "
-                                     f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}")
+                    raise ValueError(
+                        f"node {self.name}: {what} {suffix!r} must carry "
+                        f"{TOPICS[suffix].__name__ if suffix in TOPICS else 'a known type'}"
+                    )
         self.gates = [self._gate(g) for g in getattr(node, "gates", ())]
         self._topic = {s: keys.key(self.run_id, s) for s in (*self.subs, CONTROL)}  # for DecodeErrors
         rate = float(node.rate_hz)
@@ -95,8 +107,10 @@ class Runner:
             else:
                 phase = float(self.bus.phase_s.get(self.name, 0.0))
                 if not 0.0 <= phase < 1.0 / rate:
-                    raise ValueError(f"node {self.name}: bus.phase_s.{self.name} = {phase:g} s must be in "
-                                     f"[0, its period {1.0 / rate:g} s)")
+                    raise ValueError(
+                        f"node {self.name}: bus.phase_s.{self.name} = {phase:g} s must be in "
+                        f"[0, its period {1.0 / rate:g} s)"
+                    )
                 clock = RealTimeClock(1.0 / rate, offset_s=phase, monotonic_ns=base_ns)
         self.clock, self.lockstep = clock, clock.lockstep
         self.budget_ns = round(1e9 / rate)
@@ -133,9 +147,14 @@ class Runner:
         self.session = open_session(self.bus, self.name)
         data = {s: keys.key(self.run_id, s) for s in sorted(self.subs) if s != CONTROL}
         self.inbox = Inbox(self.session, data, (CONTROL, keys.key(self.run_id, CONTROL)))
-        self.outlet = Outlet(self.session, self.run_id, self.name, [*self.pubs, "ops/events"],
-                             check="first" if self.lockstep else "always",
-                             drop=() if self.lockstep else self.pubs)  # real time: never wait for a peer
+        self.outlet = Outlet(
+            self.session,
+            self.run_id,
+            self.name,
+            [*self.pubs, "ops/events"],
+            check="first" if self.lockstep else "always",
+            drop=() if self.lockstep else self.pubs,
+        )  # real time: never wait for a peer
         self.liveliness = Liveliness(self.session, self.run_id)
         self.token = self.session.liveliness().declare_token(keys.alive_key(self.run_id, self.name))
 
@@ -170,8 +189,11 @@ class Runner:
             self.perf.malformed += 1
             if suffix not in self.reported:
                 self.reported.add(suffix)
-                self.event("info", f"malformed input on {exc.topic}: {exc.reason}"
-                                    + (f" at {exc.field}" if exc.field else ""))
+                self.event(
+                    "info",
+                    f"malformed input on {exc.topic}: {exc.reason}"
+                    + (f" at {exc.field}" if exc.field else ""),
+                )
             tick = peek_tick(payload)
             if tick is not None and suffix in self.subs:
                 # The publisher did its tick; its message is unusable. Count the gate as met so lockstep goes
@@ -188,8 +210,9 @@ class Runner:
                 elif msg.kind == "stop":
                     self.stop_requested, self.stop_reason = True, msg.text or "stop event"
                 elif msg.kind == "probe":  # the launcher's clock probe: answer at once, stamped base_ns()
-                    self.outlet.publish("ops/events", OpsEvent(kind="probe", node=self.name,
-                                                               start_ns=msg.start_ns), base_ns())
+                    self.outlet.publish(
+                        "ops/events", OpsEvent(kind="probe", node=self.name, start_ns=msg.start_ns), base_ns()
+                    )
             if suffix not in self.subs:
                 return
         r = Received(msg, recv_ns)
@@ -341,11 +364,13 @@ class Runner:
         """Open, wait for start, loop until a stop condition, close. Returns the process exit code."""
         handlers = {}
         if threading.current_thread() is threading.main_thread():
+
             def on_signal(signum, frame):
                 self.stop_requested, self.stop_reason = True, signal.Signals(signum).name
                 inbox = getattr(self, "inbox", None)
                 if inbox is not None:
                     inbox.wake()  # a lockstep wait blocked in Zenoh's recv returns
+
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, on_signal)
         code = EXIT_OK
@@ -407,5 +432,14 @@ def run_node(node, run_id: str, mode: str = "lockstep", **kwargs) -> None:
     sys.exit(Runner(node, run_id, mode, **kwargs).run())
 
 
-__all__ = ["TRACE_COLUMNS", "TRACE_ENV", "Inputs", "PassiveSubscriber", "Perf", "Received", "Runner",
-           "run_node", "tick_outputs"]
+__all__ = [
+    "TRACE_COLUMNS",
+    "TRACE_ENV",
+    "Inputs",
+    "PassiveSubscriber",
+    "Perf",
+    "Received",
+    "Runner",
+    "run_node",
+    "tick_outputs",
+]

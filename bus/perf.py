@@ -15,8 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 TRACE_ENV = "AIAUV_TRACE_DIR"
-TRACE_COLUMNS = ("tick", "gates_met", "on_tick_start", "on_tick_end", "first_put_end", "puts_end",
-                 "after_end")
+TRACE_COLUMNS = (
+    "tick",
+    "gates_met",
+    "on_tick_start",
+    "on_tick_end",
+    "first_put_end",
+    "puts_end",
+    "after_end",
+)
 """One row per tick of the timeline trace: the tick, then CLOCK_MONOTONIC ns when its gates were met (real
 time: when it woke), when on_tick began and ended, when its first output and all of on_tick's outputs were
 put, and when after_tick's were (= puts_end without after_tick)."""
@@ -39,13 +46,23 @@ class Perf:
     on_tick_ns: array = field(default_factory=lambda: array("q"))  # on_tick alone: the chain's share
 
     def summary(self) -> dict:
-        c, o = (np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(1, np.int64)
-                for a in (self.compute_ns, self.on_tick_ns))
-        return {"ticks": self.ticks, "compute_p50_ns": int(np.percentile(c, 50)),
-                "compute_p99_ns": int(np.percentile(c, 99)), "compute_max_ns": int(c.max()),
-                "on_tick_p50_ns": int(np.percentile(o, 50)), "on_tick_p99_ns": int(np.percentile(o, 99)),
-                "deadline_misses": self.deadline_misses, "ticks_skipped": self.ticks_skipped,
-                "malformed": self.malformed, "stale": self.stale, "sched_priority": self.sched_priority}
+        c, o = (
+            np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(1, np.int64)
+            for a in (self.compute_ns, self.on_tick_ns)
+        )
+        return {
+            "ticks": self.ticks,
+            "compute_p50_ns": int(np.percentile(c, 50)),
+            "compute_p99_ns": int(np.percentile(c, 99)),
+            "compute_max_ns": int(c.max()),
+            "on_tick_p50_ns": int(np.percentile(o, 50)),
+            "on_tick_p99_ns": int(np.percentile(o, 99)),
+            "deadline_misses": self.deadline_misses,
+            "ticks_skipped": self.ticks_skipped,
+            "malformed": self.malformed,
+            "stale": self.stale,
+            "sched_priority": self.sched_priority,
+        }
 
 
 class Timeline:

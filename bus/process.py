@@ -54,6 +54,8 @@ def main(name: str, description: str, build: Callable, report: Callable, argv=No
     if note:
         runner.notes.append(note)
     code = runner.run()
-    print(json.dumps({"node": name, "code": code, "ticks": runner.perf.ticks, **report(node, runner)}),
-          flush=True)
+    print(
+        json.dumps({"node": name, "code": code, "ticks": runner.perf.ticks, **report(node, runner)}),
+        flush=True,
+    )
     return code

@@ -61,8 +61,9 @@ def main(argv=None) -> int:
     ap.add_argument("--run-id", required=True)
     ap.add_argument("--access-dir", required=True, help="the run's access/ directory (users.txt)")
     ap.add_argument("--listen", action="append", required=True, help="endpoint (repeatable)")
-    ap.add_argument("--no-low-latency", action="store_true",
-                    help="Zenoh's default transport (bus.low_latency)")
+    ap.add_argument(
+        "--no-low-latency", action="store_true", help="Zenoh's default transport (bus.low_latency)"
+    )
     args = ap.parse_args(argv)
     keys.check_run_id(args.run_id)
     log = os.environ.get("AIAUV_ZENOH_LOG", "")

@@ -69,35 +69,53 @@ class BusConfig:
     low_latency: bool = field(
         True,
         doc="Zenoh's lowlatency unicast transport (QoS off): a put is written to the socket on the caller's "
-            "thread, no transmission queue; every process of a run must agree")
+        "thread, no transmission queue; every process of a run must agree",
+    )
     access_control: bool = field(
         True,
         doc="ops run: Zenoh access control and user-password authentication (bus.access): a router per run, "
-            "every process its client with its own credentials; false: the unauthenticated peer mesh")
+        "every process its client with its own credentials; false: the unauthenticated peer mesh",
+    )
     credentials: str = field(
-        "", doc="this process's credentials file (bus.access; set by the launcher, not in a scenario): "
-                "given, the process is a client of the run's router and listens on nothing")
+        "",
+        doc="this process's credentials file (bus.access; set by the launcher, not in a scenario): "
+        "given, the process is a client of the run's router and listens on nothing",
+    )
     clock_offset_bound_s: float = field(
-        0.001, min=0.0, max=1.0,
+        0.001,
+        min=0.0,
+        max=1.0,
         doc="real time: the largest clock offset of a node to the launcher (measured over the bus at start, "
-            "bus.clock.estimate_offset) a run starts with; the hosts keep CLOCK_REALTIME in sync "
-            "(chrony, PTP)")
+        "bus.clock.estimate_offset) a run starts with; the hosts keep CLOCK_REALTIME in sync "
+        "(chrony, PTP)",
+    )
     lockstep_timeout_s: float = field(10.0, min=0.01, doc="wall time a lockstep node waits for a gate")
     start_timeout_s: float = field(30.0, min=0.01, doc="wall time a node waits for the start event")
     realtime_priority: int = field(
-        10, min=0, max=99,
-        doc="real time: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
+        10,
+        min=0,
+        max=99,
+        doc="real time: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)",
+    )
     lockstep_priority: int = field(
-        10, min=0, max=99,
-        doc="lockstep: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)")
+        10,
+        min=0,
+        max=99,
+        doc="lockstep: SCHED_FIFO priority of each node process (0: the ordinary time-sharing scheduler)",
+    )
     cpu_latency_us: int = field(
-        0, min=-1, max=2_000_000,
+        0,
+        min=-1,
+        max=2_000_000,
         doc="PM QoS CPU wake-up latency each node requests while it runs (/dev/cpu_dma_latency, Linux, "
-            "root): 0 keeps idle CPUs polling, not halting, between ticks; -1: no request")
+        "root): 0 keeps idle CPUs polling, not halting, between ticks; -1: no request",
+    )
     phase_s: dict[str, float] = field(
-        dict(PHASE_S), min=0.0,
+        dict(PHASE_S),
+        min=0.0,
         doc="real time: per node name, the offset of its deadlines within its period (start + k T + phase); "
-            "other nodes 0")
+        "other nodes 0",
+    )
 
     def __post_init__(self):
         for name in ("listen", "connect"):
@@ -118,8 +136,7 @@ class BusConfig:
     from_dict = from_mapping
 
     def with_env(self, env: Mapping[str, str] | None = None) -> BusConfig:
-        """This config with ``AIAUV_ZENOH_LISTEN`` / ``AIAUV_ZENOH_CONNECT`` applied (when set and non-empty).
-        """
+        """This config with ``AIAUV_ZENOH_LISTEN`` / ``AIAUV_ZENOH_CONNECT`` applied (when set and non-empty)."""
         env = os.environ if env is None else env
         changes: dict[str, Any] = {}
         for var, name in ((ENV_LISTEN, "listen"), (ENV_CONNECT, "connect")):
@@ -187,8 +204,10 @@ def env_report(section: Mapping[str, Any] | None, env: Mapping[str, str] | None 
     for var, key in ((ENV_LISTEN, "listen"), (ENV_CONNECT, "connect"), (ENV_CREDENTIALS, "credentials")):
         value = env.get(var, "").strip()
         if value and (not by_launcher or key in section and str(section[key]) != value):
-            got.append(f"{var}={value}" + (f" (the scenario's bus.{key}: {section[key]!r})" if key in section
-                                            else ""))
+            got.append(
+                f"{var}={value}"
+                + (f" (the scenario's bus.{key}: {section[key]!r})" if key in section else "")
+            )
     return f"bus settings from the environment over the scenario's [bus]: {', '.join(got)}" if got else ""
 
 
@@ -211,8 +230,9 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def launcher_configs(port: int | None = None, host: str = "127.0.0.1",
-                     base: BusConfig | None = None) -> tuple[BusConfig, BusConfig]:
+def launcher_configs(
+    port: int | None = None, host: str = "127.0.0.1", base: BusConfig | None = None
+) -> tuple[BusConfig, BusConfig]:
     """(launcher's config, every node's config) for one run on `host`: the launcher listens on `port` (a free
     one when None); nodes connect to it and listen on an ephemeral port of `host`."""
     base = base or BusConfig()
@@ -221,8 +241,9 @@ def launcher_configs(port: int | None = None, host: str = "127.0.0.1",
     return replace(base, listen=(hub,), connect=()), replace(base, listen=(f"tcp/{host}:0",), connect=(hub,))
 
 
-def access_configs(port: int | None = None, host: str = "127.0.0.1",
-                   base: BusConfig | None = None) -> tuple[BusConfig, BusConfig]:
+def access_configs(
+    port: int | None = None, host: str = "127.0.0.1", base: BusConfig | None = None
+) -> tuple[BusConfig, BusConfig]:
     """(the router's config, every client's config) of a run with access control (bus.access): the router
     listens on the scenario's ``bus.listen`` when it names a fixed port (another host's nodes connect there),
     else on `port` of `host` (a free one when None); clients connect to it and listen on nothing."""
@@ -238,8 +259,10 @@ def access_configs(port: int | None = None, host: str = "127.0.0.1",
         port = free_port(host) if port is None else port
         hub = f"tcp/{host}:{port}"
         listen = (hub,)
-    return (replace(base, mode="router", listen=listen, connect=(), credentials=""),
-            replace(base, mode="client", listen=(), connect=(hub,), credentials=""))
+    return (
+        replace(base, mode="router", listen=listen, connect=(), credentials=""),
+        replace(base, mode="client", listen=(), connect=(hub,), credentials=""),
+    )
 
 
 def env_for(config: BusConfig, access_dir: str = "") -> dict[str, str]:

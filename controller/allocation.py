@@ -122,8 +122,13 @@ def _full_rank_solve(T: np.ndarray, w: np.ndarray, params: AllocationParams) -> 
     return T.T @ y if info == 0 else None
 
 
-def allocate(tau: np.ndarray, T: np.ndarray, params: AllocationParams, Bq: np.ndarray | None = None,
-             checked: bool = True):
+def allocate(
+    tau: np.ndarray,
+    T: np.ndarray,
+    params: AllocationParams,
+    Bq: np.ndarray | None = None,
+    checked: bool = True,
+):
     """Split tau (6 + n-1) into thruster forces through T (6 x m) and limited joint torques (2.2).
 
     Bq: the joint rows of B(q) (n-1 x m); when given, the thrusts' joint coupling is compensated (module doc).

@@ -35,8 +35,14 @@ from controller.ekf import EkfParams
 from controller.srmtp import SrmtpParams
 
 LAWS = ("sta_adaptive", "gsta", "gsta_adaptive", "smc", "pid", "fl")
-LAW_ABBREVIATIONS = {"agsta": "gsta_adaptive", "sta": "sta_adaptive", "gsta": "gsta", "pid": "pid",
-                     "smc": "smc", "fl": "fl"}
+LAW_ABBREVIATIONS = {
+    "agsta": "gsta_adaptive",
+    "sta": "sta_adaptive",
+    "gsta": "gsta",
+    "pid": "pid",
+    "smc": "smc",
+    "fl": "fl",
+}
 """The thesis's names of the laws (adaptive GSTA, the STA with adaptive gains, GSTA, PID, SMC, feedback
 linearization) -> LAWS."""
 
@@ -48,6 +54,8 @@ def canonical_law(name: Any) -> Any:
         return name
     key = name.strip().lower()
     return LAW_ABBREVIATIONS.get(key, key if key in LAWS else name)
+
+
 OBSERVERS = ("ekf", "hosmo", "truth", "truth-velocity")
 TASK_SETS = ("front_back_pose", "centre_pitch_yaw")
 # thesis values: (2.13) Lambda_1 = Lambda_2 = 0.5 I6; (7.29) L_1 = diag(.5,.5,.5,.1,.5,.5), L_2 = L_3 = 0.5 I2
@@ -132,8 +140,11 @@ class ControllerConfig:
             except ValueError:
                 return  # an unknown preset or gain is reported where the law is built (named there)
             if getattr(params, "surface", "") == "hosmo":
-                raise ConfigError("controller.observer", f"preset {self.preset!r} uses the HOSMO surface "
-                                  f"(3.15)/(4.35): set observer = 'hosmo', not {self.observer!r}")
+                raise ConfigError(
+                    "controller.observer",
+                    f"preset {self.preset!r} uses the HOSMO surface "
+                    f"(3.15)/(4.35): set observer = 'hosmo', not {self.observer!r}",
+                )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], prefix: str = "controller") -> ControllerConfig:

@@ -118,9 +118,17 @@ class Hosmo:
         """HosmoTerms for the surfaces (3.15)/(4.35) and inputs (3.17)/(4.37) at the current estimate."""
         z1, z2, _ = self._z
         n = self.n
-        return HosmoTerms(self.x1.copy(), self.x2.copy(), self.x3.copy(), z1, z2,
-                          check_vector("x1_d", x1_d, n), check_vector("x1_d_dot", x1_d_dot, n),
-                          check_vector("x1_d_ddot", x1_d_ddot, n), je_inv)
+        return HosmoTerms(
+            self.x1.copy(),
+            self.x2.copy(),
+            self.x3.copy(),
+            z1,
+            z2,
+            check_vector("x1_d", x1_d, n),
+            check_vector("x1_d_dot", x1_d_dot, n),
+            check_vector("x1_d_ddot", x1_d_ddot, n),
+            je_inv,
+        )
 
 
 def measurement(x: np.ndarray) -> np.ndarray:

@@ -40,8 +40,18 @@ class ControllerNode:
     name = NAME
     publications = {"controller/desired": Desired, "controller/telemetry": ControllerTelemetry}
 
-    def __init__(self, description, config: ControllerConfig, schedule, tick_hz: float = 100.0, *,
-                 sensors_every: int = 1, mocap_every: int = 1, truth_every: int = 1, lockstep: bool = True):
+    def __init__(
+        self,
+        description,
+        config: ControllerConfig,
+        schedule,
+        tick_hz: float = 100.0,
+        *,
+        sensors_every: int = 1,
+        mocap_every: int = 1,
+        truth_every: int = 1,
+        lockstep: bool = True,
+    ):
         self.config = config
         self.ctrl = Controller(description, config, schedule)
         self.rate_hz = float(tick_hz)
@@ -118,8 +128,12 @@ class ControllerNode:
         self.ticks += 1
         ref = out.reference
         joint_ref = np.asarray(ref.q, dtype=float) if self.position_mode else np.zeros(self.nq)
-        desired = Desired(tick=tick, thrust=out.thrust.tolist(), joint_torque=out.joint_torque.tolist(),
-                          joint_reference=joint_ref.tolist())
+        desired = Desired(
+            tick=tick,
+            thrust=out.thrust.tolist(),
+            joint_torque=out.joint_torque.tolist(),
+            joint_reference=joint_ref.tolist(),
+        )
         compute_ns = time.perf_counter_ns() - t0 + self.prepared_ns  # with its part done ahead (after_tick)
         self.prepared_ns = 0
         self._pending = (tick, out, ages, stale, mocap_valid, inputs.perf, compute_ns)
@@ -197,14 +211,23 @@ def build(scenario: dict) -> tuple[ControllerNode, dict]:
         truth_every=process.every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
     )  # fmt: skip
     duration = float(scenario.get("scenario", {}).get("duration_s", 60.0))
-    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
-                  duration_ticks=round(duration * tick_hz) + 1, max_input_age_s=cfg.max_input_age_s)
+    kwargs = dict(
+        mode=mode,
+        tick_hz=tick_hz,
+        bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+        duration_ticks=round(duration * tick_hz) + 1,
+        max_input_age_s=cfg.max_input_age_s,
+    )
     return node, kwargs
 
 
 def report(node, runner) -> dict:
-    return {"controlled": node.ticks, "mocap_invalid": node.mocap_invalid,
-            "ekf_rejected": node.ctrl.ekf.rejected, **runner.perf.summary()}
+    return {
+        "controlled": node.ticks,
+        "mocap_invalid": node.mocap_invalid,
+        "ekf_rejected": node.ctrl.ekf.rejected,
+        **runner.perf.summary(),
+    }
 
 
 def main(argv=None) -> int:

@@ -146,9 +146,14 @@ class Schedule:
             return arr
 
         d = math.pi / 180.0
-        cols = [column("x_m", cfg.x_m, 1.0), column("y_m", cfg.y_m, 1.0), column("z_m", cfg.z_m, 1.0),
-                column("roll_deg", cfg.roll_deg, d), column("pitch_deg", cfg.pitch_deg, d),
-                column("yaw_deg", cfg.yaw_deg, d)]
+        cols = [
+            column("x_m", cfg.x_m, 1.0),
+            column("y_m", cfg.y_m, 1.0),
+            column("z_m", cfg.z_m, 1.0),
+            column("roll_deg", cfg.roll_deg, d),
+            column("pitch_deg", cfg.pitch_deg, d),
+            column("yaw_deg", cfg.yaw_deg, d),
+        ]
         if cfg.q_deg is None:
             qv = np.tile(shape_joints(cfg.shape, nq, cfg.shape_angle_deg * d), (k, 1))
         else:
@@ -164,8 +169,17 @@ class Schedule:
         if cfg.pattern != "none" and not all(0 <= j < nq for j in joints):
             raise ConfigError(f"{prefix}.pattern_joints", f"must be in 1..{nq}, got {cfg.pattern_joints}")
         try:
-            return cls(times, values, np.asarray(cfg.omega_rad_s, float), cfg.damping, cfg.pattern,
-                       cfg.pattern_start_s, cfg.pattern_period_s, cfg.pattern_amplitude_deg * d, joints)
+            return cls(
+                times,
+                values,
+                np.asarray(cfg.omega_rad_s, float),
+                cfg.damping,
+                cfg.pattern,
+                cfg.pattern_start_s,
+                cfg.pattern_period_s,
+                cfg.pattern_amplitude_deg * d,
+                joints,
+            )
         except ValueError as exc:
             raise ConfigError(prefix, str(exc)) from exc
 
@@ -191,8 +205,10 @@ class Schedule:
             if t < self.pattern_start:
                 m = self.pattern_start
             else:
-                m = self.pattern_start + (math.floor((t - self.pattern_start) / self.pattern_period) + 1) \
-                    * self.pattern_period
+                m = (
+                    self.pattern_start
+                    + (math.floor((t - self.pattern_start) / self.pattern_period) + 1) * self.pattern_period
+                )
             nxt = min(nxt, m)
         return nxt
 
@@ -349,8 +365,21 @@ class Reference:
         E = euler_rate_inverse(e)
         omega = E @ deul
         omega_dot = E @ ddeul + euler_rate_inverse_dot(e, de) @ deul
-        return ReferenceSample(self.t, pos[0:3], vel[0:3], acc[0:3], eul, deul, ddeul,
-                               quaternion_from_euler(e), omega, omega_dot, pos[6:], vel[6:], acc[6:])
+        return ReferenceSample(
+            self.t,
+            pos[0:3],
+            vel[0:3],
+            acc[0:3],
+            eul,
+            deul,
+            ddeul,
+            quaternion_from_euler(e),
+            omega,
+            omega_dot,
+            pos[6:],
+            vel[6:],
+            acc[6:],
+        )
 
 
 def sample_path(schedule: Schedule, times: np.ndarray) -> list[ReferenceSample]:

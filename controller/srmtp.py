@@ -210,8 +210,9 @@ def pose_error(position, rotation, position_d, rotation_d) -> np.ndarray:
     return np.concatenate([R.T @ (np.asarray(position_d) - np.asarray(position)), log3(R.T @ rotation_d)])
 
 
-def pose_task(position, rotation, jacobian, position_d, rotation_d, gain, level=1, name="pose",
-              checked: bool = True) -> Task:
+def pose_task(
+    position, rotation, jacobian, position_d, rotation_d, gain, level=1, name="pose", checked: bool = True
+) -> Task:
     """Pose of a frame (centre link: J = [I6 0]; front end J_cf; back end J_cb), as in (2.13).
     checked=False builds it with Task.unchecked (see there)."""
     err = pose_error(position, rotation, position_d, rotation_d)

@@ -117,8 +117,9 @@ def tracking_error(
     if velocity_d is not None:
         zeta_d[0:3] = R.T @ check_vector("velocity_d", velocity_d, 3)
     if omega_d is not None:  # R(p_tilde)^T omega_d = R^T R_d omega_d
-        zeta_d[3:6] = R.T @ (quat_to_matrix(p_d / math.sqrt(float(p_d @ p_d))) @ check_vector("omega_d",
-                                                                                             omega_d, 3))
+        zeta_d[3:6] = R.T @ (
+            quat_to_matrix(p_d / math.sqrt(float(p_d @ p_d))) @ check_vector("omega_d", omega_d, 3)
+        )
     if qdot_d is not None:
         zeta_d[6:] = check_vector("qdot_d", qdot_d, nq)
     p_d = p_d / math.sqrt(float(p_d @ p_d))
@@ -145,12 +146,30 @@ def _tracking_error(x, zeta, p1_d, p_d, q_d, v_d, w_d, qd_d, zeta_r, zeta_r_dot,
     return TrackingError(xi, zeta, zeta_d, eta, R, zeta_r, zeta_r_dot, x, hosmo, p_d)
 
 
-def tracking_error_euler(x, zeta, position_d, euler_d, q_d, velocity_d=None, omega_d=None, qdot_d=None,
-                         hosmo: HosmoTerms | None = None) -> TrackingError:
+def tracking_error_euler(
+    x,
+    zeta,
+    position_d,
+    euler_d,
+    q_d,
+    velocity_d=None,
+    omega_d=None,
+    qdot_d=None,
+    hosmo: HosmoTerms | None = None,
+) -> TrackingError:
     """TrackingError with the Euler-angle error (2.12), eta2 - eta2_d wrapped to [-pi, pi) (what the PID
     (5.1)/(5.4) computes itself from err.x and err.quaternion_d, see euler_error)."""
-    err = tracking_error(x, zeta, position_d, quaternion_from_euler(np.asarray(euler_d, dtype=float)), q_d,
-                         velocity_d, omega_d, qdot_d, hosmo=hosmo)
+    err = tracking_error(
+        x,
+        zeta,
+        position_d,
+        quaternion_from_euler(np.asarray(euler_d, dtype=float)),
+        q_d,
+        velocity_d,
+        omega_d,
+        qdot_d,
+        hosmo=hosmo,
+    )
     err.xi_tilde[3:6] = euler_error(err.x[3:7] / np.linalg.norm(err.x[3:7]), err.quaternion_d)
     return err
 

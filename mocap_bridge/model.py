@@ -54,6 +54,7 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 BATCH = 1024
 """Frames per batch of the jitter, noise and dropout streams."""
 
+
 class Frame(NamedTuple):
     """One delivered mocap frame. `position`/`quaternion` are zeros/identity when `valid` is False. Plain
     lists of floats, owned by the frame (the bridge puts them on the wire as they are)."""
@@ -206,8 +207,11 @@ class MocapModel:
         quat = _slerp(a[3:], b[3:], s)
         pose = (r * a[0] + s * b[0], r * a[1] + s * b[1], r * a[2] + s * b[2], *quat)
         l0, l1 = self._links[i], self._links[i + 1]
-        links = None if l0 is None or l1 is None or len(l0) != len(l1) else tuple(
-            r * z0 + s * z1 for z0, z1 in zip(l0, l1, strict=True))
+        links = (
+            None
+            if l0 is None or l1 is None or len(l0) != len(l1)
+            else tuple(r * z0 + s * z1 for z0, z1 in zip(l0, l1, strict=True))
+        )
         return e, pose, links
 
     # -- frames --------------------------------------------------------------------------------------------
@@ -224,7 +228,7 @@ class MocapModel:
         if i >= len(self._noise):  # all three batches are used up together (one draw each per frame)
             self.prefetch()
             i = 0
-        n0, n1, n2, n3, n4, n5 = self._noise[i:i + 6]
+        n0, n1, n2, n3, n4, n5 = self._noise[i : i + 6]
         self._i_noise = i + 6
         jitter = 0.0
         if self._jitter_on:
@@ -269,5 +273,13 @@ class MocapModel:
         st = self._sigma_theta
         x, y, z, w = _mul(qx, qy, qz, qw, *_exp(st * n3, st * n4, st * n5))
         norm = _norm4(x, y, z, w)
-        return Frame(index, t, float(sample_t), True, [mx, my, mz], [x / norm, y / norm, z / norm, w / norm],
-                     "", outlier)
+        return Frame(
+            index,
+            t,
+            float(sample_t),
+            True,
+            [mx, my, mz],
+            [x / norm, y / norm, z / norm, w / norm],
+            "",
+            outlier,
+        )

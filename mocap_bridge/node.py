@@ -54,14 +54,24 @@ class MocapNode:
     subscriptions = {"plant/truth": Truth}
     publications = {"mocap/pose": MocapPose}
 
-    def __init__(self, config: MocapConfig, seed, lockstep: bool = True, truth_every: int = 1,
-                 blackouts: tuple[tuple[float, float], ...] = (), tick_hz: float | None = None,
-                 faults: tuple[dict, ...] = ()):
+    def __init__(
+        self,
+        config: MocapConfig,
+        seed,
+        lockstep: bool = True,
+        truth_every: int = 1,
+        blackouts: tuple[tuple[float, float], ...] = (),
+        tick_hz: float | None = None,
+        faults: tuple[dict, ...] = (),
+    ):
         self.model = MocapModel(config, seed)
         # mocap_outliers / mocap_frozen over their window of sim time; the outliers' directions are seeded
         self.faults = tuple(f for f in faults if f.get("kind") in ("mocap_outliers", "mocap_frozen"))
-        self.fault_rng = np.random.default_rng(np.random.SeedSequence(
-            seed.entropy if isinstance(seed, np.random.SeedSequence) else seed, spawn_key=(7,)))
+        self.fault_rng = np.random.default_rng(
+            np.random.SeedSequence(
+                seed.entropy if isinstance(seed, np.random.SeedSequence) else seed, spawn_key=(7,)
+            )
+        )
         self._last_valid: tuple[list, list] | None = None
         self.rate_hz = config.rate_hz
         self.lockstep = lockstep
@@ -111,7 +121,9 @@ class MocapNode:
         if valid:
             position, quaternion = f.position, f.quaternion  # the frame's own lists
             for fault in self.faults:
-                if not process.in_window(now, float(fault.get("at_s", 0.0)), float(fault.get("duration_s", 0.0))):
+                if not process.in_window(
+                    now, float(fault.get("at_s", 0.0)), float(fault.get("duration_s", 0.0))
+                ):
                     continue
                 if fault["kind"] == "mocap_frozen" and self._last_valid is not None:
                     position, quaternion = self._last_valid
@@ -119,16 +131,28 @@ class MocapNode:
                     d = self.fault_rng.standard_normal(3)
                     d *= float(fault.get("value", 0.0)) / max(float(np.linalg.norm(d)), 1e-12)
                     position = [float(a + b) for a, b in zip(position, d, strict=True)]
-            if not any(ft["kind"] == "mocap_frozen" and process.in_window(
-                    now, float(ft.get("at_s", 0.0)), float(ft.get("duration_s", 0.0))) for ft in self.faults):
+            if not any(
+                ft["kind"] == "mocap_frozen"
+                and process.in_window(now, float(ft.get("at_s", 0.0)), float(ft.get("duration_s", 0.0)))
+                for ft in self.faults
+            ):
                 self._last_valid = (list(position), list(quaternion))
         else:
             position, quaternion = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
             self.invalid[reason] = self.invalid.get(reason, 0) + 1
         self.published += 1
         sample_ns = int(round(f.sample_t * 1e9)) + self.start_ns
-        return {"mocap/pose": MocapPose(tick=tick, frame=f.index, sample_ns=sample_ns, valid=valid,
-                                        position=position, quaternion=quaternion, reason=reason)}
+        return {
+            "mocap/pose": MocapPose(
+                tick=tick,
+                frame=f.index,
+                sample_ns=sample_ns,
+                valid=valid,
+                position=position,
+                quaternion=quaternion,
+                reason=reason,
+            )
+        }
 
     def after_tick(self, tick: int, t: float) -> None:
         """Off the critical path (bus.node): draw the model's next batch of random numbers if it is due."""
@@ -149,14 +173,22 @@ def build(scenario: dict) -> tuple[MocapNode, dict]:
     mode = sc.get("mode", "lockstep")
     lockstep = mode == "lockstep"
     faults = scenario.get("faults", {}).get("events", ())
-    blackouts = tuple((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
-                      for f in faults if f.get("kind") == "mocap_blackout")
+    blackouts = tuple(
+        (float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0)))
+        for f in faults
+        if f.get("kind") == "mocap_blackout"
+    )
     truth_every = process.every(tick_hz, truth_hz, "truth_hz")
-    node = MocapNode(cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz,
-                     faults=tuple(faults))
+    node = MocapNode(
+        cfg, node_seed(sc.get("seed", 0)), lockstep, truth_every, blackouts, tick_hz, faults=tuple(faults)
+    )
     duration = float(sc.get("duration_s", 60.0))
-    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
-                  duration_ticks=round(duration * (tick_hz if lockstep else cfg.rate_hz)) + 1)
+    kwargs = dict(
+        mode=mode,
+        tick_hz=tick_hz,
+        bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+        duration_ticks=round(duration * (tick_hz if lockstep else cfg.rate_hz)) + 1,
+    )
     return node, kwargs
 
 

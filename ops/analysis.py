@@ -90,8 +90,12 @@ def _ours(topic: str) -> bool:
 
 def _has_header(msg) -> bool:
     h = msg.get("header") if isinstance(msg, dict) else None
-    return (isinstance(h, dict) and isinstance(h.get("stamp_ns"), int) and isinstance(h.get("seq"), int)
-            and isinstance(h.get("source", ""), str))
+    return (
+        isinstance(h, dict)
+        and isinstance(h.get("stamp_ns"), int)
+        and isinstance(h.get("seq"), int)
+        and isinstance(h.get("source", ""), str)
+    )
 
 
 def read_mcap(path: str | Path) -> RunLog:
@@ -110,8 +114,9 @@ def read_mcap(path: str | Path) -> RunLog:
     ours = {t for t in topics if _ours(t)}
     if found.messages and not ours and found.orphans < len(found.messages):
         shown = ", ".join(sorted(topics)[:5]) or "none"
-        raise mcapfile.McapFileError(f"{str(path)!r} is not a log of this rig: no topic of the rig's bus "
-                                     f"(its topics: {shown})")
+        raise mcapfile.McapFileError(
+            f"{str(path)!r} is not a log of this rig: no topic of the rig's bus (its topics: {shown})"
+        )
     for channel, record in found.messages:
         if channel is None:
             log.orphans += 1
@@ -135,13 +140,20 @@ def read_mcap(path: str | Path) -> RunLog:
     log.metadata = found.metadata
     log.complete = found.complete
     first = min((m.log_time for _, m in found.messages), default=0)
-    log.damage = [{"offset": d.offset, "bytes": d.length, "reason": d.reason,
-                   "from_s": None if d.start_ns is None else max(0.0, (d.start_ns - first) / 1e9),
-                   "to_s": None if d.end_ns is None else max(0.0, (d.end_ns - first) / 1e9)}
-                  for d in found.damage]
+    log.damage = [
+        {
+            "offset": d.offset,
+            "bytes": d.length,
+            "reason": d.reason,
+            "from_s": None if d.start_ns is None else max(0.0, (d.start_ns - first) / 1e9),
+            "to_s": None if d.end_ns is None else max(0.0, (d.end_ns - first) / 1e9),
+        }
+        for d in found.damage
+    ]
     if not found.complete:
-        log.stop_reason = "torn last record (the writer was stopped mid-file)" if found.torn_tail \
-            else "no footer"
+        log.stop_reason = (
+            "torn last record (the writer was stopped mid-file)" if found.torn_tail else "no footer"
+        )
     if log.messages_read == 0:
         why = f"{log.decode_errors} without a readable header" if log.decode_errors else "none at all"
         if found.damage:
@@ -291,8 +303,11 @@ def start_ns(log: RunLog) -> int:
 def usable(truth: list[dict], telemetry: list[dict]) -> tuple[list[dict], list[dict]]:
     """The matched pairs whose quaternions are usable (a zero quaternion, e.g. a reference not yet set, has
     no orientation)."""
-    ok = [i for i, (a, b) in enumerate(zip(truth, telemetry, strict=True))
-          if np.linalg.norm(a["quaternion"]) > 0.5 and np.linalg.norm(b["quaternion_d"]) > 0.5]
+    ok = [
+        i
+        for i, (a, b) in enumerate(zip(truth, telemetry, strict=True))
+        if np.linalg.norm(a["quaternion"]) > 0.5 and np.linalg.norm(b["quaternion_d"]) > 0.5
+    ]
     return [truth[i] for i in ok], [telemetry[i] for i in ok]
 
 
@@ -301,8 +316,11 @@ def tracking_errors(truth: list[dict], telemetry: list[dict]) -> dict[str, np.nd
     if not truth:
         return {"position": np.empty((0, 3)), "orientation": np.empty((0, 3)), "joints": np.empty((0, 8))}
     ori = euler_zyx(_stack(truth, "quaternion")) - euler_zyx(_stack(telemetry, "quaternion_d"))
-    return {"position": _stack(truth, "position") - _stack(telemetry, "position_d"),
-            "orientation": wrap(ori), "joints": _stack(truth, "q") - _stack(telemetry, "q_d")}
+    return {
+        "position": _stack(truth, "position") - _stack(telemetry, "position_d"),
+        "orientation": wrap(ori),
+        "joints": _stack(truth, "q") - _stack(telemetry, "q_d"),
+    }
 
 
 def _task_groups(telemetry: list[dict]) -> list[dict]:
@@ -342,8 +360,12 @@ def task_setup(log: RunLog, scenario: dict | None = None) -> dict | None:
     if ctrl.get("reference") != "srmtp":
         return None
     model = veh.get("model", "eelume_2020")
-    return {"tasks": ctrl.get("tasks", "front_back_pose"), "model": model,
-            "base_link": int(veh.get("base_link", 5)), "plant_model": veh.get("plant_model") or model}
+    return {
+        "tasks": ctrl.get("tasks", "front_back_pose"),
+        "model": model,
+        "base_link": int(veh.get("base_link", 5)),
+        "plant_model": veh.get("plant_model") or model,
+    }
 
 
 def _rotations(quaternions: np.ndarray) -> np.ndarray:
@@ -377,8 +399,11 @@ def truth_task_errors(truth: list[dict], telemetry: list[dict], setup: dict) -> 
     lp = np.asarray([m["link_position"] for m in truth], dtype=float)  # (N, 9, 3)
     lq = np.asarray([m["link_quaternion"] for m in truth], dtype=float)
     R9, R1, R5 = _rotations(lq[:, -1]), _rotations(lq[:, 0]), _rotations(lq[:, 4])
-    actual = {"front": (lp[:, -1] + lf * R9[:, :, 0], R9), "back": (lp[:, 0] - lb * R1[:, :, 0], R1),
-              "centre": (lp[:, 4], R5)}
+    actual = {
+        "front": (lp[:, -1] + lf * R9[:, :, 0], R9),
+        "back": (lp[:, 0] - lb * R1[:, :, 0], R1),
+        "centre": (lp[:, 4], R5),
+    }
     q_d = _stack(telemetry, "q_d")
     cache: dict[bytes, tuple] = {}
     rel = []
@@ -406,8 +431,9 @@ def truth_task_errors(truth: list[dict], telemetry: list[dict], setup: dict) -> 
     return [pose("front"), pose("back")]
 
 
-def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how: str = "auto",
-                    scenario: dict | None = None) -> dict:
+def compute_metrics(
+    log: RunLog, window: tuple[float, float] | None = None, how: str = "auto", scenario: dict | None = None
+) -> dict:
     """Every figure of a run (see the module docstring for the definitions). `window` = (start, end) in
     seconds from the run's first stamp restricts the samples used for tracking and inputs. `scenario`: the
     run's resolved scenario (default: ``scenario.json`` beside the MCAP), for the truth task errors."""
@@ -417,14 +443,18 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     n_matched = len(truth)
     truth, tel = usable(truth, tel)
     errors = tracking_errors(truth, tel)
-    tracking = {"position": _group(errors["position"], "m"),
-                "orientation": _group(errors["orientation"], "rad", True),
-                "joints": _group(errors["joints"], "rad", True)}
+    tracking = {
+        "position": _group(errors["position"], "m"),
+        "orientation": _group(errors["orientation"], "rad", True),
+        "joints": _group(errors["joints"], "rad", True),
+    }
     tasks = _task_groups(tel)
     setup = task_setup(log, scenario)
     if setup is not None and truth:
-        tracking["tasks"] = [{g: _group(e, "m") if g == "position" else _group(e, "rad", True)
-                              for g, e in task.items()} for task in truth_task_errors(truth, tel, setup)]
+        tracking["tasks"] = [
+            {g: _group(e, "m") if g == "position" else _group(e, "rad", True) for g, e in task.items()}
+            for task in truth_task_errors(truth, tel, setup)
+        ]
         tracking["tasks_source"] = "truth"
         if tasks:
             tracking["tasks_estimated"] = tasks
@@ -434,17 +464,39 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     integrity = _integrity(log)
     integrity.update(matched_samples=n_matched, unusable_samples=n_matched - len(truth), match=used)
     first = tel_all[0] if tel_all else {}
-    last_ns = max((int(m["header"]["stamp_ns"]) for suffix, msgs in log.topics.items() if suffix != EVENTS
-                   for m in msgs), default=t0)  # ops/events may be stamped on another clock
+    last_ns = max(
+        (
+            int(m["header"]["stamp_ns"])
+            for suffix, msgs in log.topics.items()
+            if suffix != EVENTS
+            for m in msgs
+        ),
+        default=t0,
+    )  # ops/events may be stamped on another clock
     return {
-        "source": {"mcap": str(log.path), "messages_read": log.messages_read, "complete": log.complete,
-                   "stop_reason": log.stop_reason, "decode_errors": log.decode_errors,
-                   "damage": log.damage, "orphans": log.orphans, "foreign": log.foreign},
-        "run": {"run_id": log.run_id, "law": first.get("law", ""), "observer": first.get("observer", ""),
-                "scenario": {k.removeprefix("scenario."): v for k, v in
-                             log.metadata.get("recorder.run", {}).items() if k.startswith("scenario.")},
-                "period_s": period_s(log), "duration_s": (last_ns - t0) * 1e-9,
-                "window_s": list(window) if window else None},
+        "source": {
+            "mcap": str(log.path),
+            "messages_read": log.messages_read,
+            "complete": log.complete,
+            "stop_reason": log.stop_reason,
+            "decode_errors": log.decode_errors,
+            "damage": log.damage,
+            "orphans": log.orphans,
+            "foreign": log.foreign,
+        },
+        "run": {
+            "run_id": log.run_id,
+            "law": first.get("law", ""),
+            "observer": first.get("observer", ""),
+            "scenario": {
+                k.removeprefix("scenario."): v
+                for k, v in log.metadata.get("recorder.run", {}).items()
+                if k.startswith("scenario.")
+            },
+            "period_s": period_s(log),
+            "duration_s": (last_ns - t0) * 1e-9,
+            "window_s": list(window) if window else None,
+        },
         "tracking": tracking,
         "inputs": _inputs(_by_tick(_in_window(log.get(DESIRED), t0, window))),
         "timing": _timing(tel_all),
@@ -454,8 +506,13 @@ def compute_metrics(log: RunLog, window: tuple[float, float] | None = None, how:
     }
 
 
-HEALTH = {"diverged_position_m": 1.0, "diverged_orientation_rad": math.radians(45.0),
-          "saturated_share": 0.2, "thruster_limit": 100.0, "saturated_fraction_of_limit": 0.995}
+HEALTH = {
+    "diverged_position_m": 1.0,
+    "diverged_orientation_rad": math.radians(45.0),
+    "saturated_share": 0.2,
+    "thruster_limit": 100.0,
+    "saturated_fraction_of_limit": 0.995,
+}
 """When a run is "degraded" (`health`): the position error |p - p_d| above 1 m or an orientation error
 component above 45 deg (diverged: the inspection case's set-points are 0.5 m and 10 deg apart); a thruster
 command at |u| >= 99.5 (of 100) or a joint torque at its limit on more than 20 % of the driver's ticks
@@ -470,7 +527,9 @@ def _joint_limit(log: RunLog) -> float | None:
         import vehicle
 
         veh = json.loads(path.read_text()).get("vehicle", {})
-        desc = vehicle.by_name(veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link"))
+        desc = vehicle.by_name(
+            veh.get("plant_model") or veh.get("model", "eelume_2020"), veh.get("base_link")
+        )
         return None if desc.joint_mode == "position" else float(desc.joint_torque_limit_nm)
     except Exception:  # noqa: BLE001 - a bare MCAP: no joint limit known
         return None
@@ -508,8 +567,14 @@ def health(log: RunLog, t0: int | None = None) -> dict:
 
     def add(kind: str, first_ns: int | None, text: str, share: float | None = None) -> None:
         first_s = None if first_ns is None else (int(first_ns) - t0) * 1e-9
-        findings.append({"kind": kind, "first_s": first_s, "share": share,
-                         "text": text + ("" if first_s is None else f", first at {first_s:.2f} s")})
+        findings.append(
+            {
+                "kind": kind,
+                "first_s": first_s,
+                "share": share,
+                "text": text + ("" if first_s is None else f", first at {first_s:.2f} s"),
+            }
+        )
 
     truth, tel, _ = match(log.get(TRUTH), log.get(TELEMETRY))
     truth, tel = usable(truth, tel)
@@ -518,35 +583,61 @@ def health(log: RunLog, t0: int | None = None) -> dict:
         stamps = _stamps(truth)
         pos = np.linalg.norm(e["position"], axis=1)
         ori = np.max(np.abs(e["orientation"]), axis=1)
-        bad = ~np.isfinite(pos) | (pos > HEALTH["diverged_position_m"]) | \
-            (ori > HEALTH["diverged_orientation_rad"])
+        bad = (
+            ~np.isfinite(pos)
+            | (pos > HEALTH["diverged_position_m"])
+            | (ori > HEALTH["diverged_orientation_rad"])
+        )
         if bad.any():
             i = int(np.argmax(bad))
-            add("diverged", stamps[i], f"diverged: position error {pos[i]:.2f} m, orientation error "
+            add(
+                "diverged",
+                stamps[i],
+                f"diverged: position error {pos[i]:.2f} m, orientation error "
                 f"{math.degrees(ori[i]):.1f} deg (bounds {HEALTH['diverged_position_m']:g} m, "
-                f"{math.degrees(HEALTH['diverged_orientation_rad']):g} deg)", float(bad.mean()))
+                f"{math.degrees(HEALTH['diverged_orientation_rad']):g} deg)",
+                float(bad.mean()),
+            )
     mocap = log.get(MOCAP)
     for reason, what in (("volume", "left the tracked volume"), ("surface", "surfaced (markers lost)")):
         lost = [m for m in mocap if not m.get("valid") and m.get("reason") == reason]
         if lost:
-            add(f"mocap_{reason}", min(m["header"]["stamp_ns"] for m in lost),
-                f"{what}: {len(lost)} of {len(mocap)} mocap frames", len(lost) / len(mocap))
+            add(
+                f"mocap_{reason}",
+                min(m["header"]["stamp_ns"] for m in lost),
+                f"{what}: {len(lost)} of {len(mocap)} mocap frames",
+                len(lost) / len(mocap),
+            )
     driver = _by_tick(log.get(DRIVER))
     if driver:
         stamps = _stamps(driver)
         limit = HEALTH["thruster_limit"] * HEALTH["saturated_fraction_of_limit"]
-        thr = np.asarray([max((abs(u) for u in m.get("thruster_command") or [0.0]), default=0.0) >= limit
-                          for m in driver])
+        thr = np.asarray(
+            [max((abs(u) for u in m.get("thruster_command") or [0.0]), default=0.0) >= limit for m in driver]
+        )
         jl = _joint_limit(log)
         rows = [("thrusters", thr)]
         if jl:
             jl *= HEALTH["saturated_fraction_of_limit"]
-            rows.append(("joints", np.asarray([max((abs(u) for u in m.get("joint_torque") or [0.0]),
-                                                   default=0.0) >= jl for m in driver])))
+            rows.append(
+                (
+                    "joints",
+                    np.asarray(
+                        [
+                            max((abs(u) for u in m.get("joint_torque") or [0.0]), default=0.0) >= jl
+                            for m in driver
+                        ]
+                    ),
+                )
+            )
         for name, sat in rows:
             if sat.mean() > HEALTH["saturated_share"]:
-                add(f"saturated_{name}", stamps[int(np.argmax(sat))],
-                    f"{name} saturated on {100 * sat.mean():.0f} % of the driver's ticks", float(sat.mean()))
+                add(
+                    f"saturated_{name}",
+                    stamps[int(np.argmax(sat))],
+                    f"{name} saturated on {100 * sat.mean():.0f} % of the driver's ticks",
+                    float(sat.mean()),
+                )
     holes: dict[str, int] = {}
     first_hole = None
     for suffix, msgs in sorted(log.topics.items()):
@@ -564,19 +655,34 @@ def health(log: RunLog, t0: int | None = None) -> dict:
                     break
                 last[h["source"]] = h["seq"]
     if holes:
-        add("log_holes", first_hole, f"the log misses {sum(holes.values())} messages by sequence number ("
-            + ", ".join(f"{k} {v}" for k, v in holes.items()) + "; a stalled observer or a lost publisher)")
+        add(
+            "log_holes",
+            first_hole,
+            f"the log misses {sum(holes.values())} messages by sequence number ("
+            + ", ".join(f"{k} {v}" for k, v in holes.items())
+            + "; a stalled observer or a lost publisher)",
+        )
     refused = _refused_inputs(log)
     if log.decode_errors and "recorder" not in refused:  # no recorder summary (killed): the log's own count
         refused["log"] = log.decode_errors
     if refused:
-        add("refused_inputs", None, "inputs refused as malformed: "
-            + ", ".join(f"{k} {v}" for k, v in sorted(refused.items())))
+        add(
+            "refused_inputs",
+            None,
+            "inputs refused as malformed: " + ", ".join(f"{k} {v}" for k, v in sorted(refused.items())),
+        )
     if log.damage or log.orphans:
-        add("log_damaged", None, f"log: {len(log.damage)} damaged part(s) skipped, {log.orphans} messages "
-            "whose channel was lost")
-    return {"status": "degraded" if findings else "completed", "findings": findings,
-            "refused_inputs": refused, "thresholds": dict(HEALTH)}
+        add(
+            "log_damaged",
+            None,
+            f"log: {len(log.damage)} damaged part(s) skipped, {log.orphans} messages whose channel was lost",
+        )
+    return {
+        "status": "degraded" if findings else "completed",
+        "findings": findings,
+        "refused_inputs": refused,
+        "thresholds": dict(HEALTH),
+    }
 
 
 def _inputs(desired: list[dict]) -> dict:
@@ -620,8 +726,9 @@ def _integrity(log: RunLog) -> dict:
         entry = {"messages": len(msgs), "seq_gaps": gaps, "seq_disorder": disorder}
         ticks = sorted({int(m["tick"]) for m in msgs if "tick" in m})
         if ticks and suffix != EVENTS:
-            entry.update(first_tick=ticks[0], last_tick=ticks[-1],
-                         missing_ticks=ticks[-1] - ticks[0] + 1 - len(ticks))
+            entry.update(
+                first_tick=ticks[0], last_tick=ticks[-1], missing_ticks=ticks[-1] - ticks[0] + 1 - len(ticks)
+            )
         topics[suffix] = entry
     out: dict = {"topics": topics}
     mocap = log.get(MOCAP)
@@ -633,16 +740,25 @@ def _integrity(log: RunLog) -> dict:
                 reasons[m.get("reason") or "unknown"] = reasons.get(m.get("reason") or "unknown", 0) + 1
         edges = np.flatnonzero(np.diff(np.r_[1, valid.astype(int), 1]) != 0)
         outages = np.diff(edges)[::2] if (~valid).any() else []
-        out["mocap"] = {"frames": len(mocap), "valid": int(valid.sum()),
-                        "valid_fraction": float(valid.mean()),
-                        "reasons": reasons, "longest_outage_frames": int(max(outages, default=0))}
+        out["mocap"] = {
+            "frames": len(mocap),
+            "valid": int(valid.sum()),
+            "valid_fraction": float(valid.mean()),
+            "reasons": reasons,
+            "longest_outage_frames": int(max(outages, default=0)),
+        }
     driver = log.get(DRIVER)
     if driver:
-        out["driver"] = {"commands": len(driver),
-                         "watchdog": int(sum(bool(m.get("watchdog")) for m in driver)),
-                         "disarmed": int(sum(not m.get("armed", True) for m in driver))}
-    out["events"] = [{"kind": m.get("kind"), "node": m.get("node", ""), "text": m.get("text", "")[:200]}
-                     for m in log.get(EVENTS) if m.get("kind") in ("stall", "error", "fault")]
+        out["driver"] = {
+            "commands": len(driver),
+            "watchdog": int(sum(bool(m.get("watchdog")) for m in driver)),
+            "disarmed": int(sum(not m.get("armed", True) for m in driver)),
+        }
+    out["events"] = [
+        {"kind": m.get("kind"), "node": m.get("node", ""), "text": m.get("text", "")[:200]}
+        for m in log.get(EVENTS)
+        if m.get("kind") in ("stall", "error", "fault")
+    ]
     return out
 
 
@@ -699,9 +815,14 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="ops analyze", description="Metrics, report, comparison from MCAP logs.")
     p.add_argument("runs", nargs="+", help="run directories or .mcap files")
-    p.add_argument("--thesis", action="append", default=[], metavar="TABLE",
-                   help="put the thesis's numbers beside ours: a table number (6.7, 6.8, 7.6, ...), "
-                        "optionally with a case after '@' (5.2@C-shape); repeatable")
+    p.add_argument(
+        "--thesis",
+        action="append",
+        default=[],
+        metavar="TABLE",
+        help="put the thesis's numbers beside ours: a table number (6.7, 6.8, 7.6, ...), "
+        "optionally with a case after '@' (5.2@C-shape); repeatable",
+    )
     p.add_argument("--window", nargs=2, type=float, metavar=("START", "END"), help="seconds from run start")
     p.add_argument("--no-report", action="store_true", help="only metrics.json and the terminal table")
     p.add_argument("--out", help="also write the comparison table (Markdown) to this file")
@@ -729,9 +850,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.out:
             Path(args.out).write_text(text)
     if args.json:
-        emit({"runs": [{"run": str(run), "label": label, "metrics": m}
-                       for run, (label, m) in zip(args.runs, results, strict=True)],
-              "comparison_markdown": text})
+        emit(
+            {
+                "runs": [
+                    {"run": str(run), "label": label, "metrics": m}
+                    for run, (label, m) in zip(args.runs, results, strict=True)
+                ],
+                "comparison_markdown": text,
+            }
+        )
     return 0
 
 

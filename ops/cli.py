@@ -108,7 +108,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 2
     print(sc.summary(), file=sys.stderr)
     outcome, run_dir = launcher.run_scenario(
-        sc, Path(args.out), rerun=rerun, rerun_target=target, progress=not args.quiet,
+        sc,
+        Path(args.out),
+        rerun=rerun,
+        rerun_target=target,
+        progress=not args.quiet,
         without=tuple(args.without),
     )
     mcap = run_dir / launcher.MCAP_NAME
@@ -184,10 +188,20 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
     rows = scenario.list_scenarios()
     if args.json:
-        emit({"scenarios": [
-            {"name": name, "default": name == scenario.DEFAULT_SCENARIO, "valid": info != "INVALID",
-             "summary": " ".join(info.split()), "description": description}
-            for name, info, description in rows]})
+        emit(
+            {
+                "scenarios": [
+                    {
+                        "name": name,
+                        "default": name == scenario.DEFAULT_SCENARIO,
+                        "valid": info != "INVALID",
+                        "summary": " ".join(info.split()),
+                        "description": description,
+                    }
+                    for name, info, description in rows
+                ]
+            }
+        )
         return 0
     width = max((len(r[0]) for r in rows), default=10)
     for name, info, description in rows:
@@ -209,8 +223,16 @@ def cmd_check(args: argparse.Namespace) -> int:
             emit({"ok": False, "scenario": args.scenario, "error": str(exc), "key": exc.key})
         return 2
     if args.json:
-        emit({"ok": not sc.unchecked, "scenario": sc.name, "path": sc.path, "unchecked": sc.unchecked,
-              "summary": sc.summary(), "resolved": sc.resolved()})
+        emit(
+            {
+                "ok": not sc.unchecked,
+                "scenario": sc.name,
+                "path": sc.path,
+                "unchecked": sc.unchecked,
+                "summary": sc.summary(),
+                "resolved": sc.resolved(),
+            }
+        )
         return 2 if sc.unchecked else 0
     print(sc.summary())
     if sc.unchecked:
@@ -243,8 +265,14 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     c = campaign.load(args.campaign)  # every run's scenario validated before the first starts
     directory = Path(args.out) / c.name
-    result = campaign.run_campaign(c, directory, workers=args.workers, executor=args.executor,
-                                   scheduler=args.scheduler, storage=args.storage)
+    result = campaign.run_campaign(
+        c,
+        directory,
+        workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        storage=args.storage,
+    )
     for run_id, reason in result.failed:
         print(f"ops campaign: run {run_id} failed: {reason}", file=sys.stderr)
     print(directory)
@@ -295,15 +323,25 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     run_id, scenario, bus = find_live_run(args.run_id, args.runs)
     run_dir = Path(args.run_id) if Path(args.run_id).is_dir() else Path(args.runs) / run_id
     if (run_dir / "status.json").is_file():
-        print(f"ops monitor: run {run_id} has finished ({run_dir / 'status.json'}); "
-              f"to see it: ops replay {run_dir / 'run.mcap'}", file=sys.stderr)
+        print(
+            f"ops monitor: run {run_id} has finished ({run_dir / 'status.json'}); "
+            f"to see it: ops replay {run_dir / 'run.mcap'}",
+            file=sys.stderr,
+        )
         return 2
     if bus is None:
-        print(f"ops monitor: no {args.runs}/{run_id}/bus.json; joining with the environment's endpoints",
-              file=sys.stderr)
+        print(
+            f"ops monitor: no {args.runs}/{run_id}/bus.json; joining with the environment's endpoints",
+            file=sys.stderr,
+        )
     try:
-        monitor.attach(run_id, scenario=scenario, bus_config=bus, live_timeout_s=MONITOR_LIVE_TIMEOUT_S,
-                       **_sink(args.rerun))
+        monitor.attach(
+            run_id,
+            scenario=scenario,
+            bus_config=bus,
+            live_timeout_s=MONITOR_LIVE_TIMEOUT_S,
+            **_sink(args.rerun),
+        )
     except ValueError as exc:
         print(f"ops monitor: {exc}", file=sys.stderr)
         return 2
@@ -362,8 +400,11 @@ def parser() -> argparse.ArgumentParser:
         parser_.add_argument("--observer", choices=("ekf", "hosmo", "truth-velocity"))
         parser_.add_argument("--profile", choices=("ideal", "lab"), help="plant (and mocap) profile")
         parser_.add_argument("--mode", choices=("lockstep", "realtime"))
-        parser_.add_argument("--transport", choices=("zenoh", "inproc"),
-                             help="zenoh (default: one process per node) or inproc (one process, lockstep)")
+        parser_.add_argument(
+            "--transport",
+            choices=("zenoh", "inproc"),
+            help="zenoh (default: one process per node) or inproc (one process, lockstep)",
+        )
         parser_.add_argument("--duration", type=float, metavar="S", help="sim time [s]")
         parser_.add_argument("--seed", type=int, metavar="N")
         parser_.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any scenario key")
@@ -374,11 +415,19 @@ def parser() -> argparse.ArgumentParser:
         help="spawn | connect[=URL] | save[=FILE.rrd] | off (default off)",
     )
     r.add_argument("--no-report", action="store_true", help="skip the analysis and report after the run")
-    r.add_argument("--strict", action="store_true",
-                   help="exit 1 when the run is degraded (diverged, left the volume, saturated, refused input)")
+    r.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when the run is degraded (diverged, left the volume, saturated, refused input)",
+    )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.add_argument("--without", action="append", default=[], metavar="NODE",
-                   help="do not start NODE here: wait for it (`ops node NODE ...` on another computer)")
+    r.add_argument(
+        "--without",
+        action="append",
+        default=[],
+        metavar="NODE",
+        help="do not start NODE here: wait for it (`ops node NODE ...` on another computer)",
+    )
     add_json_flag(sub.add_parser("scenarios", help="list the scenarios"))
     sub.add_parser("analyze", help="metrics and report from run logs", add_help=False)
     c = sub.add_parser("campaign", help="run a campaign: a matrix of runs and its table (docs/campaigns.md)")
@@ -386,11 +435,19 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, default=1, metavar="N", help="runs at once (default 1)")
     c.add_argument("--executor", choices=("local", "dask"), default="local")
     c.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: a LocalCluster)")
-    c.add_argument("--storage", choices=("auto", "shared", "bytes"), default="auto",
-                   help="how run directories come back from Dask workers (default: shared on a "
-                        "LocalCluster, bytes with --scheduler)")
-    c.add_argument("--out", default="campaigns", metavar="DIR",
-                   help="parent of the campaign directory DIR/NAME (default: campaigns)")
+    c.add_argument(
+        "--storage",
+        choices=("auto", "shared", "bytes"),
+        default="auto",
+        help="how run directories come back from Dask workers (default: shared on a "
+        "LocalCluster, bytes with --scheduler)",
+    )
+    c.add_argument(
+        "--out",
+        default="campaigns",
+        metavar="DIR",
+        help="parent of the campaign directory DIR/NAME (default: campaigns)",
+    )
     sub.add_parser("campaigns", help="list the shipped campaigns")
     m = sub.add_parser("monitor", help="attach Rerun to a live run")
     m.add_argument("run_id", help="run id (looked up under --runs) or run directory")

@@ -73,8 +73,10 @@ class _Ros:
         self.Time, self.Header = t["builtin_interfaces/msg/Time"], t["std_msgs/msg/Header"]
         self.Vector3, self.Quaternion = t["geometry_msgs/msg/Vector3"], t["geometry_msgs/msg/Quaternion"]
         self.Point, self.Pose = t["geometry_msgs/msg/Point"], t["geometry_msgs/msg/Pose"]
-        self.Transform, self.TransformStamped = t["geometry_msgs/msg/Transform"], t[
-            "geometry_msgs/msg/TransformStamped"]
+        self.Transform, self.TransformStamped = (
+            t["geometry_msgs/msg/Transform"],
+            t["geometry_msgs/msg/TransformStamped"],
+        )
         self.TFMessage, self.JointState = t["tf2_msgs/msg/TFMessage"], t["sensor_msgs/msg/JointState"]
         self.PoseStamped, self.Wrench = t["geometry_msgs/msg/PoseStamped"], t["geometry_msgs/msg/Wrench"]
         self.WrenchStamped = t["geometry_msgs/msg/WrenchStamped"]
@@ -90,8 +92,12 @@ class _Ros:
         return self.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     def pose(self, ns: int, p, q):
-        return self.PoseStamped(header=self.header(ns, WORLD), pose=self.Pose(
-            position=self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=self.quat(q)))
+        return self.PoseStamped(
+            header=self.header(ns, WORLD),
+            pose=self.Pose(
+                position=self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=self.quat(q)
+            ),
+        )
 
 
 def ros2_messages(log: an.RunLog, ts) -> list[tuple[int, str, object]]:
@@ -104,14 +110,29 @@ def ros2_messages(log: an.RunLog, ts) -> list[tuple[int, str, object]]:
     joints = None
     for m in log.get(an.TRUTH):
         ns = stamp(m)
-        tfs = [r.TransformStamped(header=r.header(ns, WORLD), child_frame_id=link_frame(i),
-                                  transform=r.Transform(translation=r.vec(p), rotation=r.quat(q)))
-               for i, (p, q) in enumerate(zip(m["link_position"], m["link_quaternion"], strict=True))]
+        tfs = [
+            r.TransformStamped(
+                header=r.header(ns, WORLD),
+                child_frame_id=link_frame(i),
+                transform=r.Transform(translation=r.vec(p), rotation=r.quat(q)),
+            )
+            for i, (p, q) in enumerate(zip(m["link_position"], m["link_quaternion"], strict=True))
+        ]
         out.append((ns, "/tf", r.TFMessage(transforms=tfs)))
         joints = joints or [f"joint{i + 1}" for i in range(len(m["q"]))]
-        out.append((ns, "/joint_states", r.JointState(
-            header=r.header(ns, ""), name=joints, position=np.asarray(m["q"], float),
-            velocity=np.asarray(m["qdot"], float), effort=np.asarray(m["joint_torque"], float))))
+        out.append(
+            (
+                ns,
+                "/joint_states",
+                r.JointState(
+                    header=r.header(ns, ""),
+                    name=joints,
+                    position=np.asarray(m["q"], float),
+                    velocity=np.asarray(m["qdot"], float),
+                    effort=np.asarray(m["joint_torque"], float),
+                ),
+            )
+        )
         out.append((ns, "/base_pose", r.pose(ns, m["position"], m["quaternion"])))
     for m in log.get(an.MOCAP):
         if m.get("valid"):
@@ -122,8 +143,15 @@ def ros2_messages(log: an.RunLog, ts) -> list[tuple[int, str, object]]:
         ns = stamp(m)
         out.append((ns, "/reference/pose", r.pose(ns, m["position_d"], m["quaternion_d"])))
         tau = m["tau"]
-        out.append((ns, "/base_wrench", r.WrenchStamped(header=r.header(ns, base), wrench=r.Wrench(
-            force=r.vec(tau[0:3]), torque=r.vec(tau[3:6])))))
+        out.append(
+            (
+                ns,
+                "/base_wrench",
+                r.WrenchStamped(
+                    header=r.header(ns, base), wrench=r.Wrench(force=r.vec(tau[0:3]), torque=r.vec(tau[3:6]))
+                ),
+            )
+        )
     out.sort(key=lambda x: x[0])
     return out
 
@@ -145,12 +173,19 @@ def export_ros2(run: str | Path, out_path: str | Path) -> dict[str, int]:
             msgdef = ts.generate_msgdef(msgtype, ros_version=2)[0]
             sid = w.register_schema(msgtype, "ros2msg", msgdef.encode())
             channels[topic] = w.register_channel(topic, "cdr", sid)
-        w.add_metadata("aiauv.export", {"source": str(log.path), "run_id": log.run_id,
-                                        "stamps": "header.stamp_ns of the rig's messages"})
+        w.add_metadata(
+            "aiauv.export",
+            {
+                "source": str(log.path),
+                "run_id": log.run_id,
+                "stamps": "header.stamp_ns of the rig's messages",
+            },
+        )
         for ns, topic, msg in msgs:
             data = bytes(ts.serialize_cdr(msg, TYPES[topic]))
-            w.add_message(channels[topic], log_time=ns, publish_time=ns, data=data,
-                          sequence=counts.get(topic, 0))
+            w.add_message(
+                channels[topic], log_time=ns, publish_time=ns, data=data, sequence=counts.get(topic, 0)
+            )
             counts[topic] = counts.get(topic, 0) + 1
         w.finish()
     return counts

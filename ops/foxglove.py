@@ -50,44 +50,85 @@ def _obj(title: str, props: dict[str, Any], description: str = "") -> dict[str, 
     return out
 
 
-_TIME = _obj("time", {"sec": {"type": "integer", "minimum": 0},
-                      "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
-_DURATION = _obj("duration", {"sec": {"type": "integer"},
-                              "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
+_TIME = _obj(
+    "time",
+    {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
+)
+_DURATION = _obj(
+    "duration",
+    {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}},
+)
 _VEC3 = _obj("foxglove.Vector3", {"x": _NUM, "y": _NUM, "z": _NUM})
 _QUAT = _obj("foxglove.Quaternion", {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM})
 _POSE = _obj("foxglove.Pose", {"position": _VEC3, "orientation": _QUAT})
 _UNIT = {"type": "number", "minimum": 0, "maximum": 1}
 _COLOR = _obj("foxglove.Color", {"r": _UNIT, "g": _UNIT, "b": _UNIT, "a": _UNIT})
 _NONNEG = {"type": "number", "minimum": 0}
-_ARROW = _obj("foxglove.ArrowPrimitive", {"pose": _POSE, "shaft_length": _NONNEG, "shaft_diameter": _NONNEG,
-                                          "head_length": _NONNEG, "head_diameter": _NONNEG, "color": _COLOR})
+_ARROW = _obj(
+    "foxglove.ArrowPrimitive",
+    {
+        "pose": _POSE,
+        "shaft_length": _NONNEG,
+        "shaft_diameter": _NONNEG,
+        "head_length": _NONNEG,
+        "head_diameter": _NONNEG,
+        "color": _COLOR,
+    },
+)
 _SPHERE = _obj("foxglove.SpherePrimitive", {"pose": _POSE, "size": _VEC3, "color": _COLOR})
-_CYLINDER = _obj("foxglove.CylinderPrimitive", {"pose": _POSE, "size": _VEC3, "bottom_scale": _UNIT,
-                                                "top_scale": _UNIT, "color": _COLOR})
+_CYLINDER = _obj(
+    "foxglove.CylinderPrimitive",
+    {"pose": _POSE, "size": _VEC3, "bottom_scale": _UNIT, "top_scale": _UNIT, "color": _COLOR},
+)
 _KV = _obj("foxglove.KeyValuePair", {"key": {"type": "string"}, "value": {"type": "string"}})
-_ENTITY = _obj("foxglove.SceneEntity", {
-    "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"}, "lifetime": _DURATION,
-    "frame_locked": {"type": "boolean"}, "metadata": {"type": "array", "items": _KV},
-    "arrows": {"type": "array", "items": _ARROW}, "cubes": {"type": "array"},
-    "spheres": {"type": "array", "items": _SPHERE}, "cylinders": {"type": "array", "items": _CYLINDER},
-    "lines": {"type": "array"}, "triangles": {"type": "array"}, "texts": {"type": "array"},
-    "models": {"type": "array"},
-}, "A visual element in a 3D scene")
-_DELETION = _obj("foxglove.SceneEntityDeletion", {"timestamp": _TIME, "type": {"enum": [0, 1]},
-                                                  "id": {"type": "string"}})
-_TRANSFORM = _obj("foxglove.FrameTransform", {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                                              "child_frame_id": {"type": "string"}, "translation": _VEC3,
-                                              "rotation": _QUAT})
+_ENTITY = _obj(
+    "foxglove.SceneEntity",
+    {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "id": {"type": "string"},
+        "lifetime": _DURATION,
+        "frame_locked": {"type": "boolean"},
+        "metadata": {"type": "array", "items": _KV},
+        "arrows": {"type": "array", "items": _ARROW},
+        "cubes": {"type": "array"},
+        "spheres": {"type": "array", "items": _SPHERE},
+        "cylinders": {"type": "array", "items": _CYLINDER},
+        "lines": {"type": "array"},
+        "triangles": {"type": "array"},
+        "texts": {"type": "array"},
+        "models": {"type": "array"},
+    },
+    "A visual element in a 3D scene",
+)
+_DELETION = _obj(
+    "foxglove.SceneEntityDeletion", {"timestamp": _TIME, "type": {"enum": [0, 1]}, "id": {"type": "string"}}
+)
+_TRANSFORM = _obj(
+    "foxglove.FrameTransform",
+    {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": _VEC3,
+        "rotation": _QUAT,
+    },
+)
 
 SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.FrameTransforms": _obj("foxglove.FrameTransforms",
-                                     {"transforms": {"type": "array", "items": _TRANSFORM}},
-                                     "An array of FrameTransform messages"),
-    "foxglove.SceneUpdate": _obj("foxglove.SceneUpdate",
-                                 {"deletions": {"type": "array", "items": _DELETION},
-                                  "entities": {"type": "array", "items": _ENTITY}},
-                                 "An update to the entities displayed in a 3D scene"),
+    "foxglove.FrameTransforms": _obj(
+        "foxglove.FrameTransforms",
+        {"transforms": {"type": "array", "items": _TRANSFORM}},
+        "An array of FrameTransform messages",
+    ),
+    "foxglove.SceneUpdate": _obj(
+        "foxglove.SceneUpdate",
+        {"deletions": {"type": "array", "items": _DELETION}, "entities": {"type": "array", "items": _ENTITY}},
+        "An update to the entities displayed in a 3D scene",
+    ),
 }
 TOPIC_SCHEMAS = {TRANSFORMS_TOPIC: "foxglove.FrameTransforms", SCENE_TOPIC: "foxglove.SceneUpdate"}
 
@@ -171,10 +212,12 @@ def frame_transforms(truth: dict, stamp_ns: int) -> FrameTransforms:
     """``foxglove.FrameTransforms``: world -> link<i> for every link of a ``plant/truth`` message (a dict with
     ``link_position`` and ``link_quaternion``)."""
     ts = _Time(*divmod(max(0, int(stamp_ns)), 1_000_000_000))
-    return FrameTransforms([
-        _FrameTransform(ts, WORLD, _FRAMES[i], _Vector3(*p), _Quaternion(*q))
-        for i, (p, q) in enumerate(zip(truth["link_position"], truth["link_quaternion"], strict=True))
-    ])
+    return FrameTransforms(
+        [
+            _FrameTransform(ts, WORLD, _FRAMES[i], _Vector3(*p), _Quaternion(*q))
+            for i, (p, q) in enumerate(zip(truth["link_position"], truth["link_quaternion"], strict=True))
+        ]
+    )
 
 
 @functools.lru_cache(maxsize=8)
@@ -185,14 +228,31 @@ def _static(g: Geometry) -> tuple[list[dict], list[tuple[int, dict, dict, dict]]
     for i, (length, r) in enumerate(zip(g.lengths, g.radii, strict=True)):
         half = max(length / 2 - r, 0.0)
         color = _BASE_COLOR if i == g.base else _LINK_COLOR
-        capsules.append({
-            "spheres": [{"pose": {"position": _v((s * half, 0.0, 0.0)), "orientation": _q((0, 0, 0, 1))},
-                         "size": _v((2 * r, 2 * r, 2 * r)), "color": color} for s in (-1.0, 1.0)],
-            "cylinders": [{"pose": {"position": _v((0.0, 0.0, 0.0)), "orientation": _q(_Y90)},
-                           "size": _v((2 * r, 2 * r, 2 * half)), "bottom_scale": 1.0, "top_scale": 1.0,
-                           "color": color}]})
-    thrusters = [(li, _v((x, 0.0, 0.0)), _q(x_to(d)), _q(x_to(np.negative(d))))
-                 for li, x, d in zip(g.thruster_link, g.thruster_x, g.thruster_dir, strict=True)]
+        capsules.append(
+            {
+                "spheres": [
+                    {
+                        "pose": {"position": _v((s * half, 0.0, 0.0)), "orientation": _q((0, 0, 0, 1))},
+                        "size": _v((2 * r, 2 * r, 2 * r)),
+                        "color": color,
+                    }
+                    for s in (-1.0, 1.0)
+                ],
+                "cylinders": [
+                    {
+                        "pose": {"position": _v((0.0, 0.0, 0.0)), "orientation": _q(_Y90)},
+                        "size": _v((2 * r, 2 * r, 2 * half)),
+                        "bottom_scale": 1.0,
+                        "top_scale": 1.0,
+                        "color": color,
+                    }
+                ],
+            }
+        )
+    thrusters = [
+        (li, _v((x, 0.0, 0.0)), _q(x_to(d)), _q(x_to(np.negative(d))))
+        for li, x, d in zip(g.thruster_link, g.thruster_x, g.thruster_dir, strict=True)
+    ]
     return capsules, thrusters
 
 
@@ -205,14 +265,32 @@ def scene_update(truth: dict, stamp_ns: int, g: Geometry, arrow_m_per_n: float =
     if len(thrust) == len(thrusters):
         for f, (li, position, forward, reverse) in zip(thrust, thrusters, strict=True):
             length = abs(float(f)) * arrow_m_per_n
-            arrows[li].append({
-                "pose": {"position": position, "orientation": forward if f >= 0 else reverse},
-                "shaft_length": 0.75 * length, "shaft_diameter": 0.02, "head_length": 0.25 * length,
-                "head_diameter": 0.04, "color": _THRUST_COLOR})
+            arrows[li].append(
+                {
+                    "pose": {"position": position, "orientation": forward if f >= 0 else reverse},
+                    "shaft_length": 0.75 * length,
+                    "shaft_diameter": 0.02,
+                    "head_length": 0.25 * length,
+                    "head_diameter": 0.04,
+                    "color": _THRUST_COLOR,
+                }
+            )
     entities = [
-        {"timestamp": ts, "frame_id": link_frame(i), "id": link_frame(i), "lifetime": _ZERO_DURATION,
-         "frame_locked": True, "metadata": [], "arrows": arrows[i], "cubes": [], **capsules[i],
-         "lines": [], "triangles": [], "texts": [], "models": []}
+        {
+            "timestamp": ts,
+            "frame_id": link_frame(i),
+            "id": link_frame(i),
+            "lifetime": _ZERO_DURATION,
+            "frame_locked": True,
+            "metadata": [],
+            "arrows": arrows[i],
+            "cubes": [],
+            **capsules[i],
+            "lines": [],
+            "triangles": [],
+            "texts": [],
+            "models": [],
+        }
         for i in range(len(g.lengths))
     ]
     return {"deletions": [], "entities": entities}
@@ -233,8 +311,14 @@ class FoxgloveScene:
     name, JSON bytes)]. Without a geometry the scene is left out until one is inferred from the thruster count
     (transforms are always written)."""
 
-    def __init__(self, geometry: Geometry | None = None, *, scene_hz: float = 10.0,
-                 arrow_m_per_n: float = 0.01, infer_geometry: bool = True):
+    def __init__(
+        self,
+        geometry: Geometry | None = None,
+        *,
+        scene_hz: float = 10.0,
+        arrow_m_per_n: float = 0.01,
+        infer_geometry: bool = True,
+    ):
         if not (np.isfinite(scene_hz) and scene_hz > 0):
             raise ValueError(f"foxglove scene_hz must be a positive number, got {scene_hz!r}")
         self.geometry, self.infer_geometry = geometry, infer_geometry and geometry is None
@@ -260,6 +344,11 @@ class FoxgloveScene:
         due = last is None or not (last <= stamp_ns < last + self.scene_dt_ns)
         if g is not None and len(g.lengths) == n and due:
             self._last_scene_ns = stamp_ns
-            out.append((SCENE_TOPIC, TOPIC_SCHEMAS[SCENE_TOPIC],
-                        _enc.encode(scene_update(truth, stamp_ns, g, self.arrow))))
+            out.append(
+                (
+                    SCENE_TOPIC,
+                    TOPIC_SCHEMAS[SCENE_TOPIC],
+                    _enc.encode(scene_update(truth, stamp_ns, g, self.arrow)),
+                )
+            )
         return out

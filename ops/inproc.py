@@ -59,9 +59,12 @@ CHAIN = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
 WALL_CLOCK_FIELDS = {"controller/telemetry": ("compute_ns", "deadline_misses")}
 """Fields measured on the wall clock even in lockstep: the only bytes of the recorded data topics in which two
 runs of one scenario and seed may differ, whatever their transport (``ops/events`` aside)."""
-DOWNSTREAM = {"plant_emulator": ("mocap_bridge", "plant/truth"), "mocap_bridge": ("controller", "mocap/pose"),
-              "controller": ("thruster_driver", "controller/desired"),
-              "thruster_driver": ("plant_emulator", "driver/command")}
+DOWNSTREAM = {
+    "plant_emulator": ("mocap_bridge", "plant/truth"),
+    "mocap_bridge": ("controller", "mocap/pose"),
+    "controller": ("thruster_driver", "controller/desired"),
+    "thruster_driver": ("plant_emulator", "driver/command"),
+}
 """Who waits on whom: the node that reports a stall when the one named is paused too long."""
 
 
@@ -188,8 +191,9 @@ class Rig:
     period_s: float
 
 
-def build(resolved: Mapping[str, Any], run_id: str, log=None, tap=None,
-          initial: Mapping[str, Any] | None = None) -> Rig:
+def build(
+    resolved: Mapping[str, Any], run_id: str, log=None, tap=None, initial: Mapping[str, Any] | None = None
+) -> Rig:
     """The rig of a resolved scenario (``Scenario.resolved()``) on an in-process wire. `initial`: keyword
     arguments of ``Plant.reset`` (position, quaternion, q, zeta) instead of the reference's start (studies
     that start off the reference; the rig has no scenario key for it)."""
@@ -205,8 +209,9 @@ def build(resolved: Mapping[str, Any], run_id: str, log=None, tap=None,
     wire = _Wire(keys.check_run_id(run_id), log, tap)
     runners, reports = {}, {}
     ticks = 0
-    for name, package in zip(CHAIN, (plant_emulator.node, mocap_bridge.node, controller.node,
-                                     thruster_driver.node), strict=True):
+    for name, package in zip(
+        CHAIN, (plant_emulator.node, mocap_bridge.node, controller.node, thruster_driver.node), strict=True
+    ):
         node, kwargs = package.build(resolved)
         if name == "plant_emulator" and initial is not None:
             node.plant.reset(**dict(initial), t=0.0)
@@ -275,16 +280,20 @@ def loop(rig: Rig, faults=(), progress=None, timeout_s: float | None = None) -> 
                 _event(rig, "fault", fault.node, _fault_text(fault), k)
                 if fault.kind == "kill" and fault.node in (*rig.runners, "recorder"):
                     out.failed_node = fault.node
-                    out.reason = (f"{fault.node} killed by SIGKILL (fault at {fault.at_s:g} s; in-process "
-                                  f"the run ends at tick {k})")
+                    out.reason = (
+                        f"{fault.node} killed by SIGKILL (fault at {fault.at_s:g} s; in-process "
+                        f"the run ends at tick {k})"
+                    )
                     out.exit_codes = {fault.node: -9}
                     break
                 if fault.kind == "pause":
                     if fault.node in rig.runners and fault.duration_s > lock_timeout:
                         waiter, suffix = DOWNSTREAM[fault.node]
                         out.failed_node = waiter
-                        text = (f"waited more than {lock_timeout:g} s at tick {k} for {suffix} tick {k} "
-                                f"({fault.node} paused for {fault.duration_s:g} s)")
+                        text = (
+                            f"waited more than {lock_timeout:g} s at tick {k} for {suffix} tick {k} "
+                            f"({fault.node} paused for {fault.duration_s:g} s)"
+                        )
                         rig.runners[waiter].event("stall", text, k)
                         out.reason = f"{waiter} reported stall: {text}"
                         out.exit_codes = {waiter: 3}  # bus.node.EXIT_STALL
@@ -354,13 +363,25 @@ def recorder(run_dir: Path, run_id: str, resolved: Mapping[str, Any]):
     from ops.monitor_scene import geometry_from_scenario
 
     resolved_file = Path(run_dir) / "scenario.json"
-    return McapLog(Path(run_dir) / MCAP_NAME, run_id, metadata={"pid": str(os.getpid()), **meta},
-                   foxglove=FoxgloveScene(geometry_from_scenario(resolved)),
-                   scenario=resolved_file.read_bytes() if resolved_file.exists() else None)
+    return McapLog(
+        Path(run_dir) / MCAP_NAME,
+        run_id,
+        metadata={"pid": str(os.getpid()), **meta},
+        foxglove=FoxgloveScene(geometry_from_scenario(resolved)),
+        scenario=resolved_file.read_bytes() if resolved_file.exists() else None,
+    )
 
 
-def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool = True, out=None,
-                   rerun: str = "off", rerun_target: str = ""):
+def run_in_process(
+    scenario: Any,
+    run_dir: Path,
+    run_id: str,
+    *,
+    progress: bool = True,
+    out=None,
+    rerun: str = "off",
+    rerun_target: str = "",
+):
     """`ops.launcher.run_scenario` for ``transport = "inproc"``: `run_dir` holds the resolved scenario
     already; this writes ``run.mcap``, ``logs/inproc.log`` (each node's report line) and ``status.json`` (the
     launcher's `Outcome`). With `rerun` other than "off", the finished log is sent to Rerun as ``ops replay``
@@ -409,7 +430,8 @@ def run_in_process(scenario: Any, run_dir: Path, run_id: str, *, progress: bool 
         outcome.ticks = max(result.tick, 0)
         outcome.sim_time_s = outcome.ticks * rig.period_s
         outcome.exit_codes = {name: line["code"] for name, line in lines.items()} | {
-            "recorder": outcome.exit_codes.get("recorder", 0)}
+            "recorder": outcome.exit_codes.get("recorder", 0)
+        }
         if progress:
             show(outcome.ticks, "\n")
     except Exception as exc:  # noqa: BLE001 - e.g. a node that cannot be built: a failed run, named
@@ -522,8 +544,13 @@ def _scenario(scenario: Any, overrides: Mapping[str, Any] | None):
     return scenarios.load(scenario, overrides)
 
 
-def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: str | Path | None = None,
-        initial: Mapping[str, Any] | None = None) -> Result:
+def run(
+    scenario: Any,
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    out_dir: str | Path | None = None,
+    initial: Mapping[str, Any] | None = None,
+) -> Result:
     """Run a scenario (a `ops.scenario.Scenario`, a name or file, or a scenario mapping; `overrides` as
     ``{"section.key": value}``) in this process and return its `Result`. With `out_dir`, the run directory
     of ``ops run`` is written under it (resolved scenario, run.mcap, status.json); without, nothing is
@@ -538,8 +565,9 @@ def run(scenario: Any, overrides: Mapping[str, Any] | None = None, *, out_dir: s
     if sc.unchecked:
         raise ConfigError(next(iter(sc.unchecked)), "; ".join(sc.unchecked.values()))
     if sc.scenario.mode != "lockstep":
-        raise ConfigError("scenario.mode", f"the in-process transport runs lockstep only, got "
-                          f"{sc.scenario.mode!r}")
+        raise ConfigError(
+            "scenario.mode", f"the in-process transport runs lockstep only, got {sc.scenario.mode!r}"
+        )
     run_id = new_run_id(sc.name)
     resolved = sc.resolved()
     run_dir = log = None

@@ -54,8 +54,12 @@ STOP_RANKS = {
     "monitor": 2,
     "recorder": 3,
 }
-ARM_WAITS_FOR = {"plant_emulator": "clock", "mocap_bridge": "mocap/pose",
-                 "controller": "controller/telemetry", "thruster_driver": "driver/command"}
+ARM_WAITS_FOR = {
+    "plant_emulator": "clock",
+    "mocap_bridge": "mocap/pose",
+    "controller": "controller/telemetry",
+    "thruster_driver": "driver/command",
+}
 """Real time: the topic of each rig node the launcher must have received before it arms the driver."""
 DISARM_WAIT_S = 0.5
 """How long a stop waits for the driver's first disarmed command before it signals the processes."""
@@ -234,7 +238,10 @@ class Supervisor:
             if rc != 0:
                 how = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exited with code {rc}"
                 said = _last_line(self.run_dir / "logs" / f"{spec.name}.log") if rc > 0 else ""
-                return spec.name, f"{spec.name} {how}{': ' + said if said else ''} (log: logs/{spec.name}.log)"
+                return (
+                    spec.name,
+                    f"{spec.name} {how}{': ' + said if said else ''} (log: logs/{spec.name}.log)",
+                )
             near_end = started and self.progress.sim_s >= self.duration_s - 1.5 * self.period_s
             if not (spec.exits_at_end and near_end):
                 return spec.name, f"{spec.name} exited early (code 0) at sim time {self.progress.sim_s:.2f} s"
@@ -267,8 +274,9 @@ class Supervisor:
         now = time.monotonic()
         while self._fault_ends and self.progress.sim_s >= self._fault_ends[0][0]:
             _, fields = self._fault_ends.pop(0)  # where a windowed fault ends (announced, as its start)
-            link.event("fault", fields.get("node", ""), json.dumps({**fields, "phase": "end"}),
-                       self.progress.ticks)
+            link.event(
+                "fault", fields.get("node", ""), json.dumps({**fields, "phase": "end"}), self.progress.ticks
+            )
         for name, until in list(self._paused.items()):
             if now >= until:
                 self._signal(name, signal.SIGCONT)
@@ -301,9 +309,11 @@ class Supervisor:
             go_on = getattr(fault, "on_failure", "stop") == "continue"
             if go_on and fault.kind in ("kill", "pause") and fault.node in self.procs:
                 self._tolerated[fault.node] = f"{fault.kind} fault at {fault.at_s:g} s"
-                self.outcome.degraded.append(f"{fault.node} {'killed' if fault.kind == 'kill' else 'paused'} "
-                                             f"by a fault at sim time {self.progress.sim_s:.2f} s; the run "
-                                             "went on (on_failure = continue)")
+                self.outcome.degraded.append(
+                    f"{fault.node} {'killed' if fault.kind == 'kill' else 'paused'} "
+                    f"by a fault at sim time {self.progress.sim_s:.2f} s; the run "
+                    "went on (on_failure = continue)"
+                )
             if fault.kind == "kill" and fault.node in self.procs:
                 self._signal(fault.node, signal.SIGKILL)
                 if getattr(fault, "restart", False):
@@ -338,6 +348,7 @@ class Supervisor:
                 continue
             return node, f"{what} (log: logs/{node}.log)"
         return None
+
     # -- time base --------------------------------------------------------------------------------------
     def _check_clocks(self, link: RunLink, names: Sequence[str]) -> str:
         """Real time: measure each node's clock offset (`bus.lifecycle.Control.probe`), log it as an event,
@@ -349,8 +360,9 @@ class Supervisor:
             return ""
         names = [n for n in names if n in ARM_WAITS_FOR]  # the rig's runners (the recorder does not answer)
         self.clock_offsets = probe(names)
-        link.event("info", "", "clock offsets [ns, round trip ns]: " + json.dumps(self.clock_offsets,
-                                                                                 sort_keys=True))
+        link.event(
+            "info", "", "clock offsets [ns, round trip ns]: " + json.dumps(self.clock_offsets, sort_keys=True)
+        )
         silent = sorted(set(names) - set(self.clock_offsets))
         if silent:
             self.outcome.failed_node = silent[0]
@@ -377,8 +389,11 @@ class Supervisor:
     def _wait_disarmed(self, link: RunLink, timeout_s: float = DISARM_WAIT_S) -> None:
         """After a disarm: wait (at most `timeout_s`) until the driver has published a disarmed command, so
         that the plant's latest command is zero before anything is stopped."""
-        if not self.realtime or "thruster_driver" not in self.procs \
-                or self.procs["thruster_driver"].poll() is not None:
+        if (
+            not self.realtime
+            or "thruster_driver" not in self.procs
+            or self.procs["thruster_driver"].poll() is not None
+        ):
             return
         watch = getattr(link, "watch", None)
         if watch is not None:
@@ -473,8 +488,12 @@ class Supervisor:
                 # process is not real-time, the nodes are) they can take a while, so wait for them while
                 # the clock still moves (a stall timeout without progress ends the wait), not a fixed time
                 quiet_since = time.monotonic()
-                while dead and self.procs[dead[0]].returncode == 0 and time.monotonic() - max(
-                        quiet_since, self.progress.last_progress_wall) < self.stall_timeout_s:
+                while (
+                    dead
+                    and self.procs[dead[0]].returncode == 0
+                    and time.monotonic() - max(quiet_since, self.progress.last_progress_wall)
+                    < self.stall_timeout_s
+                ):
                     time.sleep(POLL_S)
                     reason = self._pump(link)
                     if reason:
@@ -495,8 +514,10 @@ class Supervisor:
                 if counted and all(self.procs[s.name].poll() == 0 for s in counted):
                     # let the recorder (which follows the same stream) catch up before it is stopped
                     wait_end = time.monotonic() + self.stall_timeout_s
-                    while (self.progress.sim_s < self.duration_s - 1.5 * self.period_s
-                           and time.monotonic() < wait_end):
+                    while (
+                        self.progress.sim_s < self.duration_s - 1.5 * self.period_s
+                        and time.monotonic() < wait_end
+                    ):
                         time.sleep(0.05)
                         self._pump(link)
                     out.ok = True
@@ -535,9 +556,19 @@ class Supervisor:
                         link.event("disarm", "thruster_driver", out.reason)
                         self._wait_disarmed(link)
                         # the run status, for the log itself (ops.recorder attaches it as status.json)
-                        link.event("info", "recorder", json.dumps({
-                            "ok": out.ok, "reason": out.reason, "failed_node": out.failed_node,
-                            "interrupted": out.interrupted, "exit_code": out.exit_code}))
+                        link.event(
+                            "info",
+                            "recorder",
+                            json.dumps(
+                                {
+                                    "ok": out.ok,
+                                    "reason": out.reason,
+                                    "failed_node": out.failed_node,
+                                    "interrupted": out.interrupted,
+                                    "exit_code": out.exit_code,
+                                }
+                            ),
+                        )
                         # the run is over: monitors attached from outside (`ops monitor RUN`) stop on this
                         link.event("stop", "monitor", out.reason or "run ended")
                     except Exception:  # noqa: BLE001 - the bus may be the thing that failed
@@ -676,8 +707,12 @@ class BusLink:
 
 
 RIG = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
-OUTPUTS = {"plant_emulator": "clock", "mocap_bridge": "mocap/pose", "controller": "controller/telemetry",
-           "thruster_driver": "driver/command"}
+OUTPUTS = {
+    "plant_emulator": "clock",
+    "mocap_bridge": "mocap/pose",
+    "controller": "controller/telemetry",
+    "thruster_driver": "driver/command",
+}
 """The topic each rig node publishes every tick: silent longer than `scenario.hang_timeout_s` = hung."""
 OUTPUT_OF = {topic: node for node, topic in OUTPUTS.items()}
 REJOIN_RESEND_S = 0.3
@@ -776,14 +811,18 @@ def run_scenario(
     if scenario.scenario.transport == "inproc":  # the same nodes in this process, no Zenoh (ops.inproc)
         from ops import inproc
 
-        outcome = inproc.run_in_process(scenario, run_dir, run_id, progress=progress, out=out, rerun=rerun,
-                                        rerun_target=rerun_target)
+        outcome = inproc.run_in_process(
+            scenario, run_dir, run_id, progress=progress, out=out, rerun=rerun, rerun_target=rerun_target
+        )
         return outcome, run_dir
     base = scenario.configs.get("bus") or BusConfig()
     router = None
     if base.connect:
-        print(f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects "
-              "to the run's own endpoint", file=out or sys.stderr)
+        print(
+            f"ops run: bus.connect {list(base.connect)} is not used by ops run: every process connects "
+            "to the run's own endpoint",
+            file=out or sys.stderr,
+        )
     if base.access_control:  # bus.access: credentials per run, a router that authenticates and filters
         router, hub, node_cfg, access_dir = start_router(run_id, run_dir, base)
         env = env_for(node_cfg, str(access_dir))
@@ -802,10 +841,13 @@ def run_scenario(
     if without:
         endpoint = ", ".join(node_cfg.connect)
         for name in without:
-            print(f"waiting for {name}: on its computer, with a copy of {run_dir} (scenario.json, "
-                  f"access/{name}.json): ops node {name} --run {run_id} --connect {endpoint} (this host's "
-                  "address in place of 127.0.0.1: [bus] listen = [\"tcp/0.0.0.0:PORT\"] in the scenario)",
-                  file=out or sys.stderr, flush=True)
+            print(
+                f"waiting for {name}: on its computer, with a copy of {run_dir} (scenario.json, "
+                f"access/{name}.json): ops node {name} --run {run_id} --connect {endpoint} (this host's "
+                'address in place of 127.0.0.1: [bus] listen = ["tcp/0.0.0.0:PORT"] in the scenario)',
+                file=out or sys.stderr,
+                flush=True,
+            )
     sup = Supervisor(
         specs,
         run_dir,
@@ -823,8 +865,9 @@ def run_scenario(
         clock_offset_bound_s=base.clock_offset_bound_s if s.mode == "realtime" else None,
     )
     try:
-        outcome = sup.run(lambda: BusLink(run_id, hub, realtime=s.mode == "realtime",
-                                          watch_hangs=s.mode == "realtime"))
+        outcome = sup.run(
+            lambda: BusLink(run_id, hub, realtime=s.mode == "realtime", watch_hangs=s.mode == "realtime")
+        )
     finally:
         if router is not None:
             stop_router(router)
@@ -852,9 +895,15 @@ def start_router(run_id: str, run_dir: Path, base: Any, python: str = sys.execut
     if not base.low_latency:
         argv.append("--no-low-latency")
     with open(log_path, "wb") as log:
-        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True, preexec_fn=_die_with_parent,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        proc = subprocess.Popen(
+            argv,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
     end = time.monotonic() + ROUTER_START_S
     while b"router listening on" not in log_path.read_bytes():
         if proc.poll() is not None or time.monotonic() > end:

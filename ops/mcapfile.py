@@ -98,7 +98,9 @@ def _chunk_records(chunk: Chunk) -> list:
     if len(data) != chunk.uncompressed_size:
         raise ValueError(f"uncompressed size {len(data)} != {chunk.uncompressed_size}")
     if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError(f"CRC mismatch (stored {chunk.uncompressed_crc:#010x}, data {zlib.crc32(data):#010x})")
+        raise ValueError(
+            f"CRC mismatch (stored {chunk.uncompressed_crc:#010x}, data {zlib.crc32(data):#010x})"
+        )
     out = []
     pos = 0
     while pos < len(data):
@@ -209,8 +211,15 @@ def scan_bytes(data: bytes, path: str | Path = "<bytes>") -> Scan:
                 out.torn_tail = True  # the writer died inside this record
                 break
             nxt_start = _chunk_header(data, nxt)[0] if nxt < n else None
-            out.damage.append(Damage(pos, nxt - pos, f"unreadable record (opcode {opcode:#04x}, length "
-                                                     f"{length})", last_log_ns, nxt_start))
+            out.damage.append(
+                Damage(
+                    pos,
+                    nxt - pos,
+                    f"unreadable record (opcode {opcode:#04x}, length {length})",
+                    last_log_ns,
+                    nxt_start,
+                )
+            )
             pos = nxt
             continue
         body = data[pos + 9 : end]
@@ -220,7 +229,9 @@ def scan_bytes(data: bytes, path: str | Path = "<bytes>") -> Scan:
         except ValueError as exc:
             head = _chunk_header(data, pos) if opcode == Opcode.CHUNK else None
             start_ns, end_ns = (head[0], head[1]) if head else (last_log_ns, None)
-            out.damage.append(Damage(pos, 9 + length, f"{Opcode(opcode).name.lower()}: {exc}", start_ns, end_ns))
+            out.damage.append(
+                Damage(pos, 9 + length, f"{Opcode(opcode).name.lower()}: {exc}", start_ns, end_ns)
+            )
             pos = end
             continue
         for r in records:

@@ -81,9 +81,18 @@ def _names(prefix: str, n: int) -> list[str]:
 class Monitor:
     """Messages in, Rerun log calls out (see the module docstring)."""
 
-    def __init__(self, rec: rr.RecordingStream, geometry: Geometry | None = None, *,
-                 scene_hz: float | None = 20.0, plot_hz: float | None = 50.0, arrow_m_per_n: float = 0.01,
-                 offset_ns: int | None = None, max_backlog: int = 5000, infer_geometry: bool = True):
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        geometry: Geometry | None = None,
+        *,
+        scene_hz: float | None = 20.0,
+        plot_hz: float | None = 50.0,
+        arrow_m_per_n: float = 0.01,
+        offset_ns: int | None = None,
+        max_backlog: int = 5000,
+        infer_geometry: bool = True,
+    ):
         for name, v in (("scene_hz", scene_hz), ("plot_hz", plot_hz), ("arrow_m_per_n", arrow_m_per_n)):
             if v is None and name != "arrow_m_per_n":
                 continue
@@ -109,7 +118,7 @@ class Monitor:
         """Handle many (suffix, payload); when more than `max_backlog` are pending, the oldest are dropped."""
         if len(items) > self.max_backlog:
             self.stats.dropped_backlog += len(items) - self.max_backlog
-            items = items[-self.max_backlog:]
+            items = items[-self.max_backlog :]
         for suffix, payload in items:
             self.handle(suffix, payload)
 
@@ -151,8 +160,12 @@ class Monitor:
                 self._pair(msg, None)
             self._count(suffix)
             return True
-        handler = {"controller/telemetry": self._log_telemetry, "controller/desired": self._log_desired,
-                   "driver/command": self._log_driver, "mocap/pose": self._log_mocap}.get(suffix)
+        handler = {
+            "controller/telemetry": self._log_telemetry,
+            "controller/desired": self._log_desired,
+            "driver/command": self._log_driver,
+            "mocap/pose": self._log_mocap,
+        }.get(suffix)
         if handler is None:
             return False
         if not self._due(suffix, t, self.plot_dt):
@@ -245,8 +258,13 @@ class Monitor:
         thrust = np.asarray(msg.get("thrust") or [], float)
         if g.thruster_link and len(thrust) == len(g.thruster_link):
             for li, (idx, points, dirs) in local_thrusters(g).items():
-                self._emit(f"world/robot/link{li + 1}/thrust", rr.Arrows3D, origins=points,
-                           vectors=dirs * (thrust[idx] * self.arrow)[:, None], radii=0.01)
+                self._emit(
+                    f"world/robot/link{li + 1}/thrust",
+                    rr.Arrows3D,
+                    origins=points,
+                    vectors=dirs * (thrust[idx] * self.arrow)[:, None],
+                    radii=0.01,
+                )
 
     def _log_robot_static(self, g: Geometry) -> None:
         """Each link's capsule, in the link's frame (static: it moves with the link's transform)."""
@@ -254,9 +272,18 @@ class Monitor:
         for i in range(len(g.lengths)):
             start, q_cap, length = local_capsule(g, i)
             color = (255, 160, 0) if i == g.base else (190, 200, 210)
-            self.rec.log(f"world/robot/link{i + 1}/capsule", rr.Capsules3D(
-                lengths=[length], radii=[g.radii[i]], translations=[start], quaternions=[q_cap],
-                colors=[color], labels=[f"link{i + 1}"]), static=True)
+            self.rec.log(
+                f"world/robot/link{i + 1}/capsule",
+                rr.Capsules3D(
+                    lengths=[length],
+                    radii=[g.radii[i]],
+                    translations=[start],
+                    quaternions=[q_cap],
+                    colors=[color],
+                    labels=[f"link{i + 1}"],
+                ),
+                static=True,
+            )
 
     def _log_truth_plots(self, msg: dict) -> None:
         self._scalars("plots/position/state", msg["position"])
@@ -314,15 +341,23 @@ class Monitor:
             return
         g = self.geometry
         half = [0.5 * g.lengths[g.base], g.radii[g.base], g.radii[g.base]] if g else [0.3, 0.1, 0.1]
-        self.rec.log("world/mocap", rr.Boxes3D(half_sizes=[half], centers=[msg["position"]],
-                                               quaternions=[msg["quaternion"]], colors=[(255, 160, 0)],
-                                               fill_mode=rr.components.FillMode.MajorWireframe))
+        self.rec.log(
+            "world/mocap",
+            rr.Boxes3D(
+                half_sizes=[half],
+                centers=[msg["position"]],
+                quaternions=[msg["quaternion"]],
+                colors=[(255, 160, 0)],
+                fill_mode=rr.components.FillMode.MajorWireframe,
+            ),
+        )
 
     def _log_event(self, msg: dict) -> None:
         kind = msg.get("kind", "")
         level = {"error": "ERROR", "stall": "ERROR", "fault": "WARN"}.get(kind, "INFO")
-        self.rec.log("events", rr.TextLog(f"{kind} {msg.get('node', '')}: {msg.get('text', '')}"[:500],
-                                          level=level))
+        self.rec.log(
+            "events", rr.TextLog(f"{kind} {msg.get('node', '')}: {msg.get('text', '')}"[:500], level=level)
+        )
         if kind == "stop":
             self.stopped = True
 
@@ -362,8 +397,11 @@ class ColumnStream:
         key = (path, kind, tuple(arrays), tuple(self.times))
         g = self.groups.get(key)
         if g is None:
-            g = self.groups[key] = {"times": {t: [] for t in self.times}, "fields": {k: [] for k in arrays},
-                                    "lengths": []}
+            g = self.groups[key] = {
+                "times": {t: [] for t in self.times},
+                "fields": {k: [] for k in arrays},
+                "lengths": [],
+            }
         for timeline, (_, value) in self.times.items():
             g["times"][timeline].append(value)
         for k, a in arrays.items():
@@ -375,8 +413,10 @@ class ColumnStream:
     def _send(self, key: tuple) -> None:
         path, kind = key[0], key[1]
         g = self.groups.pop(key)
-        indexes = [rr.TimeColumn(t, **{self.times.get(t, ("sequence", 0))[0]: values})
-                   for t, values in g["times"].items()]
+        indexes = [
+            rr.TimeColumn(t, **{self.times.get(t, ("sequence", 0))[0]: values})
+            for t, values in g["times"].items()
+        ]
         columns = kind.columns(**{k: np.concatenate(v) for k, v in g["fields"].items()})
         self.rec.send_columns(path, indexes=indexes, columns=columns.partition(g["lengths"]), strict=True)
         self.sent_calls += 1
@@ -386,8 +426,15 @@ class ColumnStream:
             self._send(key)
 
 
-def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometry | None = None, *,
-           columns: bool = True, **monitor_kw) -> Stats:
+def replay(
+    mcap_path: str | Path,
+    sink=None,
+    target: str = "",
+    geometry: Geometry | None = None,
+    *,
+    columns: bool = True,
+    **monitor_kw,
+) -> Stats:
     """Send a finished (or killed writer's) MCAP to Rerun; returns the monitor's counts. Without a sink:
     spawn a viewer with a display, else save ``<mcap>.rrd`` beside the log. Every message is logged (no
     decimation unless `scene_hz`/`plot_hz` are given), sent as columns (`ColumnStream`; ``columns=False``:
@@ -404,8 +451,9 @@ def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometr
     stream = ColumnStream(rec) if columns else rec
     mon = Monitor(stream, geometry, offset_ns=offset, **monitor_kw)
     enc = msgspec.json.Encoder()
-    items = sorted(((m["header"]["stamp_ns"], s, m) for s, msgs in log.topics.items() for m in msgs),
-                   key=lambda x: x[0])
+    items = sorted(
+        ((m["header"]["stamp_ns"], s, m) for s, msgs in log.topics.items() for m in msgs), key=lambda x: x[0]
+    )
     for _, suffix, m in items:
         mon.handle(suffix, enc.encode(m))
     if columns:
@@ -414,10 +462,19 @@ def replay(mcap_path: str | Path, sink=None, target: str = "", geometry: Geometr
     return mon.stats
 
 
-def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = None, *,
-           duration_s: float | None = None,
-           stop: threading.Event | None = None, bus_config=None, rrd_default: str | Path | None = None,
-           live_timeout_s: float | None = None, **monitor_kw) -> Stats:
+def attach(
+    run_id: str,
+    sink=None,
+    target: str = "",
+    scenario: dict | None = None,
+    *,
+    duration_s: float | None = None,
+    stop: threading.Event | None = None,
+    bus_config=None,
+    rrd_default: str | Path | None = None,
+    live_timeout_s: float | None = None,
+    **monitor_kw,
+) -> Stats:
     """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
     `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues. The token
     ``alive/monitor`` is declared once subscribed (so a start barrier that waits for it guarantees the monitor
@@ -442,6 +499,7 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
     end = time.monotonic() + duration_s if duration_s is not None else None
     config = bus_config or resolve(scenario.get("bus"))
     with open_session(config, "monitor") as session:
+
         def others(alive: set[str]) -> bool:
             return bool(alive - {NODE})
 
@@ -449,8 +507,10 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
         if live is not None and not live.wait(others, live_timeout_s):
             live.close()
             close_recording(rec)
-            raise ValueError(f"run {run_id!r} is not live: no node of it answered within {live_timeout_s:g} s "
-                             "(a mistyped run id, or a run that has finished: `ops replay RUN/run.mcap`)")
+            raise ValueError(
+                f"run {run_id!r} is not live: no node of it answered within {live_timeout_s:g} s "
+                "(a mistyped run id, or a run that has finished: `ops replay RUN/run.mcap`)"
+            )
         sub = PassiveSubscriber(session, run_id)
         token = None
         try:
@@ -462,7 +522,7 @@ def attach(run_id: str, sink=None, target: str = "", scenario: dict | None = Non
                 if first is None:
                     continue
                 batch = [first, *sub.drain()]
-                mon.handle_batch([(k[len(prefix):], p) for k, p, _ in batch if k.startswith(prefix)])
+                mon.handle_batch([(k[len(prefix) :], p) for k, p, _ in batch if k.startswith(prefix)])
         finally:
             if token is not None:
                 token.undeclare()
@@ -482,8 +542,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", nargs="+", metavar="SINK", help="spawn | connect [URL] | save PATH")
     p.add_argument("--replay", metavar="FILE.mcap", help="send a finished log instead of following a run")
     p.add_argument("--duration", type=float, help="stop after this many seconds (wall)")
-    p.add_argument("--plot-hz", type=float, help="plots logged at most this often (sim time; default 50 Hz "
-                                                  "live, every message in a replay)")
+    p.add_argument(
+        "--plot-hz",
+        type=float,
+        help="plots logged at most this often (sim time; default 50 Hz live, every message in a replay)",
+    )
     p.add_argument("--scene-hz", type=float, help="3D scene logged at most this often (default 20 Hz live)")
     args = p.parse_args(argv)
     try:
@@ -499,13 +562,22 @@ def main(argv: list[str] | None = None) -> int:
             for sig in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(sig, lambda *_: stop.set())
             rrd = Path(args.scenario).parent / "run.rrd" if args.scenario else None
-            stats = attach(args.run_id, sink, scenario=scenario, duration_s=args.duration, stop=stop,
-                           rrd_default=rrd, **rates)
+            stats = attach(
+                args.run_id,
+                sink,
+                scenario=scenario,
+                duration_s=args.duration,
+                stop=stop,
+                rrd_default=rrd,
+                **rates,
+            )
     except (ValueError, OSError) as exc:
         print(f"ops.monitor: {exc}", file=sys.stderr)
         return 2
-    print(f"ops.monitor: {stats.received} received, {stats.logged} logged, {stats.decimated} decimated, "
-          f"{stats.dropped_backlog} dropped (backlog), {stats.malformed} malformed, {stats.early} early")
+    print(
+        f"ops.monitor: {stats.received} received, {stats.logged} logged, {stats.decimated} decimated, "
+        f"{stats.dropped_backlog} dropped (backlog), {stats.malformed} malformed, {stats.early} early"
+    )
     return 0
 
 

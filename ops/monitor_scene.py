@@ -26,9 +26,14 @@ class Geometry:
 
     @classmethod
     def from_description(cls, desc) -> Geometry:
-        return cls(tuple(lk.length_m for lk in desc.links), tuple(lk.radius_m for lk in desc.links),
-                   tuple(t.link - 1 for t in desc.thrusters), tuple(t.position_m for t in desc.thrusters),
-                   tuple(tuple(t.direction) for t in desc.thrusters), desc.base_link - 1)
+        return cls(
+            tuple(lk.length_m for lk in desc.links),
+            tuple(lk.radius_m for lk in desc.links),
+            tuple(t.link - 1 for t in desc.thrusters),
+            tuple(t.position_m for t in desc.thrusters),
+            tuple(tuple(t.direction) for t in desc.thrusters),
+            desc.base_link - 1,
+        )
 
     @classmethod
     def from_name(cls, model: str, base_link: int | None = None) -> Geometry:
@@ -104,14 +109,22 @@ def blueprint():
 
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="world", name="robot (truth) and mocap"),
-                         rrb.TextLogView(origin="events", name="events"), row_shares=[4, 1]),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="world", name="robot (truth) and mocap"),
+                rrb.TextLogView(origin="events", name="events"),
+                row_shares=[4, 1],
+            ),
             rrb.Tabs(
                 col("states", "plots/position", "plots/orientation", "plots/joints"),
                 col("errors", "plots/error/position", "plots/error/orientation", "plots/error/joints"),
                 col("sliding mode", "plots/sigma/base", "plots/sigma/joints", "plots/gains"),
-                col("actuators", "plots/thrusters/desired_n", "plots/thrusters/actual_n",
-                    "plots/thrusters/command", "plots/joint_torque"),
+                col(
+                    "actuators",
+                    "plots/thrusters/desired_n",
+                    "plots/thrusters/actual_n",
+                    "plots/thrusters/command",
+                    "plots/joint_torque",
+                ),
                 col("timing", "plots/timing", "plots/mocap"),
             ),
             column_shares=[2, 3],

@@ -38,8 +38,9 @@ def add_parsers(sub) -> None:
     n = sub.add_parser("node", help="run one rig node on its own, joined to a run")
     n.add_argument("name", choices=NODES)
     n.add_argument("--run", required=True, help="the run directory (a copy of it on this host)")
-    n.add_argument("--connect", required=True, metavar="ENDPOINT",
-                   help="the run's router, e.g. tcp/HOST:7447")
+    n.add_argument(
+        "--connect", required=True, metavar="ENDPOINT", help="the run's router, e.g. tcp/HOST:7447"
+    )
     n.add_argument("--credentials", metavar="FILE", help="default RUN/access/NAME.json")
 
 
@@ -85,11 +86,16 @@ def command(args: argparse.Namespace) -> int:
         while time.monotonic() < end:
             item = sub.get(0.05)
             if item is not None and json.loads(item[1]).get("armed") is want:
-                print(f"ops {args.command}: run {run_id}: driver {'armed' if want else 'disarmed'} "
-                      f"(tick {json.loads(item[1])['tick']})")
+                print(
+                    f"ops {args.command}: run {run_id}: driver {'armed' if want else 'disarmed'} "
+                    f"(tick {json.loads(item[1])['tick']})"
+                )
                 return 0
-        print(f"ops {args.command}: sent, but no {'armed' if want else 'disarmed'} driver command within "
-              f"{args.timeout_s:g} s", file=sys.stderr)
+        print(
+            f"ops {args.command}: sent, but no {'armed' if want else 'disarmed'} driver command within "
+            f"{args.timeout_s:g} s",
+            file=sys.stderr,
+        )
         return 1
     finally:
         ctl.close()
@@ -105,13 +111,16 @@ def node(args: argparse.Namespace) -> int:
     run_dir = Path(args.run)
     resolved = run_dir / "scenario.json"
     if not resolved.is_file():
-        print(f"ops node: no resolved scenario {resolved} (copy the run directory from the launcher's host)",
-              file=sys.stderr)
+        print(
+            f"ops node: no resolved scenario {resolved} (copy the run directory from the launcher's host)",
+            file=sys.stderr,
+        )
         return 2
     cred = Path(args.credentials) if args.credentials else credentials_path(run_dir, args.name)
     if not cred.is_file():
-        print(f"ops node: no credentials {cred} (copy RUN/access/{args.name}.json, mode 0600)",
-              file=sys.stderr)
+        print(
+            f"ops node: no credentials {cred} (copy RUN/access/{args.name}.json, mode 0600)", file=sys.stderr
+        )
         return 2
     for var in (ENV_LISTEN, ENV_ACCESS_DIR):
         os.environ.pop(var, None)

@@ -146,9 +146,15 @@ class Display:
         from rich.progress import Progress as RichProgress
 
         self._bar = RichProgress(
-            TextColumn("[bold]sim"), BarColumn(), TextColumn("{task.completed:7.2f}/{task.total:g} s"),
-            TextColumn("RTF {task.fields[rtf]:5.2f}x{task.fields[err]}"), TimeElapsedColumn(),
-            console=Console(file=self.out, force_terminal=True), transient=False, auto_refresh=False)
+            TextColumn("[bold]sim"),
+            BarColumn(),
+            TextColumn("{task.completed:7.2f}/{task.total:g} s"),
+            TextColumn("RTF {task.fields[rtf]:5.2f}x{task.fields[err]}"),
+            TimeElapsedColumn(),
+            console=Console(file=self.out, force_terminal=True),
+            transient=False,
+            auto_refresh=False,
+        )
         self._bar.start()
         self._task = self._bar.add_task("run", total=max(duration_s, 1e-9), rtf=0.0, err="")
 
@@ -162,8 +168,12 @@ class Display:
                 err = f"  |e_p| {progress.position_error_m * 100:6.2f} cm"
             if not math.isnan(progress.orientation_error_deg):
                 err += f"  |e_o| {progress.orientation_error_deg:5.2f} deg"
-            self._bar.update(self._task, completed=min(progress.sim_s, progress.duration_s),
-                             rtf=progress.sim_s / wall if wall > 0 else 0.0, err=err)
+            self._bar.update(
+                self._task,
+                completed=min(progress.sim_s, progress.duration_s),
+                rtf=progress.sim_s / wall if wall > 0 else 0.0,
+                err=err,
+            )
             self._bar.refresh()
             if final:
                 self._bar.stop()

@@ -234,8 +234,9 @@ class McapLog:
         self._last_log_ns = 0
         self._writer.add_metadata("recorder.run", {"run_id": run_id, **TIMES, **(metadata or {})})
         if scenario is not None:
-            self._writer.add_attachment(time.time_ns(), 0, "scenario.json", "application/json",
-                                        bytes(scenario))
+            self._writer.add_attachment(
+                time.time_ns(), 0, "scenario.json", "application/json", bytes(scenario)
+            )
 
     def _channel(self, key: str) -> int:
         cid = self._channels.get(key)
@@ -257,8 +258,9 @@ class McapLog:
     def _derived_channel(self, topic: str, schema: str) -> int:
         cid = self._channels.get(topic)
         if cid is None:
-            sid = self._schemas.get(schema) or self._writer.register_schema(schema, "jsonschema",
-                                                                            schema_bytes(schema))
+            sid = self._schemas.get(schema) or self._writer.register_schema(
+                schema, "jsonschema", schema_bytes(schema)
+            )
             self._schemas[schema] = sid
             cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid, {})
         return cid
@@ -299,8 +301,13 @@ class McapLog:
 
     def _derive(self, payload: bytes, log_ns: int, recv_ns: int) -> None:
         for topic, schema, data in self.foxglove.derive(payload, log_ns):
-            self._writer.add_message(self._derived_channel(topic, schema), log_time=log_ns, data=data,
-                                     publish_time=recv_ns, sequence=self.derived.get(topic, 0) & 0xFFFFFFFF)
+            self._writer.add_message(
+                self._derived_channel(topic, schema),
+                log_time=log_ns,
+                data=data,
+                publish_time=recv_ns,
+                sequence=self.derived.get(topic, 0) & 0xFFFFFFFF,
+            )
             self.derived[topic] = self.derived.get(topic, 0) + 1
 
     @property
@@ -396,8 +403,13 @@ class McapLog:
         self._writer.add_metadata(SUMMARY_NAME, meta)
         status = self.run_status()
         self._writer.add_metadata(STATUS_NAME, status)
-        self._writer.add_attachment(time.time_ns(), self._last_log_ns, "status.json", "application/json",
-                                    json.dumps(status, sort_keys=True).encode())
+        self._writer.add_attachment(
+            time.time_ns(),
+            self._last_log_ns,
+            "status.json",
+            "application/json",
+            json.dumps(status, sort_keys=True).encode(),
+        )
         self._writer.finish()
         self._file.close()
         self.finished = True
@@ -549,8 +561,10 @@ def main(argv: list[str] | None = None) -> int:
         while time.monotonic() < end and (item := sub.get(timeout_s=QUIET_S)) is not None:
             log.write(item[0], item[1], item[2])
     except OSError as exc:  # disk full, file too large, I/O error: stop, naming the file
-        write_error = (f"recorder: cannot write {args.out}: {exc.strerror or exc} (errno {exc.errno}); "
-                       f"recording stopped, the file reads up to its last complete chunk")
+        write_error = (
+            f"recorder: cannot write {args.out}: {exc.strerror or exc} (errno {exc.errno}); "
+            f"recording stopped, the file reads up to its last complete chunk"
+        )
     finally:
         if write_error:
             log.abandon()

@@ -71,8 +71,14 @@ def _shade(fig) -> None:
     for ax in fig.axes:
         lo, hi = ax.get_xlim()
         for i, (a, b, kind) in enumerate(_windows):
-            ax.axvspan(a, hi if b is None else b, color="tab:red", alpha=0.12, lw=0,
-                       label=f"fault: {kind}" if ax is fig.axes[0] and i < 6 else None)
+            ax.axvspan(
+                a,
+                hi if b is None else b,
+                color="tab:red",
+                alpha=0.12,
+                lw=0,
+                label=f"fault: {kind}" if ax is fig.axes[0] and i < 6 else None,
+            )
         ax.set_xlim(lo, hi)
 
 
@@ -222,8 +228,10 @@ def _scenario_lines(sc: dict, prefix: str) -> list[str]:
     if not sc:
         return []
     delay = str(sc.get("command_delay_ticks", "0"))
-    return [f"{prefix}scenario `{sc.get('name', '?')}`, {sc.get('mode', '?')}, seed {sc.get('seed', '?')}"
-            + ("" if delay in ("0", "") else f", **command delay {delay} tick(s)** (not the thesis's loop)")]
+    return [
+        f"{prefix}scenario `{sc.get('name', '?')}`, {sc.get('mode', '?')}, seed {sc.get('seed', '?')}"
+        + ("" if delay in ("0", "") else f", **command delay {delay} tick(s)** (not the thesis's loop)")
+    ]
 
 
 def _group_rows(metrics: dict) -> list[tuple[str, dict]]:
@@ -257,12 +265,16 @@ def _damage_lines(src: dict, prefix: str) -> list[str]:
     for d in src.get("damage") or []:
         span = "?" if d["from_s"] is None else f"{d['from_s']:.2f}"
         span += " - " + ("?" if d["to_s"] is None else f"{d['to_s']:.2f}")
-        out.append(f"{prefix}**damaged log**: {d['bytes']} bytes at offset {d['offset']} skipped "
-                   f"(log time {span} s lost): {d['reason']}")
+        out.append(
+            f"{prefix}**damaged log**: {d['bytes']} bytes at offset {d['offset']} skipped "
+            f"(log time {span} s lost): {d['reason']}"
+        )
     lost = {k: src.get(k) or 0 for k in ("decode_errors", "orphans", "foreign")}
     if any(lost.values()):
-        out.append(f"{prefix}messages left out: {lost['decode_errors']} not JSON or without a header, "
-                   f"{lost['orphans']} whose channel was lost, {lost['foreign']} on foreign topics")
+        out.append(
+            f"{prefix}messages left out: {lost['decode_errors']} not JSON or without a header, "
+            f"{lost['orphans']} whose channel was lost, {lost['foreign']} on foreign topics"
+        )
     return out
 
 
@@ -318,8 +330,12 @@ def write_report(log: an.RunLog, metrics: dict, out_dir: str | Path) -> Path:
     finally:
         _windows.clear()
     run, src = metrics["run"], metrics["source"]
-    fault_lines = [f"- fault `{k}` from {a:g} s" + (f" to {b:g} s" if b is not None else " to the end")
-                   + " (shaded on the plots)" for a, b, k in windows]
+    fault_lines = [
+        f"- fault `{k}` from {a:g} s"
+        + (f" to {b:g} s" if b is not None else " to the end")
+        + " (shaded on the plots)"
+        for a, b, k in windows
+    ]
     return _write_markdown(log, metrics, out, figures, run, src, fault_lines)
 
 

@@ -334,13 +334,28 @@ def validate(raw: Mapping[str, Any], path: Path | None = None) -> Scenario:
         if fault.kind == "pause" and fault.duration_s <= 0:
             raise ConfigError(f"{key}.duration_s", "a 'pause' fault needs duration_s > 0")
         if fault.restart and (fault.kind != "kill" or fault.on_failure != "continue"):
-            raise ConfigError(f"{key}.restart", "restart = true goes with kind = 'kill' and on_failure = "
-                              "'continue' (the run must go on for the node to rejoin it)")
+            raise ConfigError(
+                f"{key}.restart",
+                "restart = true goes with kind = 'kill' and on_failure = "
+                "'continue' (the run must go on for the node to rejoin it)",
+            )
         if fault.restart and scenario.mode != "realtime":
-            raise ConfigError(f"{key}.restart", "a restarted node rejoins a real-time run only (in lockstep "
-                              "the chain would wait for the ticks it lost)")
-        if fault.kind in ("thruster_failure", "joint_failure", "thruster_stuck", "thruster_reversed",
-                          "joint_torque_limited") and fault.index < 0:
+            raise ConfigError(
+                f"{key}.restart",
+                "a restarted node rejoins a real-time run only (in lockstep "
+                "the chain would wait for the ticks it lost)",
+            )
+        if (
+            fault.kind
+            in (
+                "thruster_failure",
+                "joint_failure",
+                "thruster_stuck",
+                "thruster_reversed",
+                "joint_torque_limited",
+            )
+            and fault.index < 0
+        ):
             raise ConfigError(f"{key}.index", f"a '{fault.kind}' fault needs the actuator index (0-based)")
     return Scenario(
         path=path,
@@ -450,7 +465,8 @@ def load(name_or_path: str | Path | None = None, overrides: Mapping[str, Any] | 
     raw = read(path)
     if "controller.law" in overrides:
         overrides["controller.law"] = _canonical_law({"controller": {"law": overrides["controller.law"]}})[
-            "controller"]["law"]
+            "controller"
+        ]["law"]
     notes: list[str] = []
     if "controller.law" in overrides and "controller.preset" not in overrides:
         model = str(overrides.get("vehicle.model", raw.get("vehicle", {}).get("model", "eelume_2020")))

@@ -64,8 +64,10 @@ class PlantConfig:
     )
     sensor_noise_joint_deg: float = field(0.0, min=0.0, doc="robot joint angle noise (plant node) [deg]")
     command_timeout_s: float = field(
-        0.5, min=0.0, doc="real time: no driver command received for this long [s, wall] -> zero thrust and "
-        "joint torque, as the ESCs' own timeout (0 = off; lockstep waits for every command instead)"
+        0.5,
+        min=0.0,
+        doc="real time: no driver command received for this long [s, wall] -> zero thrust and "
+        "joint torque, as the ESCs' own timeout (0 = off; lockstep waits for every command instead)",
     )
     thruster: dict[str, Any] = field({}, doc="overrides of ThrusterParams (e.g. tau_s)")
     joint: dict[str, Any] = field({}, doc="overrides of JointParams (2020 torque joints)")

@@ -47,8 +47,14 @@ def dexpinv_free_flyer(theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
     d1 = p2 * b0 - p0 * b2
     d2 = p0 * b1 - p1 * b0
     out = xi.copy()
-    out[:6] = (v0 + (0.5 * a0 + c0 / 12.0), v1 + (0.5 * a1 + c1 / 12.0), v2 + (0.5 * a2 + c2 / 12.0),
-               w0 + (0.5 * b0 + d0 / 12.0), w1 + (0.5 * b1 + d1 / 12.0), w2 + (0.5 * b2 + d2 / 12.0))
+    out[:6] = (
+        v0 + (0.5 * a0 + c0 / 12.0),
+        v1 + (0.5 * a1 + c1 / 12.0),
+        v2 + (0.5 * a2 + c2 / 12.0),
+        w0 + (0.5 * b0 + d0 / 12.0),
+        w1 + (0.5 * b1 + d1 / 12.0),
+        w2 + (0.5 * b2 + d2 / 12.0),
+    )
     return out
 
 

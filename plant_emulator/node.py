@@ -76,8 +76,13 @@ def initial_state(scenario: dict, nq: int) -> dict:
     return {"position": position, "quaternion": tuple(euler_to_quaternion(*rpy)), "q": q}
 
 
-ACTUATOR_FAULTS = ("thruster_failure", "joint_failure", "thruster_stuck", "thruster_reversed",
-                   "joint_torque_limited")
+ACTUATOR_FAULTS = (
+    "thruster_failure",
+    "joint_failure",
+    "thruster_stuck",
+    "thruster_reversed",
+    "joint_torque_limited",
+)
 """Fault kinds the plant applies to its actuator inputs over their window of sim time."""
 
 
@@ -86,14 +91,27 @@ class PlantNode:
     subscriptions = {"driver/command": DriverCommand}
     publications = {"plant/truth": Truth, "robot/sensors": RobotSensors, "clock": ClockTick}
 
-    def __init__(self, plant, tick_hz: float, *, position_mode: bool = False, lockstep: bool = True,
-                 sensors_every: int = 1, truth_every: int = 1, seed=0, noise_orientation_rad: float = 0.0,
-                 noise_joint_rad: float = 0.0, faults=(), command_delay_ticks: int = 0,
-                 command_timeout_s: float = 0.0):
+    def __init__(
+        self,
+        plant,
+        tick_hz: float,
+        *,
+        position_mode: bool = False,
+        lockstep: bool = True,
+        sensors_every: int = 1,
+        truth_every: int = 1,
+        seed=0,
+        noise_orientation_rad: float = 0.0,
+        noise_joint_rad: float = 0.0,
+        faults=(),
+        command_delay_ticks: int = 0,
+        command_timeout_s: float = 0.0,
+    ):
         d = command_delay_ticks
         if isinstance(d, bool) or not isinstance(d, int) or d < 0 or (d and not lockstep):
-            raise ValueError(f"scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), "
-                             f"got {d!r}")
+            raise ValueError(
+                f"scenario.command_delay_ticks: expected a whole number >= 0 (lockstep only), got {d!r}"
+            )
         self.delay = d
         self.gates = [("driver/command", -1 - self.delay)]
         self.pending: dict[int, DriverCommand] = {}  # lockstep: commands received, by tick, until used
@@ -114,21 +132,29 @@ class PlantNode:
         for i, f in enumerate(faults):  # a fault that cannot act is refused by name, not ignored
             kind, index = f.get("kind"), int(f.get("index", -1))
             if kind == "joint_torque_limited" and self.position_mode:
-                raise ValueError(f"faults.events[{i}].kind: joint_torque_limited cannot act on position-mode "
-                                 "joints (the 2016 servos take angle references, not torques)")
+                raise ValueError(
+                    f"faults.events[{i}].kind: joint_torque_limited cannot act on position-mode "
+                    "joints (the 2016 servos take angle references, not torques)"
+                )
             if kind == "joint_torque_limited":
                 kind = "joint_failure"  # same index check below
             if kind in ("thruster_stuck", "thruster_reversed"):
                 kind = "thruster_failure"
             if kind == "thruster_failure" and not 0 <= index < self.m:
-                raise ValueError(f"faults.events[{i}].index: thruster {index} does not exist "
-                                 f"(the vehicle has {self.m} thrusters: 0..{self.m - 1})")
+                raise ValueError(
+                    f"faults.events[{i}].index: thruster {index} does not exist "
+                    f"(the vehicle has {self.m} thrusters: 0..{self.m - 1})"
+                )
             if kind == "joint_failure" and self.position_mode:
-                raise ValueError(f"faults.events[{i}].kind: joint_failure cannot act on position-mode joints "
-                                 f"(the 2016 servos take angle references, not torques)")
+                raise ValueError(
+                    f"faults.events[{i}].kind: joint_failure cannot act on position-mode joints "
+                    f"(the 2016 servos take angle references, not torques)"
+                )
             if kind == "joint_failure" and not 0 <= index < self.nq:
-                raise ValueError(f"faults.events[{i}].index: joint {index} does not exist "
-                                 f"(the vehicle has {self.nq} joints: 0..{self.nq - 1})")
+                raise ValueError(
+                    f"faults.events[{i}].index: joint {index} does not exist "
+                    f"(the vehicle has {self.nq} joints: 0..{self.nq - 1})"
+                )
         self.start_ns = 0
         self.last_tick = 0
         self.steps = 0
@@ -195,8 +221,12 @@ class PlantNode:
             if self.command_timeout_s and silent_s > self.command_timeout_s:
                 if not self.timed_out:
                     self.timeouts += 1  # the ESCs' own timeout: no command for too long -> zero output
-                    print(f"{NAME}: no driver/command for {silent_s:.2f} s (timeout {self.command_timeout_s:g} "
-                          "s): thrust and joint torque zero until commands return", file=sys.stderr, flush=True)
+                    print(
+                        f"{NAME}: no driver/command for {silent_s:.2f} s (timeout {self.command_timeout_s:g} "
+                        "s): thrust and joint torque zero until commands return",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 self.timed_out = True
                 return None
             self.timed_out = False
@@ -213,9 +243,13 @@ class PlantNode:
             return True
         if not self.said_misfit:
             self.said_misfit = True
-            print(f"{NAME}: driver/command tick {cmd.tick}: {len(cmd.thruster_command)} thruster commands "
-                  f"and {len(joints)} joint values, expected {self.m} and {self.nq}; holding the last good "
-                  "command (counted in commands_held)", file=sys.stderr, flush=True)
+            print(
+                f"{NAME}: driver/command tick {cmd.tick}: {len(cmd.thruster_command)} thruster commands "
+                f"and {len(joints)} joint values, expected {self.m} and {self.nq}; holding the last good "
+                "command (counted in commands_held)",
+                file=sys.stderr,
+                flush=True,
+            )
         return False
 
     def _environment(self, t: float) -> bool:
@@ -257,10 +291,18 @@ class PlantNode:
         if tick % self.truth_every == 0:
             link_position, link_quaternion = self.plant.link_poses()
             out["plant/truth"] = Truth(
-                tick=tick, position=s.position.tolist(), quaternion=s.quaternion.tolist(), q=s.q.tolist(),
-                v=s.v.tolist(), omega=s.omega.tolist(), qdot=s.qdot.tolist(),
-                thrust=np.atleast_1d(s.thrust).tolist(), joint_torque=s.joint_torque.tolist(),
-                link_position=link_position.tolist(), link_quaternion=link_quaternion.tolist())
+                tick=tick,
+                position=s.position.tolist(),
+                quaternion=s.quaternion.tolist(),
+                q=s.q.tolist(),
+                v=s.v.tolist(),
+                omega=s.omega.tolist(),
+                qdot=s.qdot.tolist(),
+                thrust=np.atleast_1d(s.thrust).tolist(),
+                joint_torque=s.joint_torque.tolist(),
+                link_position=link_position.tolist(),
+                link_quaternion=link_quaternion.tolist(),
+            )
         if tick % self.sensors_every == 0:
             sample_ns = sim_ns if self.lockstep else base_ns()
             noise = self.rng.standard_normal(3 + self.nq)
@@ -270,11 +312,16 @@ class PlantNode:
                 quat /= np.linalg.norm(quat)
             q = np.asarray(s.q, dtype=float) + self.sigma_q * noise[3:]
             if frozen and self._frozen is not None:  # sensor_freeze: the last sample again, new tick
-                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=self._frozen.sample_ns,
-                                                    quaternion=self._frozen.quaternion, q=self._frozen.q)
+                out["robot/sensors"] = RobotSensors(
+                    tick=tick,
+                    sample_ns=self._frozen.sample_ns,
+                    quaternion=self._frozen.quaternion,
+                    q=self._frozen.q,
+                )
             else:
-                out["robot/sensors"] = RobotSensors(tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(),
-                                                    q=q.tolist())
+                out["robot/sensors"] = RobotSensors(
+                    tick=tick, sample_ns=sample_ns, quaternion=quat.tolist(), q=q.tolist()
+                )
                 self._frozen = out["robot/sensors"]
         if not self.lockstep and "robot/sensors" in out:  # real time: the bridge works on delayed truth, the
             out = {"robot/sensors": out.pop("robot/sensors"), **out}  # controller (+2 ms) on these sensors
@@ -306,25 +353,39 @@ def build(scenario: dict) -> tuple[PlantNode, dict]:
     mode = sc.get("mode", "lockstep")
     lockstep = mode == "lockstep"
     node = PlantNode(
-        plant, tick_hz, position_mode=desc.joint_mode == "position", lockstep=lockstep,
+        plant,
+        tick_hz,
+        position_mode=desc.joint_mode == "position",
+        lockstep=lockstep,
         sensors_every=process.every(tick_hz, float(rates.get("sensors_hz", tick_hz)), "sensors_hz"),
         truth_every=process.every(tick_hz, float(rates.get("truth_hz", tick_hz)), "truth_hz"),
         seed=node_seed(sc.get("seed", 0)),
         noise_orientation_rad=math.radians(cfg.sensor_noise_orientation_deg),
         noise_joint_rad=math.radians(cfg.sensor_noise_joint_deg),
         faults=scenario.get("faults", {}).get("events", ()),
-        command_delay_ticks=sc.get("command_delay_ticks", 0), command_timeout_s=cfg.command_timeout_s)
+        command_delay_ticks=sc.get("command_delay_ticks", 0),
+        command_timeout_s=cfg.command_timeout_s,
+    )
     duration = float(sc.get("duration_s", 60.0))
-    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
-                  duration_ticks=round(duration * tick_hz) + 1)
+    kwargs = dict(
+        mode=mode,
+        tick_hz=tick_hz,
+        bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+        duration_ticks=round(duration * tick_hz) + 1,
+    )
     return node, kwargs
 
 
 def report(node, runner) -> dict:
     s = node.plant.state
-    return {"steps": node.steps, "t": float(s.t), "position": list(map(float, s.position)),
-            "commands_held": node.commands_held, "duplicate_commands": node.duplicates,
-            "command_timeouts": node.timeouts}
+    return {
+        "steps": node.steps,
+        "t": float(s.t),
+        "position": list(map(float, s.position)),
+        "commands_held": node.commands_held,
+        "duplicate_commands": node.duplicates,
+        "command_timeouts": node.timeouts,
+    }
 
 
 def main(argv=None) -> int:

@@ -92,9 +92,14 @@ def dexpinv_free_flyer(theta, xi):
     v0, v1, v2, w0, w1, w2 = xi[:6].tolist()
 
     def bracket(a0, a1, a2, b0, b1, b2):
-        return (p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1, p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
-                p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
-                p1 * b2 - p2 * b1, p2 * b0 - p0 * b2, p0 * b1 - p1 * b0)
+        return (
+            p1 * a2 - p2 * a1 + r1 * b2 - r2 * b1,
+            p2 * a0 - p0 * a2 + r2 * b0 - r0 * b2,
+            p0 * a1 - p1 * a0 + r0 * b1 - r1 * b0,
+            p1 * b2 - p2 * b1,
+            p2 * b0 - p0 * b2,
+            p0 * b1 - p1 * b0,
+        )
 
     c1 = bracket(v0, v1, v2, w0, w1, w2)
     c2 = bracket(*c1)

@@ -37,14 +37,25 @@ from ops.recorder import LoggedMessage, read_messages, read_summary
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 RIG = launcher.RIG
-PER_TICK = ("clock", "plant/truth", "robot/sensors", "controller/desired", "controller/telemetry",
-            "driver/command")
+PER_TICK = (
+    "clock",
+    "plant/truth",
+    "robot/sensors",
+    "controller/desired",
+    "controller/telemetry",
+    "driver/command",
+)
 """Topics published once per tick at their rate (plus mocap/pose at the mocap rate)."""
-RATE_OF = {"clock": "controller_hz", "plant/truth": "truth_hz", "robot/sensors": "sensors_hz",
-           "mocap/pose": "mocap_hz", "controller/desired": "controller_hz",
-           "controller/telemetry": "controller_hz", "driver/command": "controller_hz"}
+RATE_OF = {
+    "clock": "controller_hz",
+    "plant/truth": "truth_hz",
+    "robot/sensors": "sensors_hz",
+    "mocap/pose": "mocap_hz",
+    "controller/desired": "controller_hz",
+    "controller/telemetry": "controller_hz",
+    "driver/command": "controller_hz",
+}
 """Topic -> the ``[rates]`` field that sets its rate."""
-
 
 
 def load(name: str, **overrides) -> scenarios.Scenario:
@@ -95,8 +106,11 @@ class Log:
         return {src: sorted(set(range(max(s) + 1)) - set(s)) for src, s in seen.items()}
 
     def events(self, kind: str | None = None, node: str | None = None) -> list:
-        return [e for e in self.decoded("ops/events")
-                if (kind is None or e.kind == kind) and (node is None or e.node == node)]
+        return [
+            e
+            for e in self.decoded("ops/events")
+            if (kind is None or e.kind == kind) and (node is None or e.node == node)
+        ]
 
     def perf(self, node: str) -> dict | None:
         """A node's runner perf counters (its last kind=info event whose text is a JSON object)."""
@@ -123,8 +137,10 @@ class Run:
 
     def explain(self) -> str:
         """The outcome and the tail of every node's log (for assertion messages)."""
-        tails = "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-1500:]}"
-                          for p in sorted((self.run_dir / "logs").glob("*.log")))
+        tails = "\n".join(
+            f"--- {p.name}\n{p.read_text(errors='replace')[-1500:]}"
+            for p in sorted((self.run_dir / "logs").glob("*.log"))
+        )
         return f"{self.outcome}\n{tails}"
 
 
@@ -200,8 +216,13 @@ class ManualRig:
         for spec in self.specs:
             with open(self.run_dir / "logs" / f"{spec.name}.log", "wb") as out:
                 self.procs[spec.name] = subprocess.Popen(
-                    list(spec.argv), stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                    env=self.env, start_new_session=True)
+                    list(spec.argv),
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                    env=self.env,
+                    start_new_session=True,
+                )
 
     def start(self, timeout_s: float = 60.0) -> int:
         """Wait for every token, settle as the launcher does, publish start, arm the driver."""

@@ -73,15 +73,22 @@ def test_rules_deny_by_default_and_give_each_name_its_own_keys():
     assert by_id["token-controller"]["key_exprs"] == ["aiauv/r1/alive/controller"]
     assert "put-recorder" not in by_id and "put-monitor" not in by_id and "token-ops" not in by_id
     assert all(r["flows"] == ["ingress"] for i, r in by_id.items() if i != "egress")
-    puts = [k for r in rules["rules"] if "put" in r["messages"] and r["flows"] == ["ingress"]
-            for k in r["key_exprs"]]
+    puts = [
+        k
+        for r in rules["rules"]
+        if "put" in r["messages"] and r["flows"] == ["ingress"]
+        for k in r["key_exprs"]
+    ]
     assert puts.count("aiauv/r1/driver/command") == 1 and puts.count("aiauv/r1/ops/control") == 1
 
 
 def _scenario(tmp_path, duration_s=0.4):
-    sc = {"scenario": {"name": "t", "mode": "lockstep", "duration_s": duration_s, "seed": 1},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0}, "driver": {"watchdog_timeout_s": 0.05}}
+    sc = {
+        "scenario": {"name": "t", "mode": "lockstep", "duration_s": duration_s, "seed": 1},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0},
+        "driver": {"watchdog_timeout_s": 0.05},
+    }
     path = tmp_path / "scenario.json"
     path.write_text(json.dumps(sc))
     return path
@@ -100,10 +107,21 @@ class Run:
         self.procs = []
         with open(self.router_log, "wb") as log:
             self.router = subprocess.Popen(
-                [sys.executable, "-m", "bus.router", "--run-id", self.run_id,
-                 "--access-dir", str(self.access), "--listen", router_cfg.listen[0]],
-                stdout=log, stderr=subprocess.STDOUT,
-                env={**os.environ, **(log_env or {})})
+                [
+                    sys.executable,
+                    "-m",
+                    "bus.router",
+                    "--run-id",
+                    self.run_id,
+                    "--access-dir",
+                    str(self.access),
+                    "--listen",
+                    router_cfg.listen[0],
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, **(log_env or {})},
+            )
         wait_for_line(self.router_log, "router listening on", self.router)
         self.ctl = Control(self.run_id, self.as_("ops"))
         self.session = open_session(self.as_("controller"))
@@ -119,8 +137,12 @@ class Run:
 
     def spawn_driver(self, path, log):
         env = {**os.environ, **env_for(self.client, str(self.access))}
-        proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path),
-                                 "--run-id", self.run_id], env=env, stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", self.run_id],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
         self.procs.append(proc)
         return proc
 
@@ -171,8 +193,9 @@ def test_another_nodes_credentials_give_no_command_no_arming_no_stop_and_no_toke
         intruder = open_session(run.as_("mocap_bridge"))
         fake_token = intruder.liveliness().declare_token(keys.alive_key(run.run_id, NAME))
         fake_other = intruder.liveliness().declare_token(keys.alive_key(run.run_id, "controller"))
-        bad = Outlet(intruder, run.run_id, "ops",
-                     ["ops/control", "ops/events", "driver/command", "mocap/pose"])
+        bad = Outlet(
+            intruder, run.run_id, "ops", ["ops/control", "ops/events", "driver/command", "mocap/pose"]
+        )
         time.sleep(0.5)
         assert run.alive.alive() == set()  # neither token reached the router
         proc = run.spawn_driver(_scenario(tmp_path), log)
@@ -182,21 +205,45 @@ def test_another_nodes_credentials_give_no_command_no_arming_no_stop_and_no_toke
         bad.publish("ops/control", OpsEvent(kind="arm", node=NAME), 0)
         bad.publish("ops/control", OpsEvent(kind="stop", node=""), 0)
         bad.publish("ops/events", OpsEvent(kind="stop", node=""), 0)  # allowed key, but no node obeys it
-        bad.publish("mocap/pose", MocapPose(tick=0, frame=0, sample_ns=0, valid=False, position=[0.0] * 3,
-                                             quaternion=[0.0, 0.0, 0.0, 1.0], reason="dropout"), 0)  # own key
+        bad.publish(
+            "mocap/pose",
+            MocapPose(
+                tick=0,
+                frame=0,
+                sample_ns=0,
+                valid=False,
+                position=[0.0] * 3,
+                quaternion=[0.0, 0.0, 0.0, 1.0],
+                reason="dropout",
+            ),
+            0,
+        )  # own key
         time.sleep(0.3)
         run.ctl.start([NAME])
         thrust = np.full(12, 30.0)
         commands = {}
         for k in range(41):
             if k == 5:
-                bad.publish("driver/command", DriverCommand(
-                    tick=6, thruster_command=[100.0] * 12, joint_torque=[16.0] * 8, joint_reference=[0.0] * 8,
-                    armed=True, watchdog=False, desired_age_ns=0), 0)
+                bad.publish(
+                    "driver/command",
+                    DriverCommand(
+                        tick=6,
+                        thruster_command=[100.0] * 12,
+                        joint_torque=[16.0] * 8,
+                        joint_reference=[0.0] * 8,
+                        armed=True,
+                        watchdog=False,
+                        desired_age_ns=0,
+                    ),
+                    0,
+                )
             if k == 20:
                 run.ctl.arm(NAME, tick=25)  # ops's own arm: takes effect
-            run.out.publish("controller/desired", Desired(tick=k, thrust=list(thrust), joint_torque=[0.0] * 8,
-                                                          joint_reference=[0.0] * 8), k * PERIOD_NS)
+            run.out.publish(
+                "controller/desired",
+                Desired(tick=k, thrust=list(thrust), joint_torque=[0.0] * 8, joint_reference=[0.0] * 8),
+                k * PERIOD_NS,
+            )
             end = time.monotonic() + 10
             while k not in commands:
                 assert time.monotonic() < end and proc.poll() is None, f"no driver/command {k}"

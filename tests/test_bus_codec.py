@@ -161,8 +161,11 @@ def test_decode_missing_field_and_wrong_type():
         decode(m.ClockTick, b'{"tick": -1, "sim_ns": 3}', "clock")
     assert exc.value.field == "$.tick"
     with pytest.raises(DecodeError) as exc:
-        decode(m.MocapPose, encode(sample(m.MocapPose, np.random.default_rng(2))).replace(
-            b'"reason":"', b'"reason":"lost'), "mocap/pose")
+        decode(
+            m.MocapPose,
+            encode(sample(m.MocapPose, np.random.default_rng(2))).replace(b'"reason":"', b'"reason":"lost'),
+            "mocap/pose",
+        )
     assert exc.value.field == "$.reason"
     with pytest.raises(DecodeError):
         decode(m.ClockTick, None, "clock")

@@ -16,8 +16,13 @@ def test_echo_prints_decoded_messages_of_its_run():
     hub, node = launcher_configs()
     with open_session(hub) as s_hub:
         env = dict(os.environ, **env_for(node))
-        p = subprocess.Popen([sys.executable, "-m", "bus.echo", "echo1", "--count", "3", "--timeout-s", "15"],
-                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            [sys.executable, "-m", "bus.echo", "echo1", "--count", "3", "--timeout-s", "15"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         out = Outlet(s_hub, "echo1", "plant")
         other = Outlet(s_hub, "echo2", "plant")
         try:

@@ -60,5 +60,6 @@ def test_two_runs_on_one_machine_never_see_each_other():
     assert [key for key, _, _ in got["runB"]] == ["aiauv/runB/clock"] * 20
     assert got["runAB"] == []  # a run id that is a prefix of another's sees nothing
     # the bytes are exactly the publisher's (header filled: seq, stamp, source)
-    assert got["runB"][3][1] == encode(ClockTick(tick=3, sim_ns=30_000_001,
-                                                 header=Header(seq=3, stamp_ns=3, source="plant")))
+    assert got["runB"][3][1] == encode(
+        ClockTick(tick=3, sim_ns=30_000_001, header=Header(seq=3, stamp_ns=3, source="plant"))
+    )

@@ -18,6 +18,7 @@ from bus.session import env_for, launcher_configs, open_session
 TOY_CHAIN = str(Path(__file__).with_name("toy_chain.py"))
 """The toy chain of the bus tests (python tests/toy_chain.py ROLE ...)."""
 
+
 def test_outlet_fills_headers_and_checks_types():
     hub, node = launcher_configs()
     with open_session(hub) as s_hub, open_session(node) as s_node:
@@ -32,8 +33,11 @@ def test_outlet_fills_headers_and_checks_types():
             out.publish("plant/velocity", ClockTick(tick=0, sim_ns=0), 0)
         got = collect(sub, lambda g: len(g) >= 3, what="3 clock messages")
         heads = [decode(ClockTick, p).header for _, p, _ in got]
-        assert [(h.seq, h.stamp_ns, h.source) for h in heads] == [(0, 1000, "plant"), (1, 1001, "plant"),
-                                                                  (2, 1002, "plant")]
+        assert [(h.seq, h.stamp_ns, h.source) for h in heads] == [
+            (0, 1000, "plant"),
+            (1, 1001, "plant"),
+            (2, 1002, "plant"),
+        ]
         out.close()
         sub.close()
 
@@ -66,9 +70,15 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
     env = dict(os.environ, **env_for(node))
     with Control("barrier", hub) as ctl:
         sub = PassiveSubscriber(ctl.session, "barrier")
-        procs = [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", "barrier",
-                                   "--ticks", "20"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-                 for role in ("plant", "controller", "driver")]
+        procs = [
+            subprocess.Popen(
+                [sys.executable, TOY_CHAIN, role, "--run-id", "barrier", "--ticks", "20"],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+            )
+            for role in ("plant", "controller", "driver")
+        ]
         try:
             t0 = time.monotonic()
             start_ns = start_run(ctl, ["plant", "controller", "driver"], timeout_s=20, delay_s=0.0)
@@ -81,8 +91,11 @@ def test_barrier_waits_for_every_token_and_sees_them_go():
                 p.communicate()
         assert codes == [0, 0, 0]
         assert ctl.wait_gone(["plant", "controller", "driver"], 30)
-        got = collect(sub, lambda g: sum(k.endswith("ops/events") and b'"kind":"info"' in p
-                                         for k, p, _ in g) >= 3, what="the three nodes' shutdown counters")
+        got = collect(
+            sub,
+            lambda g: sum(k.endswith("ops/events") and b'"kind":"info"' in p for k, p, _ in g) >= 3,
+            what="the three nodes' shutdown counters",
+        )
         evs = [decode(OpsEvent, p) for k, p, _ in got if k.endswith("ops/events")]
         start = [e for e in evs if e.kind == "start"]
         assert len(start) == 1 and start[0].nodes == ["controller", "driver", "plant"]
@@ -105,8 +118,11 @@ def test_outlet_check_first_validates_the_first_message_and_always_refuses_nan()
         out.publish("robot/sensors", good, 0)
         out.publish("robot/sensors", bad, 1)  # ... the later ones only by their receivers' decoders
         with pytest.raises(EncodeError, match="non-finite"):
-            out.publish("robot/sensors", RobotSensors(tick=2, sample_ns=0, quaternion=[0, 0, 0, float("nan")],
-                                                      q=[0.1] * 8), 2)
+            out.publish(
+                "robot/sensors",
+                RobotSensors(tick=2, sample_ns=0, quaternion=[0, 0, 0, float("nan")], q=[0.1] * 8),
+                2,
+            )
         got = [p for _, p, _ in collect(sub, lambda g: len(g) >= 2, what="the two sensor messages")]
         assert decode(RobotSensors, got[0]).header.seq == 0
         with pytest.raises(DecodeError, match=r"\$\.q"):

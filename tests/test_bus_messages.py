@@ -29,8 +29,9 @@ def test_every_message_has_header_and_tick(tp):
 
 def test_array_lengths_in_the_schema():
     props = m.json_schema(m.Truth)["$defs"]["Truth"]["properties"]
-    lengths = {k: (p.get("minItems"), p.get("maxItems")) for k, p in props.items()
-               if p.get("type") == "array"}
+    lengths = {
+        k: (p.get("minItems"), p.get("maxItems")) for k, p in props.items() if p.get("type") == "array"
+    }
     assert lengths["position"] == (3, 3) and lengths["quaternion"] == (4, 4) and lengths["q"] == (8, 8)
     assert lengths["link_position"] == (9, 9) and props["link_position"]["items"]["maxItems"] == 3
     assert lengths["thrust"] == (None, None)  # m differs between vehicles

@@ -27,8 +27,16 @@ NODES = ["plant", "controller", "driver"]
 
 def spawn(run_id, node_cfg, roles=NODES, *args):
     env = dict(os.environ, **env_for(node_cfg))
-    return [subprocess.Popen([sys.executable, TOY_CHAIN, role, "--run-id", run_id, *args], env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for role in roles]
+    return [
+        subprocess.Popen(
+            [sys.executable, TOY_CHAIN, role, "--run-id", run_id, *args],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for role in roles
+    ]
 
 
 def finish(procs, timeout=30):
@@ -81,8 +89,11 @@ def test_missing_node_is_reported_as_a_stall_and_exits_non_zero():
         ctl.wait_for(["plant", "controller"], 20)
         ctl.start(["plant", "controller"], delay_s=0.0)
         results = finish(procs)
-        got = collect(sub, lambda g: len({e.node for e in events_of(g) if e.kind == "stall"}) >= 2,
-                      what="a stall event from each node")
+        got = collect(
+            sub,
+            lambda g: len({e.node for e in events_of(g) if e.kind == "stall"}) >= 2,
+            what="a stall event from each node",
+        )
         evs = [e for e in events_of(got) if e.kind == "stall"]
     codes = {r["node"]: code for code, r, _ in results}
     assert codes == {"plant": EXIT_STALL, "controller": EXIT_STALL}
@@ -137,8 +148,9 @@ def test_start_barrier_stop_event_and_sigterm():
 def test_real_time_overrun_skips_ticks_and_counts_them():
     hub, node = launcher_configs()
     with Control("over", hub) as ctl:
-        p = spawn("over", node, ["controller"], "--mode", "realtime", "--ticks", "100",
-                  "--overrun-s", "0.025")[0]
+        p = spawn(
+            "over", node, ["controller"], "--mode", "realtime", "--ticks", "100", "--overrun-s", "0.025"
+        )[0]
         ctl.wait_for(["controller"], 20)
         ctl.start(["controller"], delay_s=0.05)
         code, r, _ = finish([p])[0]
@@ -187,8 +199,11 @@ def test_malformed_input_is_counted_reported_once_and_survived():
         ctl.stop("echoer")
         th.join(5)
         assert not th.is_alive()
-        got = collect(sub, lambda g: any(e.kind == "info" and e.text.startswith("{") for e in events_of(g)),
-                      what="the echoer's shutdown counters")
+        got = collect(
+            sub,
+            lambda g: any(e.kind == "info" and e.text.startswith("{") for e in events_of(g)),
+            what="the echoer's shutdown counters",
+        )
         evs = events_of(got)
     assert runner.perf.malformed == 3 and logic.seen == 1
     # reported once, as kind "info" (kind "error" means a node failed and ends the run)
@@ -221,9 +236,12 @@ class HalfRate:
         self.seen = {}
 
     def on_tick(self, tick, t, inputs):
-        self.seen[tick] = ([r.msg.tick for r in inputs.new["clock"]],
-                           [r.msg.kind for r in inputs.new["ops/control"] if r.msg.kind == "arm"],
-                           inputs.latest["clock"].age_ns, t)
+        self.seen[tick] = (
+            [r.msg.tick for r in inputs.new["clock"]],
+            [r.msg.kind for r in inputs.new["ops/control"] if r.msg.kind == "arm"],
+            inputs.latest["clock"].age_ns,
+            t,
+        )
         return {}
 
 
@@ -231,8 +249,10 @@ def test_lockstep_sub_rate_node_and_tick_stamped_events_are_held_to_their_tick()
     hub, node = launcher_configs()
     with Control("rates", hub) as ctl:
         ticker, half = Ticker(), HalfRate()
-        runners = [Runner(ticker, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20),
-                   Runner(half, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20)]
+        runners = [
+            Runner(ticker, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20),
+            Runner(half, "rates", "lockstep", tick_hz=100, bus=node, duration_ticks=20),
+        ]
         threads = [threading.Thread(target=r.run) for r in runners]
         for th in threads:
             th.start()
@@ -282,8 +302,10 @@ def test_real_time_phases_let_the_next_node_see_this_period():
         with Control(run_id, hub) as ctl:
             plant, ctrl = Ticker(), SameTick()
             plant.name = "plant_emulator"
-            runners = [Runner(plant, run_id, "realtime", bus=cfg, duration_ticks=80),
-                       Runner(ctrl, run_id, "realtime", bus=cfg, duration_ticks=80)]
+            runners = [
+                Runner(plant, run_id, "realtime", bus=cfg, duration_ticks=80),
+                Runner(ctrl, run_id, "realtime", bus=cfg, duration_ticks=80),
+            ]
             threads = [threading.Thread(target=r.run) for r in runners]
             for th in threads:
                 th.start()
@@ -300,7 +322,6 @@ def test_real_time_phases_let_the_next_node_see_this_period():
     assert all(min(lags[label]) >= 0 for label in lags), lags
     assert fractions["phased"] > fractions["same"], fractions
     assert deadlines["phased"] == 2_000_000 and deadlines["same"] == 0
-
 
 
 class Split:
@@ -347,8 +368,11 @@ def test_after_tick_outputs_follow_on_ticks_with_the_same_stamp(tmp_path, monkey
         th.join(10)
         assert not th.is_alive()
         samples = collect(sub, lambda g: sum(k.endswith("/clock") for k, _, _ in g) >= 8, what="8 clocks")
-        got = [(k.rsplit("/", 1)[-1], json.loads(p)) for k, p, _ in samples
-               if not k.endswith(("ops/events", "ops/control")) or json.loads(p)["text"] == "after"]
+        got = [
+            (k.rsplit("/", 1)[-1], json.loads(p))
+            for k, p, _ in samples
+            if not k.endswith(("ops/events", "ops/control")) or json.loads(p)["text"] == "after"
+        ]
     assert logic.after == list(range(8))
     data = [(name, m["tick"], m["header"]["stamp_ns"]) for name, m in got]
     expected = []

@@ -34,8 +34,10 @@ def test_scenario_then_environment_override():
     section = {"listen": ["tcp/127.0.0.1:7000"], "connect": ["tcp/127.0.0.1:7001"], "lockstep_timeout_s": 2}
     cfg = resolve(section, env={})
     assert cfg.listen == ("tcp/127.0.0.1:7000",) and cfg.lockstep_timeout_s == 2.0
-    env = {"AIAUV_ZENOH_LISTEN": "tcp/0.0.0.0:7447",
-           "AIAUV_ZENOH_CONNECT": "tcp/10.0.0.2:7447, tcp/10.0.0.3:7447"}
+    env = {
+        "AIAUV_ZENOH_LISTEN": "tcp/0.0.0.0:7447",
+        "AIAUV_ZENOH_CONNECT": "tcp/10.0.0.2:7447, tcp/10.0.0.3:7447",
+    }
     cfg = resolve(section, env=env)
     assert cfg.listen == ("tcp/0.0.0.0:7447",)
     assert cfg.connect == ("tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447")
@@ -67,11 +69,20 @@ def test_bad_sections_name_the_key(section, key):
 
 
 def test_phases_default_along_the_chain_and_merge_with_the_scenario():
-    assert BusConfig().phase_s == {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.002,
-                                   "thruster_driver": 0.004}
+    assert BusConfig().phase_s == {
+        "plant_emulator": 0.0,
+        "mocap_bridge": 0.001,
+        "controller": 0.002,
+        "thruster_driver": 0.004,
+    }
     cfg = BusConfig.from_mapping({"phase_s": {"controller": 0.003, "monitor": 0.005}})
-    assert cfg.phase_s == {"plant_emulator": 0.0, "mocap_bridge": 0.001, "controller": 0.003,
-                           "thruster_driver": 0.004, "monitor": 0.005}
+    assert cfg.phase_s == {
+        "plant_emulator": 0.0,
+        "mocap_bridge": 0.001,
+        "controller": 0.003,
+        "thruster_driver": 0.004,
+        "monitor": 0.005,
+    }
     assert BusConfig.from_mapping(json.loads(json.dumps(__import__("dataclasses").asdict(cfg)))) == cfg
 
 
@@ -133,8 +144,13 @@ def test_env_overrides_of_the_scenarios_bus_are_reported():
     launcher = {"AIAUV_ZENOH_ACCESS_DIR": "/r/access", "AIAUV_ZENOH_CONNECT": "tcp/127.0.0.1:7000"}
     assert env_report({}, launcher) == ""  # ops run's own endpoints over a scenario that names none
     text = env_report({"connect": ["tcp/10.0.0.2:7447"]}, launcher)
-    assert "AIAUV_ZENOH_CONNECT=tcp/127.0.0.1:7000 (the scenario's bus.connect: ['tcp/10.0.0.2:7447'])" in text
+    assert (
+        "AIAUV_ZENOH_CONNECT=tcp/127.0.0.1:7000 (the scenario's bus.connect: ['tcp/10.0.0.2:7447'])" in text
+    )
     alone = {"AIAUV_ZENOH_CONNECT": "tcp/198.18.0.1:7447", "AIAUV_ZENOH_CREDENTIALS": "/r/access/c.json"}
     text = env_report({}, alone)
-    assert "AIAUV_ZENOH_CONNECT=tcp/198.18.0.1:7447" in text and "AIAUV_ZENOH_CREDENTIALS=/r/access/c.json" in text
+    assert (
+        "AIAUV_ZENOH_CONNECT=tcp/198.18.0.1:7447" in text
+        and "AIAUV_ZENOH_CREDENTIALS=/r/access/c.json" in text
+    )
     assert env_report({}, {}) == ""

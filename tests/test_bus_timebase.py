@@ -63,17 +63,26 @@ def test_a_node_whose_clock_is_off_is_measured_over_zenoh(tmp_path):
     from bus.session import env_for, launcher_configs
 
     path = tmp_path / "scenario.json"
-    path.write_text(json.dumps({
-        "scenario": {"name": "t", "mode": "realtime", "duration_s": 30.0, "seed": 1},
-        "vehicle": {"model": "eelume_2020", "base_link": 5}, "rates": {"controller_hz": 100.0}}))
+    path.write_text(
+        json.dumps(
+            {
+                "scenario": {"name": "t", "mode": "realtime", "duration_s": 30.0, "seed": 1},
+                "vehicle": {"model": "eelume_2020", "base_link": 5},
+                "rates": {"controller_hz": 100.0},
+            }
+        )
+    )
     run_id = f"tb-{uuid.uuid4().hex[:8]}"
     injected = 7_000_000
     hub, node = launcher_configs()
     env = {**os.environ, **env_for(node), TIME_OFFSET_ENV: str(injected)}
     with Control(run_id, hub) as ctl:
-        proc = subprocess.Popen([sys.executable, "-m", "thruster_driver", "--scenario", str(path),
-                                 "--run-id", run_id], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "thruster_driver", "--scenario", str(path), "--run-id", run_id],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.STDOUT,
+        )
         try:
             ctl.wait_for(["thruster_driver"], 30)
             t = base_ns()

@@ -34,15 +34,20 @@ def _scratch(tmp_path: Path, test_rc: int, ruff_rc: int = 0, mypy_rc: int = 0) -
     (root / ".ci").mkdir(parents=True)
     shutil.copy(ROOT / ".ci" / "run", root / ".ci" / "run")
     (root / ".venv" / "bin").mkdir(parents=True)
-    for path, rc in ((root / ".ci" / "test", test_rc), (root / ".venv" / "bin" / "ruff", ruff_rc),
-                     (root / ".venv" / "bin" / "mypy", mypy_rc)):
-        path.write_text(f"#!/bin/sh\necho {path.name} \"$@\" >> {root / 'calls'}\nexit {rc}\n")
+    for path, rc in (
+        (root / ".ci" / "test", test_rc),
+        (root / ".venv" / "bin" / "ruff", ruff_rc),
+        (root / ".venv" / "bin" / "mypy", mypy_rc),
+    ):
+        path.write_text(f'#!/bin/sh\necho {path.name} "$@" >> {root / "calls"}\nexit {rc}\n')
         path.chmod(0o755)
     return root
 
 
-@pytest.mark.parametrize(("test_rc", "ruff_rc", "mypy_rc", "want"), [
-    (0, 0, 0, 0), (1, 0, 0, 1), (5, 0, 0, 1), (0, 1, 0, 1), (0, 0, 1, 1), (2, 1, 1, 1)])
+@pytest.mark.parametrize(
+    ("test_rc", "ruff_rc", "mypy_rc", "want"),
+    [(0, 0, 0, 0), (1, 0, 0, 1), (5, 0, 0, 1), (0, 1, 0, 1), (0, 0, 1, 1), (2, 1, 1, 1)],
+)
 def test_ci_run_fails_when_any_step_fails_and_on_no_tests(tmp_path, test_rc, ruff_rc, mypy_rc, want):
     root = _scratch(tmp_path, test_rc, ruff_rc, mypy_rc)
     proc = subprocess.run([str(root / ".ci" / "run")], capture_output=True, text=True, timeout=60)

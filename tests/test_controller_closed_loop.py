@@ -44,8 +44,13 @@ def _initial(q):
 
 def hold(q, position=POS_D, **reference):
     """A [reference] holding `position`, level, joints `q` [rad] (through the filter at omega 0.2)."""
-    return {"x_m": float(position[0]), "y_m": float(position[1]), "z_m": float(position[2]),
-            "q_deg": np.degrees(q).tolist(), **reference}
+    return {
+        "x_m": float(position[0]),
+        "y_m": float(position[1]),
+        "z_m": float(position[2]),
+        "q_deg": np.degrees(q).tolist(),
+        **reference,
+    }
 
 
 def _run(law, preset, gains, duration=60.0, q=C_SHAPE, **cfg):

@@ -39,8 +39,10 @@ def test_thesis_task_gains_and_overrides():
         ({"budget_s": float("nan")}, "controller.budget_s"),
         ({"allocation": {"saturation": "magic"}}, "controller.allocation.saturation"),
         ({"task_gains": [[0.5] * 6]}, "controller.task_gains"),
-        ({"tasks": "centre_pitch_yaw", "task_gains": [[0.5] * 6, [0.5, 0.5], [0.5, -1.0]]},
-         "controller.task_gains[2]"),
+        (
+            {"tasks": "centre_pitch_yaw", "task_gains": [[0.5] * 6, [0.5, 0.5], [0.5, -1.0]]},
+            "controller.task_gains[2]",
+        ),
         ({"ekf": {"joint_std_rad": -1.0}}, "controller.ekf"),
     ],
 )

@@ -10,8 +10,14 @@ from controller.so3 import exp3, matrix_to_quat, quat_to_matrix
 
 DT = 0.01
 # a filter tuned for these tests' noise (2 mm, 5 mrad, 2 mrad) and their slow motion
-SLOW = EkfParams(position_std_m=0.002, orientation_std_rad=0.005, joint_std_rad=0.002,
-                 linear_accel_std=0.5, angular_accel_std=0.5, joint_accel_std=1.0)
+SLOW = EkfParams(
+    position_std_m=0.002,
+    orientation_std_rad=0.005,
+    joint_std_rad=0.002,
+    linear_accel_std=0.5,
+    angular_accel_std=0.5,
+    joint_accel_std=1.0,
+)
 
 
 def truth(duration, v, w, qd_amp=0.3, qd_freq=0.5, substeps=10):

@@ -32,10 +32,13 @@ def open_loop(law, steps=400, dt=0.01):
     return (np.array([o.k1 for o in out]), np.array([o.k2 for o in out]), np.array([o.tau for o in out]))
 
 
-@pytest.mark.parametrize("name, field, start_field, extra", [
-    ("gsta_adaptive", "k1_max", "k1_0", {"beta": 1.0}),
-    ("sta_adaptive", "alpha_max", "alpha0", {}),
-])
+@pytest.mark.parametrize(
+    "name, field, start_field, extra",
+    [
+        ("gsta_adaptive", "k1_max", "k1_0", {"beta": 1.0}),
+        ("sta_adaptive", "alpha_max", "alpha0", {}),
+    ],
+)
 def test_the_bound_clips_the_gain_and_k2_follows(name, field, start_field, extra):
     base = {**OPEN, **extra, start_field: 1.0}
     free_k1, free_k2, free_tau = open_loop(laws.make(name, base))
@@ -58,14 +61,17 @@ def test_presets_have_no_bound():
     assert laws.make("sta_adaptive", "table_6_2").alpha_max is None
 
 
-@pytest.mark.parametrize("params, message", [
-    (GstaAdaptiveParams(k1_0=START, k1_max=0.0), "k1_max: must be > 0"),
-    (GstaAdaptiveParams(k1_0=1.0, k1_max=-2.0), "k1_max: must be > 0"),
-    (GstaAdaptiveParams(k1_0=START, k1_max=(1.0,) * 3), "k1_max: expected a scalar or 14 values"),
-    (GstaAdaptiveParams(k1_0=START, k1_max=float("nan")), "k1_max: must be finite"),
-    (GstaAdaptiveParams(k1_0=START, k1_max=15.0), r"k1_max: must be >= k1_0 .* at \[0, 1, 2, 4, 5\]"),
-    (StaParams(alpha0=START, alpha_max=9.0), r"alpha_max: must be >= alpha0 .* at \[0, 1, 2, 3, 4, 5\]"),
-])
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        (GstaAdaptiveParams(k1_0=START, k1_max=0.0), "k1_max: must be > 0"),
+        (GstaAdaptiveParams(k1_0=1.0, k1_max=-2.0), "k1_max: must be > 0"),
+        (GstaAdaptiveParams(k1_0=START, k1_max=(1.0,) * 3), "k1_max: expected a scalar or 14 values"),
+        (GstaAdaptiveParams(k1_0=START, k1_max=float("nan")), "k1_max: must be finite"),
+        (GstaAdaptiveParams(k1_0=START, k1_max=15.0), r"k1_max: must be >= k1_0 .* at \[0, 1, 2, 4, 5\]"),
+        (StaParams(alpha0=START, alpha_max=9.0), r"alpha_max: must be >= alpha0 .* at \[0, 1, 2, 3, 4, 5\]"),
+    ],
+)
 def test_bad_bounds_are_refused_by_name(params, message):
     name = "gsta_adaptive" if isinstance(params, GstaAdaptiveParams) else "sta_adaptive"
     with pytest.raises(ValueError, match=message):
@@ -73,8 +79,9 @@ def test_bad_bounds_are_refused_by_name(params, message):
 
 
 def test_the_bound_comes_from_the_scenario_gains_like_k1_0():
-    cfg = ControllerConfig.from_mapping({"law": "gsta_adaptive", "preset": "table_6_1",
-                                         "gains": {"k1_max": list(LAB_BOUND)}})
+    cfg = ControllerConfig.from_mapping(
+        {"law": "gsta_adaptive", "preset": "table_6_1", "gains": {"k1_max": list(LAB_BOUND)}}
+    )
     law = laws.make(cfg.law, cfg.law_params())
     np.testing.assert_array_equal(law.k1_max, LAB_BOUND)
     np.testing.assert_array_equal(law.k1_0, START)  # the rest of the preset kept

@@ -28,11 +28,16 @@ DURATION = 40.0
 
 
 def _run(law, preset, observer):
-    return inproc.run({
-        "scenario": {"name": "hosmo_loop", "duration_s": DURATION, "seed": 0},
-        "vehicle": {"model": "eelume_2016", "base_link": vehicle.eelume_2016().base_link},
-        "plant": {"profile": "ideal"}, "mocap": {"profile": "ideal"},
-        "controller": {"law": law, "preset": preset, "observer": observer}, "reference": STEP})
+    return inproc.run(
+        {
+            "scenario": {"name": "hosmo_loop", "duration_s": DURATION, "seed": 0},
+            "vehicle": {"model": "eelume_2016", "base_link": vehicle.eelume_2016().base_link},
+            "plant": {"profile": "ideal"},
+            "mocap": {"profile": "ideal"},
+            "controller": {"law": law, "preset": preset, "observer": observer},
+            "reference": STEP,
+        }
+    )
 
 
 def _rmse(a):
@@ -88,8 +93,13 @@ def test_hosmo_gain_comes_from_the_preset_or_the_section():
     desc = vehicle.eelume_2016()
     c = Controller(desc, ControllerConfig(law="gsta", preset="table_4_2_c_shape_hosmo", observer="hosmo"), sp)
     assert np.allclose(c.hosmo.L, 0.01)  # printed beside Table 4.2
-    c = Controller(desc, ControllerConfig.from_mapping(
-        {"law": "gsta", "preset": "table_4_2_c_shape_hosmo", "observer": "hosmo", "hosmo": {"L": 0.3}}), sp)
+    c = Controller(
+        desc,
+        ControllerConfig.from_mapping(
+            {"law": "gsta", "preset": "table_4_2_c_shape_hosmo", "observer": "hosmo", "hosmo": {"L": 0.3}}
+        ),
+        sp,
+    )
     assert np.allclose(c.hosmo.L, 0.3)
     c = Controller(vehicle.eelume_2020(), ControllerConfig(observer="hosmo"), sp)
     assert np.allclose(c.hosmo.L, 0.1)  # Table 6.1 prints no L: the default

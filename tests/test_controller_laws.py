@@ -98,16 +98,28 @@ def test_smc_boundary_zero_is_the_sign_function():
 
 def test_sta_output_and_adaptation_are_the_equations():
     """One tick of (3.1), (3.3), (3.28) by hand."""
-    law = laws.make("sta_adaptive", {"eps": 0.1, "lam": 2.0, "gamma1": 2.0, "omega1": 3.0, "alpha_m": 0.1,
-                                     "alpha0": 4.0, "surface": "srmtp"}, n=2)
+    law = laws.make(
+        "sta_adaptive",
+        {
+            "eps": 0.1,
+            "lam": 2.0,
+            "gamma1": 2.0,
+            "omega1": 3.0,
+            "alpha_m": 0.1,
+            "alpha0": 4.0,
+            "surface": "srmtp",
+        },
+        n=2,
+    )
     sig = np.array([0.25, -0.05])
     out = law.update(0.0, 0.01, TrackingError(np.zeros(2), sig, zeta_r=np.zeros(2)))
     np.testing.assert_allclose(out.tau, -4.0 * np.sqrt(np.abs(sig)) * np.sign(sig))
     np.testing.assert_allclose(out.k2, 2 * 0.1 * 4.0 + 2.0 + 4 * 0.01)
     out = law.update(0.01, 0.01, TrackingError(np.zeros(2), sig, zeta_r=np.zeros(2)))
     np.testing.assert_allclose(out.k1, [4.0 + 0.01 * 3.0, 4.0])  # only |sigma| > alpha_m adapts
-    np.testing.assert_allclose(out.tau, -out.k1 * np.sqrt(np.abs(sig)) * np.sign(sig)
-                               + 0.01 * 2.84 * np.array([-1.0, 1.0]))
+    np.testing.assert_allclose(
+        out.tau, -out.k1 * np.sqrt(np.abs(sig)) * np.sign(sig) + 0.01 * 2.84 * np.array([-1.0, 1.0])
+    )
 
 
 # --------------------------------------------------------------------------- model-based laws, stand-in model
@@ -144,8 +156,9 @@ def close_loop(law, model, zeta_r_fn, T=2.0, dt=1e-3, give_rate=True):
     for k in range(int(round(T / dt))):
         t = k * dt
         zr, zr_dot = zeta_r_fn(t)
-        err = TrackingError(np.zeros(N), zeta.copy(), zeta_r=zr, zeta_r_dot=zr_dot if give_rate else None,
-                            x=x.copy())
+        err = TrackingError(
+            np.zeros(N), zeta.copy(), zeta_r=zr, zeta_r_dot=zr_dot if give_rate else None, x=x.copy()
+        )
         out = law.update(t, dt, err)
         out_s.append(out.sigma)
         for _ in range(10):
@@ -314,8 +327,9 @@ def test_pid_5_1_acts_on_the_euler_angle_error_2_12():
 
     ang, ang_d = np.radians([5.0, 10.0, 170.0]), np.radians([20.0, 0.0, -150.0])  # yaw error wraps to -40
     x = np.r_[0.1, 0.0, 0.0, surfaces.quaternion_from_euler(ang), np.zeros(8)]
-    err = surfaces.tracking_error(x, np.zeros(N), np.zeros(3), surfaces.quaternion_from_euler(ang_d),
-                                  np.zeros(8))
+    err = surfaces.tracking_error(
+        x, np.zeros(N), np.zeros(3), surfaces.quaternion_from_euler(ang_d), np.zeros(8)
+    )
     law = laws.make("pid", {"kp": 2.0, "kd": 0.0, "ki": 0.0, "body_frame_position": False})
     out = law.update(0.0, 0.01, err)
     want = np.radians([-15.0, 10.0, -40.0])

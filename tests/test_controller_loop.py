@@ -19,9 +19,14 @@ from ops import inproc
 
 Q55 = shape_joints("c_shape", 8, math.radians(55.0))
 IDEAL_EKF = {"position_std_m": 5e-4, "orientation_std_rad": 2e-4, "joint_std_rad": 2e-4}
-NOISE = {"plant": {"profile": "ideal", "sensor_noise_orientation_deg": math.degrees(2e-4),
-                   "sensor_noise_joint_deg": math.degrees(2e-4)},
-         "mocap": {"profile": "ideal", "noise_position_m": 5e-4}}
+NOISE = {
+    "plant": {
+        "profile": "ideal",
+        "sensor_noise_orientation_deg": math.degrees(2e-4),
+        "sensor_noise_joint_deg": math.degrees(2e-4),
+    },
+    "mocap": {"profile": "ideal", "noise_position_m": 5e-4},
+}
 """The EKF's noise levels as the sensors' (0.5 mm, 0.2 mrad), on the ideal plant and mocap."""
 
 
@@ -48,9 +53,13 @@ def test_tick_kinematics_match_the_vehicle_functions():
 def scenario(duration, reference=None, seed=0, **sections):
     """A scenario mapping: the ideal plant and mocap, the Table 6.3 GSTA with the EKF, the C-shape held."""
     ref = reference or {"x_m": 0.0, "y_m": 0.0, "z_m": -1.0, "q_deg": np.degrees(Q55).tolist()}
-    out = {"scenario": {"name": "loop", "duration_s": duration, "seed": seed},
-           "plant": {"profile": "ideal"}, "mocap": {"profile": "ideal"},
-           "controller": {"law": "gsta", "preset": "table_6_3", "ekf": IDEAL_EKF}, "reference": ref}
+    out = {
+        "scenario": {"name": "loop", "duration_s": duration, "seed": seed},
+        "plant": {"profile": "ideal"},
+        "mocap": {"profile": "ideal"},
+        "controller": {"law": "gsta", "preset": "table_6_3", "ekf": IDEAL_EKF},
+        "reference": ref,
+    }
     for name, section in sections.items():
         out[name] = {**out.get(name, {}), **section}
     return out
@@ -74,8 +83,10 @@ def test_driver_map_and_ideal_thrusters_and_determinism():
 def test_srmtp_mode_reduces_the_front_and_back_task_errors():
     """(2.13) on the plant: front- and back-end poses of a shifted, turned C-shape, Table 7.4's GSTA."""
     ref = {"x_m": 0.1, "y_m": 0.05, "z_m": -0.95, "yaw_deg": 5.0, "q_deg": np.degrees(Q55).tolist()}
-    r = inproc.run(scenario(20.0, ref, controller={"preset": "table_7_4", "reference": "srmtp"}),
-                   initial={"position": [0, 0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55})
+    r = inproc.run(
+        scenario(20.0, ref, controller={"preset": "table_7_4", "reference": "srmtp"}),
+        initial={"position": [0, 0, -1.0], "quaternion": [0, 0, 0, 1.0], "q": Q55},
+    )
     e = np.array([[np.linalg.norm(te) for te in tes] for tes in r.task_error])
     assert e.shape == (2001, 2) and e[0, 0] > 0.15 and e[0, 1] > 0.1
     assert e[-500:, 0].max() < 0.3 * e[0, 0] and e[-500:, 1].max() < 0.3 * e[0, 1]
@@ -90,8 +101,11 @@ def test_bad_use_raises():
     with pytest.raises(ValueError, match="reference"):
         Controller(desc, _cfg(), object())
     with pytest.raises(ValueError, match="centre link"):
-        Controller(desc.with_base(1), _cfg(reference="srmtp", tasks="centre_pitch_yaw"), Schedule.constant(
-            [0, 0, -1.0], np.zeros(3), Q55))
+        Controller(
+            desc.with_base(1),
+            _cfg(reference="srmtp", tasks="centre_pitch_yaw"),
+            Schedule.constant([0, 0, -1.0], np.zeros(3), Q55),
+        )
     with pytest.raises(ConfigError) as exc:
         inproc.run(scenario(0.0))
     assert exc.value.key == "scenario.duration_s"
@@ -104,15 +118,27 @@ def test_prepare_ahead_of_the_tick_is_the_same_run():
     tick by tick without prepare."""
     from bus.clock import period_s
 
-    ref = {"times_s": [0.0, 0.5], "x_m": [0.0, 0.05], "z_m": -1.0, "yaw_deg": [0.0, 3.0],
-           "shape_angle_deg": 55.0}
-    sc = scenario(1.5, ref, seed=3, plant=NOISE["plant"], mocap={"profile": "lab"},
-                  controller={"law": "gsta_adaptive", "preset": "table_6_1"})
+    ref = {
+        "times_s": [0.0, 0.5],
+        "x_m": [0.0, 0.05],
+        "z_m": -1.0,
+        "yaw_deg": [0.0, 3.0],
+        "shape_angle_deg": 55.0,
+    }
+    sc = scenario(
+        1.5,
+        ref,
+        seed=3,
+        plant=NOISE["plant"],
+        mocap={"profile": "lab"},
+        controller={"law": "gsta_adaptive", "preset": "table_6_1"},
+    )
     r = inproc.run(sc)
     sensors, poses = r.messages["robot/sensors"], r.messages["mocap/pose"]
     assert len(sensors) == len(poses) == 151
-    ctrl = Controller(vehicle.eelume_2020(), ControllerConfig.from_mapping(sc["controller"]),
-                      Schedule.from_mapping(ref))
+    ctrl = Controller(
+        vehicle.eelume_2020(), ControllerConfig.from_mapping(sc["controller"]), Schedule.from_mapping(ref)
+    )
     dt = period_s(100.0)
     tau, x_hat = [], []
     for k, (s, p) in enumerate(zip(sensors, poses, strict=True)):
@@ -120,10 +146,12 @@ def test_prepare_ahead_of_the_tick_is_the_same_run():
         if k == 0:
             assert p.valid
             ctrl.reset(np.concatenate([p.position, s.quaternion, s.q]), None, t)
-        meas = Measurements(quaternion=np.asarray(s.quaternion), q=np.asarray(s.q),
-                            position=np.asarray(p.position) if p.valid else None,
-                            position_age_s=max(0.0, (round(t * 1e9) - p.sample_ns) * 1e-9) if p.valid
-                            else 0.0)
+        meas = Measurements(
+            quaternion=np.asarray(s.quaternion),
+            q=np.asarray(s.q),
+            position=np.asarray(p.position) if p.valid else None,
+            position_age_s=max(0.0, (round(t * 1e9) - p.sample_ns) * 1e-9) if p.valid else 0.0,
+        )
         out = ctrl.tick(t, dt, meas)
         tau.append(out.tau)
         x_hat.append(out.x_hat)

@@ -109,8 +109,11 @@ def test_after_tick_prepare_is_the_same_run_at_the_runners_tick_times():
     from bus.clock import LockstepClock
 
     for hz in (100.0, 300.0):
-        sc = {**SCENARIO, "rates": {"controller_hz": hz, "sensors_hz": hz, "mocap_hz": hz},
-              "reference": {**SCENARIO["reference"], "times_s": [0.0, 0.05], "x_m": [0.0, 0.05]}}
+        sc = {
+            **SCENARIO,
+            "rates": {"controller_hz": hz, "sensors_hz": hz, "mocap_hz": hz},
+            "reference": {**SCENARIO["reference"], "times_s": [0.0, 0.05], "x_m": [0.0, 0.05]},
+        }
         (a, _), (b, _) = build(sc), build(sc)
         clk = LockstepClock(1.0 / hz)
         plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("ideal"))

@@ -17,8 +17,20 @@ from controller import laws, presets
 from controller.laws import TrackingError
 from controller.laws.base import gain_vector
 
-SYMBOLS = {"ε": "eps", "λ": "lam", "γ_1": "gamma1", "ω_1": "omega1", "β": "beta", "α_m": "alpha_m",
-           "k_1": "k1", "k_2": "k2", "k_p": "kp", "k_d": "kd", "k_i": "ki", "L": "L"}
+SYMBOLS = {
+    "ε": "eps",
+    "λ": "lam",
+    "γ_1": "gamma1",
+    "ω_1": "omega1",
+    "β": "beta",
+    "α_m": "alpha_m",
+    "k_1": "k1",
+    "k_2": "k2",
+    "k_p": "kp",
+    "k_d": "kd",
+    "k_i": "ki",
+    "L": "L",
+}
 TERM = re.compile(r"(\d+(?:\.\d+)?)?\s*(?:\\cdot\s*10\^\{(-?\d+)\})?\s*e_\{?(\d+)\}?")
 SCALAR = re.compile(r"^(\d+(?:\.\d+)?)(?:\s*\\cdot\s*10\^\{(-?\d+)\})?$")
 
@@ -40,7 +52,7 @@ def vector(text: str) -> list[float]:
     s = s.removeprefix("[").removesuffix("]")
     out, pos = [], 0
     for m in TERM.finditer(s):
-        gap = s[pos:m.start()].replace("\\quad", "").replace("\\", "").strip()
+        gap = s[pos : m.start()].replace("\\quad", "").replace("\\", "").strip()
         if gap:
             raise ValueError(f"cannot parse {text!r} near {gap!r}")
         mant = float(m.group(1)) if m.group(1) else 1.0
@@ -112,8 +124,9 @@ def test_multi_column_tables_match_the_thesis(number, thesis):
                 if value is not None and not case.endswith("hosmo"):
                     assert presets.get(p.name + "_hosmo").hosmo_L == value
             else:
-                np.testing.assert_allclose(preset_vector(p, name), value, rtol=1e-12,
-                                           err_msg=f"{number} {case} {name}")
+                np.testing.assert_allclose(
+                    preset_vector(p, name), value, rtol=1e-12, err_msg=f"{number} {case} {name}"
+                )
 
 
 def test_section_gains_match_the_thesis_text(thesis):
@@ -167,8 +180,15 @@ def test_every_preset_is_directly_usable_and_well_formed():
             if hasattr(p.params, f) and getattr(p.params, f) is not None:
                 g = gain_vector(f, getattr(p.params, f), 14, positive=False)
                 assert g.shape == (14,) and np.all(g > 0), (name, f)
-        err = TrackingError(np.full(14, 0.01), np.full(14, 0.02), zeta_d=np.zeros(14), rotation=np.eye(3),
-                            zeta_r=np.zeros(14), x=x, hosmo=h)
+        err = TrackingError(
+            np.full(14, 0.01),
+            np.full(14, 0.02),
+            zeta_d=np.zeros(14),
+            rotation=np.eye(3),
+            zeta_r=np.zeros(14),
+            x=x,
+            hosmo=h,
+        )
         out = law.update(0.0, 0.01, err)
         assert out.tau.shape == (14,) and np.isfinite(out.tau).all(), name
 
@@ -187,8 +207,13 @@ def test_chapter_6_laws_share_one_surface_6_43():
 
     names = ("table_6_1", "table_6_2", "table_6_3", "section_6_2_2", "section_6_2_2_gsta")
     x = np.r_[0.1, -0.05, -0.9, surfaces.quaternion_from_euler([0.2, -0.1, 2.9]), np.linspace(-0.3, 0.4, 8)]
-    err = surfaces.tracking_error(x, np.linspace(-0.2, 0.2, 14), np.zeros(3),
-                                  surfaces.quaternion_from_euler([0.0, 0.0, -3.0]), np.zeros(8))
+    err = surfaces.tracking_error(
+        x,
+        np.linspace(-0.2, 0.2, 14),
+        np.zeros(3),
+        surfaces.quaternion_from_euler([0.0, 0.0, -3.0]),
+        np.zeros(8),
+    )
     assert err.eta_tilde < 0  # the sgn(eta_tilde) branch of (6.43) is exercised too
     sigmas = []
     for name in names:

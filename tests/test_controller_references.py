@@ -31,8 +31,16 @@ def test_step_response_is_the_analytic_one():
 
 
 def test_exact_integration_does_not_depend_on_the_tick_rate():
-    sch = Schedule.from_mapping({"times_s": [0, 3.3, 7.1], "x_m": [0, 1, -1], "yaw_deg": [0, 45, 10],
-                                 "pattern": "moving_head", "pattern_start_s": 5.05, "pattern_period_s": 2.0})
+    sch = Schedule.from_mapping(
+        {
+            "times_s": [0, 3.3, 7.1],
+            "x_m": [0, 1, -1],
+            "yaw_deg": [0, 45, 10],
+            "pattern": "moving_head",
+            "pattern_start_s": 5.05,
+            "pattern_period_s": 2.0,
+        }
+    )
     fine = sample_path(sch, np.arange(0, 20.0001, 0.01))[-1]
     coarse = sample_path(sch, np.arange(0, 20.0001, 0.5))[-1]
     rng = np.random.default_rng(0)
@@ -56,8 +64,15 @@ def test_derivatives_are_consistent_and_the_filter_settles_without_overshoot():
 
 def test_quaternion_reference_and_angular_velocity():
     """Integrating omega_d (desired body frame) reproduces the quaternion of the filtered Euler angles."""
-    sch = Schedule.from_mapping({"times_s": [0, 1], "roll_deg": [0, 20], "pitch_deg": [0, -15],
-                                 "yaw_deg": [0, 120], "omega_rad_s": 1.0})
+    sch = Schedule.from_mapping(
+        {
+            "times_s": [0, 1],
+            "roll_deg": [0, 20],
+            "pitch_deg": [0, -15],
+            "yaw_deg": [0, 120],
+            "omega_rad_s": 1.0,
+        }
+    )
     ref = Reference(sch)
     dt = 1e-3
     p = ref.update(0.0).quaternion
@@ -92,8 +107,15 @@ def test_shapes_and_moving_head_follow_section_2_3_3():
 
 
 def test_circle_pattern_is_continuous_and_circular():
-    sch = Schedule.from_mapping({"shape_angle_deg": 55, "pattern": "circle", "pattern_start_s": 20,
-                                 "pattern_period_s": 40, "pattern_amplitude_deg": 20})
+    sch = Schedule.from_mapping(
+        {
+            "shape_angle_deg": 55,
+            "pattern": "circle",
+            "pattern_start_s": 20,
+            "pattern_period_s": 40,
+            "pattern_amplitude_deg": 20,
+        }
+    )
     ref = Reference(sch)
     before, after = ref.update(20.0), ref.update(20.0 + 1e-6)
     for a, b in ((before.q, after.q), (before.qdot, after.qdot), (before.qddot, after.qddot)):
@@ -110,8 +132,15 @@ def test_circle_pattern_is_continuous_and_circular():
 
 
 def test_from_mapping_units_and_errors():
-    sch = Schedule.from_mapping({"times_s": [0, 100], "x_m": [0, 1.5], "z_m": -0.7, "pitch_deg": [0, 10],
-                                 "q_deg": [10, 0, 10, 0, 10, 0, 10, 0]})
+    sch = Schedule.from_mapping(
+        {
+            "times_s": [0, 100],
+            "x_m": [0, 1.5],
+            "z_m": -0.7,
+            "pitch_deg": [0, 10],
+            "q_deg": [10, 0, 10, 0, 10, 0, 10, 0],
+        }
+    )
     np.testing.assert_allclose(sch.values[1, :6], [1.5, 0, -0.7, 0, math.radians(10), 0])
     np.testing.assert_allclose(sch.values[:, 6], math.radians(10))
     with pytest.raises(ConfigError, match="reference.yaw_dg"):

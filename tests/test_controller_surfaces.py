@@ -99,8 +99,11 @@ def test_surfaces_are_their_formulas():
     np.testing.assert_allclose(sig, err.zeta - zr)
     kp, kq = np.full(3, 2.0), np.full(8, 3.0)
     sig, zrv = sf.surface("virtual", err, kp, kq)
-    lam_xi = np.r_[2.0 * err.rotation.T @ err.xi_tilde[:3], np.sign(err.eta_tilde) * err.xi_tilde[3:6],
-                   3.0 * err.xi_tilde[6:]]
+    lam_xi = np.r_[
+        2.0 * err.rotation.T @ err.xi_tilde[:3],
+        np.sign(err.eta_tilde) * err.xi_tilde[3:6],
+        3.0 * err.xi_tilde[6:],
+    ]
     np.testing.assert_allclose(zrv, err.zeta_d - lam_xi)
     np.testing.assert_allclose(sig, err.zeta - zrv)
     zr3 = sf.zeta_r_virtual(err, kp, kq, 3.0)  # K_o (our option; 1 is (6.43))

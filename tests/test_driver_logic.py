@@ -106,15 +106,24 @@ def test_bad_desired_is_rejected_counted_and_last_good_held(bad, word):
 
 def test_config_section():
     assert DriverConfig.from_mapping({}) == DriverConfig()
-    cfg = DriverConfig.from_mapping({"rate_hz": 50, "watchdog_timeout_s": 0.2, "f_max_n": 50,
-                                     "torque_limit_nm": 16, "armed_on_start": True})
+    cfg = DriverConfig.from_mapping(
+        {
+            "rate_hz": 50,
+            "watchdog_timeout_s": 0.2,
+            "f_max_n": 50,
+            "torque_limit_nm": 16,
+            "armed_on_start": True,
+        }
+    )
     assert cfg.f_max_n == 50.0 and cfg.armed_on_start is True
     assert DriverConfig.from_mapping(cfg.to_mapping()) == cfg
-    for data, key in [({"watchdog_timeout": 1}, "driver.watchdog_timeout"),
-                      ({"watchdog_timeout_s": 0.0}, "driver.watchdog_timeout_s"),
-                      ({"f_max_n": -5.0}, "driver.f_max_n"),
-                      ({"rate_hz": float("nan")}, "driver.rate_hz"),
-                      ({"armed_on_start": "yes"}, "driver.armed_on_start")]:
+    for data, key in [
+        ({"watchdog_timeout": 1}, "driver.watchdog_timeout"),
+        ({"watchdog_timeout_s": 0.0}, "driver.watchdog_timeout_s"),
+        ({"f_max_n": -5.0}, "driver.f_max_n"),
+        ({"rate_hz": float("nan")}, "driver.rate_hz"),
+        ({"armed_on_start": "yes"}, "driver.armed_on_start"),
+    ]:
         with pytest.raises(ConfigError) as exc:
             DriverConfig.from_mapping(data)
         assert exc.value.key == key
@@ -149,8 +158,10 @@ def force_to_command_list(f):
     "make, text",
     [
         (lambda t, q, r: (t[:3] + [float("nan")] + t[4:], q, r), "thrust[3] is not finite (np.float64(nan))"),
-        (lambda t, q, r: (t, q[:1] + [-np.inf] + q[2:], r),
-         "joint_torque[1] is not finite (np.float64(-inf))"),
+        (
+            lambda t, q, r: (t, q[:1] + [-np.inf] + q[2:], r),
+            "joint_torque[1] is not finite (np.float64(-inf))",
+        ),
         (lambda t, q, r: (t, q, r + [0.0]), "joint_reference: expected 8 values, got shape (9,)"),
         (lambda t, q, r: ([[x] for x in t], q, r), "thrust: expected 12 values, got shape (12, 1)"),
     ],

@@ -24,9 +24,12 @@ PERIOD_NS = 10_000_000
 
 
 def scenario(tmp_path, mode="lockstep", duration_s=0.5, **driver):
-    sc = {"scenario": {"name": "t", "mode": mode, "duration_s": duration_s, "seed": 1},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0}, "driver": {"watchdog_timeout_s": 0.05, **driver}}
+    sc = {
+        "scenario": {"name": "t", "mode": mode, "duration_s": duration_s, "seed": 1},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0},
+        "driver": {"watchdog_timeout_s": 0.05, **driver},
+    }
     path = tmp_path / "scenario.json"
     path.write_text(json.dumps(sc))
     return path
@@ -42,9 +45,12 @@ class Rig:
         self.out = Outlet(self.ctl.session, self.run_id, "controller", ["controller/desired"])
         self.sub = PassiveSubscriber(self.ctl.session, self.run_id)
         self.log = open(tmp_path / "node.log", "w+")  # noqa: SIM115
-        self.proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path), "--run-id",
-                                      self.run_id], env={**os.environ, **env_for(node_cfg)},
-                                     stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", self.run_id],
+            env={**os.environ, **env_for(node_cfg)},
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+        )
         self.ctl.wait_for([NAME], timeout_s=20)
         self.commands: dict[int, DriverCommand] = {}
         self.events: list[OpsEvent] = []
@@ -53,7 +59,7 @@ class Rig:
         item = self.sub.get(timeout_s)
         while item is not None:
             key, payload, _ = item
-            suffix = key[len(keys.run_prefix(self.run_id)) + 1:]
+            suffix = key[len(keys.run_prefix(self.run_id)) + 1 :]
             if suffix == "driver/command":
                 c = decode(DriverCommand, payload, key)
                 self.commands[c.tick] = c
@@ -86,8 +92,9 @@ class Rig:
 
 
 def desired(k, thrust):
-    return Desired(tick=k, thrust=list(thrust), joint_torque=[20.0, -3.0] + [0.0] * 6,
-                   joint_reference=[0.1] * 8)
+    return Desired(
+        tick=k, thrust=list(thrust), joint_torque=[20.0, -3.0] + [0.0] * 6, joint_reference=[0.1] * 8
+    )
 
 
 def test_lockstep_driver_maps_rejects_holds_and_watchdogs(tmp_path):
@@ -150,8 +157,17 @@ def test_disarm_zeroes_and_arm_restores(tmp_path):
 
 
 def test_realtime_watchdog_on_wall_time(tmp_path):
-    rig = Rig(tmp_path, scenario(tmp_path, mode="realtime", duration_s=1.2, armed_on_start=True,
-                                 watchdog_timeout_s=0.1, latch_watchdog=False))  # re-arms by itself
+    rig = Rig(
+        tmp_path,
+        scenario(
+            tmp_path,
+            mode="realtime",
+            duration_s=1.2,
+            armed_on_start=True,
+            watchdog_timeout_s=0.1,
+            latch_watchdog=False,
+        ),
+    )  # re-arms by itself
     try:
         start_ns = rig.ctl.start([NAME], delay_s=0.2)
         while base_ns() < start_ns:

@@ -42,8 +42,10 @@ def test_stamps_at_now_within_rounding_are_accepted():
 
 @pytest.mark.slow
 def test_realtime_driver_rejects_commands_from_the_future_and_keeps_thrust_zero(tmp_path):
-    rig = Rig(tmp_path, scenario(tmp_path, mode="realtime", duration_s=1.0, armed_on_start=True,
-                                 watchdog_timeout_s=0.1))
+    rig = Rig(
+        tmp_path,
+        scenario(tmp_path, mode="realtime", duration_s=1.0, armed_on_start=True, watchdog_timeout_s=0.1),
+    )
     try:
         start_ns = rig.ctl.start([NAME], delay_s=0.2)
         while base_ns() < start_ns:  # the start instant is on the time base (CLOCK_REALTIME)

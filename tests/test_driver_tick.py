@@ -17,8 +17,12 @@ PERIOD_NS = 10_000_000
 
 def desired(k, m=12):
     t = k * 0.01
-    d = Desired(tick=k, thrust=(75.0 * np.sin(t + np.arange(m))).tolist(),
-                joint_torque=(20.0 * np.cos(t + np.arange(8))).tolist(), joint_reference=[0.1] * 8)
+    d = Desired(
+        tick=k,
+        thrust=(75.0 * np.sin(t + np.arange(m))).tolist(),
+        joint_torque=(20.0 * np.cos(t + np.arange(8))).tolist(),
+        joint_reference=[0.1] * 8,
+    )
     d.header = Header(seq=k, stamp_ns=k * PERIOD_NS, source="controller")
     return decode(Desired, encode(d))
 
@@ -32,8 +36,10 @@ def test_commands_follow_the_map_limits_and_watchdog():
     gap = range(100, 125)  # 25 ticks without a desired: the 0.1 s watchdog trips at tick 110
     sent = {}
     for k in range(200):
-        new = {"controller/desired": [] if k in gap else [Received(desired(k), 0)],
-               "ops/control": [Received(OpsEvent(kind="arm", node="thruster_driver"), 0)] if k == 0 else []}
+        new = {
+            "controller/desired": [] if k in gap else [Received(desired(k), 0)],
+            "ops/control": [Received(OpsEvent(kind="arm", node="thruster_driver"), 0)] if k == 0 else [],
+        }
         out = node.on_tick(k, k * 0.01, Inputs({}, new, Perf(), k))
         c = sent[k] = out["driver/command"]
         assert type(c) is DriverCommand and c.tick == k and c.armed
@@ -50,7 +56,14 @@ def test_commands_follow_the_map_limits_and_watchdog():
         assert c.joint_reference == [0.1] * 8
         events = [e.text for e in out.get("ops/events", [])]
         rearmed = ["watchdog rearmed: desired age 0.000 s (timeout 0.1 s)"]
-        assert events == (["watchdog tripped: desired age 0.110 s (timeout 0.1 s)"] if k == 110 else
-                          ["armed: arm from ops", *rearmed] if k == 0 else rearmed if k == 125 else [])
+        assert events == (
+            ["watchdog tripped: desired age 0.110 s (timeout 0.1 s)"]
+            if k == 110
+            else ["armed: arm from ops", *rearmed]
+            if k == 0
+            else rearmed
+            if k == 125
+            else []
+        )
     assert max(max(abs(v) for v in c.thruster_command) for c in sent.values()) == 100.0
     assert node.driver.accepted == 200 - len(gap) and node.driver.watchdog.trips == 1

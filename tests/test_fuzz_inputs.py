@@ -25,7 +25,11 @@ TYPES = sorted({tp for tp in m.TOPICS.values()}, key=lambda t: t.__name__)
 FUZZ = settings(max_examples=100, deadline=None)
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats(allow_nan=False) | st.text(max_size=8),
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats(allow_nan=False)
+    | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=16) | st.dictionaries(st.text(max_size=8), inner, max_size=6),
     max_leaves=40,
 )
@@ -81,8 +85,12 @@ def test_random_json(tp, value):
 
 @pytest.mark.parametrize("tp", TYPES, ids=lambda t: t.__name__)
 @FUZZ
-@given(seed=st.integers(0, 2**32 - 1), pick=st.integers(0, 10**6), value=json_values,
-       how=st.sampled_from(["replace", "delete", "nan", "huge", "add"]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    pick=st.integers(0, 10**6),
+    value=json_values,
+    how=st.sampled_from(["replace", "delete", "nan", "huge", "add"]),
+)
 def test_mutated_valid_messages(tp, seed, pick, value, how):
     msg = sample(tp, np.random.default_rng(seed))
     obj = json.loads(encode(msg))
@@ -112,8 +120,12 @@ SCENARIO_FILES = sorted(sc.SCENARIO_DIR.glob("*.toml"))
 
 
 @settings(max_examples=100, deadline=None)
-@given(which=st.integers(0, len(SCENARIO_FILES) - 1), pick=st.integers(0, 10**6), value=json_values,
-       how=st.sampled_from(["replace", "delete"]))
+@given(
+    which=st.integers(0, len(SCENARIO_FILES) - 1),
+    pick=st.integers(0, 10**6),
+    value=json_values,
+    how=st.sampled_from(["replace", "delete"]),
+)
 def test_mutated_scenarios_are_valid_or_a_config_error(which, pick, value, how):
     raw = tomllib.loads(SCENARIO_FILES[which].read_text())
     raw = copy.deepcopy(raw)

@@ -32,8 +32,9 @@ def run(cfg, seed, n, links=None):
 
 def quiet(**kw):
     # a box large enough that the analytic truth never leaves it (the volume test sets its own)
-    base = dict(dropout_p_enter=0.0, outlier_p=0.0, volume_size_m=[1e4, 1e4, 10.0],
-                volume_center_m=[0, 0, -5])
+    base = dict(
+        dropout_p_enter=0.0, outlier_p=0.0, volume_size_m=[1e4, 1e4, 10.0], volume_center_m=[0, 0, -5]
+    )
     return MocapConfig.from_mapping({**base, **kw})
 
 
@@ -155,8 +156,9 @@ def test_volume_loss_happens_exactly_outside_the_box():
     saved, P0 = P0, np.array([3.5, 0.3, -0.8])
     try:
         cfg = quiet(latency_s=0.05, jitter_s=0.0, noise_position_m=0.0)
-        cfg = MocapConfig.from_mapping({**cfg.to_mapping(), "volume_size_m": [10.0, 5.45, 1.35],
-                                        "volume_center_m": [0.0, 0.0, -0.75]})
+        cfg = MocapConfig.from_mapping(
+            {**cfg.to_mapping(), "volume_size_m": [10.0, 5.45, 1.35], "volume_center_m": [0.0, 0.0, -0.75]}
+        )
         frames = run(cfg, 0, 600)
     finally:
         P0 = saved
@@ -186,8 +188,13 @@ def test_surface_loss_when_any_link_breaks_the_surface():
 
 
 def test_reason_priority_surface_over_volume_over_dropout():
-    cfg = quiet(dropout_p_enter=1.0, dropout_p_exit=1e-9, volume_center_m=(1e5, 0.0, -5.0), latency_s=0.0,
-                jitter_s=0.0)
+    cfg = quiet(
+        dropout_p_enter=1.0,
+        dropout_p_exit=1e-9,
+        volume_center_m=(1e5, 0.0, -5.0),
+        latency_s=0.0,
+        jitter_s=0.0,
+    )
     m = MocapModel(cfg, 0)
     p, q = truth(0.0)
     m.add_truth(0.0, p, q, np.tile(p, (9, 1)))

@@ -31,16 +31,29 @@ def truth(k):
     if 30 <= k < 35:
         links[8][2] = 0.05  # the head peeks out of the water for 50 ms
     q = [0.0, 0.0, 0.0, 1.0]
-    return Truth(tick=k, position=p, quaternion=q, q=[0.0] * 8, v=[0.2, 0, 0], omega=[0, 0, 0],
-                 qdot=[0.0] * 8, thrust=[0.0] * 12, joint_torque=[0.0] * 8, link_position=links,
-                 link_quaternion=[q] * 9)
+    return Truth(
+        tick=k,
+        position=p,
+        quaternion=q,
+        q=[0.0] * 8,
+        v=[0.2, 0, 0],
+        omega=[0, 0, 0],
+        qdot=[0.0] * 8,
+        thrust=[0.0] * 12,
+        joint_torque=[0.0] * 8,
+        link_position=links,
+        link_quaternion=[q] * 9,
+    )
 
 
 def run_bridge(tmp_path, seed, mocap, ticks=60, mocap_hz=100.0, faults=()):
-    sc = {"scenario": {"name": "t", "mode": "lockstep", "duration_s": (ticks - 1) * 0.01, "seed": seed},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0, "mocap_hz": mocap_hz, "truth_hz": 100.0},
-          "mocap": mocap, "faults": {"events": list(faults)}}
+    sc = {
+        "scenario": {"name": "t", "mode": "lockstep", "duration_s": (ticks - 1) * 0.01, "seed": seed},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0, "mocap_hz": mocap_hz, "truth_hz": 100.0},
+        "mocap": mocap,
+        "faults": {"events": list(faults)},
+    }
     path = tmp_path / f"scenario-{uuid.uuid4().hex[:6]}.json"
     path.write_text(json.dumps(sc))
     run_id = f"t-{uuid.uuid4().hex[:8]}"
@@ -51,8 +64,12 @@ def run_bridge(tmp_path, seed, mocap, ticks=60, mocap_hz=100.0, faults=()):
         out = Outlet(ctl.session, run_id, "plant_emulator", ["plant/truth"])
         sub = PassiveSubscriber(ctl.session, run_id)
         log = open(tmp_path / "node.log", "w+")  # noqa: SIM115
-        proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", run_id],
-                                env={**os.environ, **env_for(node_cfg)}, stdout=log, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", run_id],
+            env={**os.environ, **env_for(node_cfg)},
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
         try:
             ctl.wait_for([NAME], timeout_s=20)
             ctl.start([NAME])
@@ -62,7 +79,7 @@ def run_bridge(tmp_path, seed, mocap, ticks=60, mocap_hz=100.0, faults=()):
                 item = sub.get(timeout_s)
                 while item is not None:
                     key, payload, _ = item
-                    suffix = key[len(keys.run_prefix(run_id)) + 1:]
+                    suffix = key[len(keys.run_prefix(run_id)) + 1 :]
                     if suffix == "mocap/pose":
                         m = decode(MocapPose, payload, key)
                         poses[m.tick] = (m, payload)
@@ -92,8 +109,15 @@ def run_bridge(tmp_path, seed, mocap, ticks=60, mocap_hz=100.0, faults=()):
     return poses
 
 
-LAB = {"latency_s": 0.02, "jitter_s": 0.004, "noise_position_m": 0.001, "noise_orientation_deg": 0.1,
-       "dropout_p_enter": 0.05, "dropout_p_exit": 0.3, "outlier_p": 0.0}
+LAB = {
+    "latency_s": 0.02,
+    "jitter_s": 0.004,
+    "noise_position_m": 0.001,
+    "noise_orientation_deg": 0.1,
+    "dropout_p_enter": 0.05,
+    "dropout_p_exit": 0.3,
+    "outlier_p": 0.0,
+}
 
 
 def test_frames_late_noisy_lost_at_the_surface_and_deterministic(tmp_path):
@@ -141,10 +165,12 @@ def test_rate_below_the_tick_and_scheduled_blackout(tmp_path):
 
 
 def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
-    sc = {"scenario": {"name": "t", "mode": "realtime", "duration_s": 0.8, "seed": 2},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0, "mocap_hz": 50.0, "truth_hz": 100.0},
-          "mocap": {"profile": "ideal", "latency_s": 0.03}}
+    sc = {
+        "scenario": {"name": "t", "mode": "realtime", "duration_s": 0.8, "seed": 2},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0, "mocap_hz": 50.0, "truth_hz": 100.0},
+        "mocap": {"profile": "ideal", "latency_s": 0.03},
+    }
     path = tmp_path / "scenario-rt.json"
     path.write_text(json.dumps(sc))
     run_id = f"t-{uuid.uuid4().hex[:8]}"
@@ -152,12 +178,16 @@ def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
     poses = []
     with Control(run_id, hub) as ctl:
         out = Outlet(ctl.session, run_id, "plant_emulator", ["plant/truth"])
-        sub = PassiveSubscriber(ctl.session, run_id, [keys.key(run_id, "mocap/pose"),
-                                                       keys.key(run_id, "ops/events")])
+        sub = PassiveSubscriber(
+            ctl.session, run_id, [keys.key(run_id, "mocap/pose"), keys.key(run_id, "ops/events")]
+        )
         with open(tmp_path / "rt.log", "w+") as log:
-            proc = subprocess.Popen([sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", run_id],
-                                    env={**os.environ, **env_for(node_cfg)}, stdout=log,
-                                    stderr=subprocess.STDOUT)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", NAME, "--scenario", str(path), "--run-id", run_id],
+                env={**os.environ, **env_for(node_cfg)},
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
             try:
                 ctl.wait_for([NAME], timeout_s=20)
                 start_ns = ctl.start([NAME], delay_s=0.1)
@@ -173,8 +203,11 @@ def test_realtime_frames_are_late_by_the_latency_on_the_wall_clock(tmp_path):
                     time.sleep(0.01)
                 assert proc.wait(timeout=60) == 0
                 # its shutdown counters come after its last frame
-                got = collect(sub, lambda g: any(k.endswith("ops/events") and b'"kind":"info"' in p
-                                                 for k, p, _ in g), what="the bridge's shutdown counters")
+                got = collect(
+                    sub,
+                    lambda g: any(k.endswith("ops/events") and b'"kind":"info"' in p for k, p, _ in g),
+                    what="the bridge's shutdown counters",
+                )
             finally:
                 if proc.poll() is None:
                     proc.kill()
@@ -211,8 +244,9 @@ def test_gate_on_the_previous_truth_gives_identical_frames():
     now = MocapNode(cfg, node_seed(3), tick_hz=100.0)
     now.lag, now.gates = 0, [("plant/truth", 0, 1)]  # the gate-0 behaviour, same config and seed
     assert early.gates == [("plant/truth", -1, 1), ("plant/truth", 0, 2**62)]
-    assert MocapNode(MocapConfig.from_mapping({"profile": "ideal"}), 0, tick_hz=100.0).gates == \
-        [("plant/truth", 0, 1)]  # no latency: truth k is needed for frame k
+    assert MocapNode(MocapConfig.from_mapping({"profile": "ideal"}), 0, tick_hz=100.0).gates == [
+        ("plant/truth", 0, 1)
+    ]  # no latency: truth k is needed for frame k
     assert MocapNode(MocapConfig.from_mapping({**LAB, "latency_s": 0.01}), 0, tick_hz=100.0).lag == 0
     assert MocapNode(cfg, 0, lockstep=False, tick_hz=100.0).lag == 0
 

@@ -15,8 +15,14 @@ from mocap_bridge.config import MocapConfig
 def ref_mul(a, b):
     ax, ay, az, aw = a
     bx, by, bz, bw = b
-    return np.array([aw * bx + bw * ax + ay * bz - az * by, aw * by + bw * ay + az * bx - ax * bz,
-                     aw * bz + bw * az + ax * by - ay * bx, aw * bw - ax * bx - ay * by - az * bz])
+    return np.array(
+        [
+            aw * bx + bw * ax + ay * bz - az * by,
+            aw * by + bw * ay + az * bx - ax * bz,
+            aw * bz + bw * az + ax * by - ay * bx,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
 
 
 def ref_exp(rotvec):
@@ -160,15 +166,18 @@ def test_helpers_equal_the_numpy_formulation_bit_for_bit():
         assert mm._norm4(*x.tolist()) == float(np.linalg.norm(x))
         assert mm._norm3(*x[:3].tolist()) == float(np.linalg.norm(x[:3]))
     for zero in ([0.0, -0.0, 0.0], [-0.0, -0.0, -0.0]):  # first-order branch: the signs of zero carry through
-        assert [math.copysign(1, c) for c in mm.quat_exp(np.array(zero))] == \
-            [math.copysign(1, c) for c in ref_exp(np.array(zero))]
+        assert [math.copysign(1, c) for c in mm.quat_exp(np.array(zero))] == [
+            math.copysign(1, c) for c in ref_exp(np.array(zero))
+        ]
 
 
 def test_a_batch_of_draws_is_the_same_numbers_as_single_draws():
     ss = np.random.SeedSequence(9)
     a, b = np.random.default_rng(ss), np.random.default_rng(ss)
-    assert np.concatenate([a.standard_normal(6) for _ in range(300)]).tolist() == \
-        b.standard_normal(1800).tolist()
+    assert (
+        np.concatenate([a.standard_normal(6) for _ in range(300)]).tolist()
+        == b.standard_normal(1800).tolist()
+    )
     assert [a.random() for _ in range(300)] == b.random(300).tolist()
 
 

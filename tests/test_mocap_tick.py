@@ -30,8 +30,19 @@ def truth(k):
     half = 0.5 * 0.3 * t  # rolling at 0.3 rad/s about x
     q = [math.sin(half), 0.0, 0.0, math.cos(half)]
     links = [[p[0] + 0.6 * (i - 4), p[1], p[2]] for i in range(9)]
-    m = Truth(tick=k, position=p, quaternion=q, q=[0.0] * 8, v=[0.1, 0, 0], omega=[0.3, 0, 0], qdot=[0.0] * 8,
-              thrust=[0.0] * 12, joint_torque=[0.0] * 8, link_position=links, link_quaternion=[q] * 9)
+    m = Truth(
+        tick=k,
+        position=p,
+        quaternion=q,
+        q=[0.0] * 8,
+        v=[0.1, 0, 0],
+        omega=[0.3, 0, 0],
+        qdot=[0.0] * 8,
+        thrust=[0.0] * 12,
+        joint_torque=[0.0] * 8,
+        link_position=links,
+        link_quaternion=[q] * 9,
+    )
     m.header = Header(seq=k, stamp_ns=k * PERIOD_NS, source="plant_emulator")
     return decode(Truth, encode(m))
 

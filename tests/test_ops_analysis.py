@@ -34,8 +34,17 @@ def _hdr(seq: int, tick: int, source: str) -> bm.Header:
     return bm.Header(seq=seq, stamp_ns=round(tick * PERIOD * 1e9), source=source)
 
 
-def write_run(path, run_id="ana", n=N, skip_truth_seq=(), mocap_invalid=(), finish=True,
-              chunk_size=256 * 1024, tasks=False, law="gsta_adaptive"):
+def write_run(
+    path,
+    run_id="ana",
+    n=N,
+    skip_truth_seq=(),
+    mocap_invalid=(),
+    finish=True,
+    chunk_size=256 * 1024,
+    tasks=False,
+    law="gsta_adaptive",
+):
     """A lockstep run of `n` ticks with the known signals above; returns the McapLog (finished or not)."""
     log = McapLog(path, run_id, chunk_size=chunk_size)
     z9 = [0.0] * 8
@@ -52,29 +61,69 @@ def write_run(path, run_id="ana", n=N, skip_truth_seq=(), mocap_invalid=(), fini
         task_error = [e_pos + [phi, 0.0, D_PSI], [2 * x for x in e_pos] + [0.0, 0.0, 2 * D_PSI]]
         task_error = task_error if tasks else []
         seq_truth = k + sum(1 for s in skip_truth_seq if s <= k)  # a publisher that skipped seq numbers
-        truth = bm.Truth(header=_hdr(seq_truth, k, "plant"), tick=k, position=pos,
-                         quaternion=_quat(phi, theta_d, psi_d + D_PSI), q=q, v=[0.0] * 3, omega=[0.0] * 3,
-                         qdot=z9, thrust=[0.0] * M_THR, joint_torque=z9,
-                         link_position=[[0.0, 0.0, -1.0]] * 9, link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * 9)
+        truth = bm.Truth(
+            header=_hdr(seq_truth, k, "plant"),
+            tick=k,
+            position=pos,
+            quaternion=_quat(phi, theta_d, psi_d + D_PSI),
+            q=q,
+            v=[0.0] * 3,
+            omega=[0.0] * 3,
+            qdot=z9,
+            thrust=[0.0] * M_THR,
+            joint_torque=z9,
+            link_position=[[0.0, 0.0, -1.0]] * 9,
+            link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * 9,
+        )
         tel = bm.ControllerTelemetry(
-            header=_hdr(k, k, "controller"), tick=k, law=law, observer="ekf", sigma=[0.0] * 14,
-            k1=[1.0] * 14, k2=[2.0] * 14, position_d=pos_d, quaternion_d=_quat(0.0, theta_d, psi_d), q_d=q_d,
-            zeta_d=[0.0] * 14, position_hat=pos, quaternion_hat=[0.0, 0.0, 0.0, 1.0], q_hat=q,
-            zeta_hat=[0.0] * 14, tau=[0.0] * 14, wrench_error=[0.0] * 6, task_error=task_error,
+            header=_hdr(k, k, "controller"),
+            tick=k,
+            law=law,
+            observer="ekf",
+            sigma=[0.0] * 14,
+            k1=[1.0] * 14,
+            k2=[2.0] * 14,
+            position_d=pos_d,
+            quaternion_d=_quat(0.0, theta_d, psi_d),
+            q_d=q_d,
+            zeta_d=[0.0] * 14,
+            position_hat=pos,
+            quaternion_hat=[0.0, 0.0, 0.0, 1.0],
+            q_hat=q,
+            zeta_hat=[0.0] * 14,
+            tau=[0.0] * 14,
+            wrench_error=[0.0] * 6,
+            task_error=task_error,
             compute_ns=100_000 + 1000 * (k % 10),
-            budget_ns=10_000_000, deadline_misses=0, input_age_ns={"mocap/pose": 5_000_000})
+            budget_ns=10_000_000,
+            deadline_misses=0,
+            input_age_ns={"mocap/pose": 5_000_000},
+        )
         thrust = [0.0] * M_THR
         thrust[0], thrust[1] = F_AMP * math.sin(W_THR * t), F_CONST
         torque = list(z9)
         torque[2] = T_Q
-        des = bm.Desired(header=_hdr(k, k, "controller"), tick=k, thrust=thrust, joint_torque=torque,
-                         joint_reference=z9)
-        mocap = bm.MocapPose(header=_hdr(k, k, "mocap"), tick=k, frame=k, sample_ns=round(t * 1e9),
-                             valid=k not in mocap_invalid, position=pos, quaternion=[0.0, 0.0, 0.0, 1.0],
-                             reason="dropout" if k in mocap_invalid else "")
+        des = bm.Desired(
+            header=_hdr(k, k, "controller"), tick=k, thrust=thrust, joint_torque=torque, joint_reference=z9
+        )
+        mocap = bm.MocapPose(
+            header=_hdr(k, k, "mocap"),
+            tick=k,
+            frame=k,
+            sample_ns=round(t * 1e9),
+            valid=k not in mocap_invalid,
+            position=pos,
+            quaternion=[0.0, 0.0, 0.0, 1.0],
+            reason="dropout" if k in mocap_invalid else "",
+        )
         clock = bm.ClockTick(header=_hdr(k, k, "plant"), tick=k, sim_ns=round(t * 1e9))
-        for suffix, msg in (("clock", clock), ("plant/truth", truth), ("mocap/pose", mocap),
-                            ("controller/telemetry", tel), ("controller/desired", des)):
+        for suffix, msg in (
+            ("clock", clock),
+            ("plant/truth", truth),
+            ("mocap/pose", mocap),
+            ("controller/telemetry", tel),
+            ("controller/desired", des),
+        ):
             log.write(keys.key(run_id, suffix), codec.encode(msg), recv_ns=k)
     if finish:
         log.finish()
@@ -93,9 +142,19 @@ def _by_hand() -> dict:
     amp = 2 * F_AMP / h * math.sin(W_THR * h / 2)
     wrap_term = (F_AMP * (math.sin(W_THR * h * N) - math.sin(W_THR * h * (N - 1))) / h) ** 2
     rate_rms = math.sqrt((N * amp**2 / 2 - wrap_term) / ((N - 1) * M_THR))
-    return {"pos_rmse": pos_rmse, "pos_max": max(A_X, abs(C_Z)), "ori_rmse": ori_rmse, "ori_max": D_PSI,
-            "q_rmse": q_rmse, "q_max": B_Q, "thr_rms": thr_rms, "thr_max": F_AMP, "thr_rate_rms": rate_rms,
-            "tq_rms": math.sqrt(T_Q**2 / 8), "tq_rate_rms": 0.0}
+    return {
+        "pos_rmse": pos_rmse,
+        "pos_max": max(A_X, abs(C_Z)),
+        "ori_rmse": ori_rmse,
+        "ori_max": D_PSI,
+        "q_rmse": q_rmse,
+        "q_max": B_Q,
+        "thr_rms": thr_rms,
+        "thr_max": F_AMP,
+        "thr_rate_rms": rate_rms,
+        "tq_rms": math.sqrt(T_Q**2 / 8),
+        "tq_rate_rms": 0.0,
+    }
 
 
 def test_exact_rmse_max_and_rms_from_known_signals(tmp_path):
@@ -142,8 +201,9 @@ def test_integrity_sequence_gaps_mocap_and_timing(tmp_path):
     assert (mo["frames"], mo["valid"], mo["longest_outage_frames"]) == (N, N - len(invalid), 7)
     assert mo["reasons"] == {"dropout": len(invalid)}
     c = m["timing"]["compute_ms"]
-    assert c["max"] == pytest.approx(0.109) and c["p50"] == pytest.approx(np.percentile(
-        [0.1 + 0.001 * (k % 10) for k in range(N)], 50))
+    assert c["max"] == pytest.approx(0.109) and c["p50"] == pytest.approx(
+        np.percentile([0.1 + 0.001 * (k % 10) for k in range(N)], 50)
+    )
     assert m["timing"]["input_age_ms"]["mocap/pose"]["p99"] == pytest.approx(5.0)
     assert m["recorder"]["recorder.summary"]["gaps"] == "3"  # the recorder counted the same gaps
 
@@ -171,8 +231,9 @@ def test_main_writes_metrics_report_and_compares_with_the_thesis(tmp_path, capsy
         (tmp_path / name).mkdir()
         write_run(tmp_path / name / "run.mcap", run_id=name)
     out = tmp_path / "cmp.md"
-    rc = an.main([str(tmp_path / "a"), str(tmp_path / "b"), "--thesis", "6.7", "--thesis", "6.8",
-                  "--out", str(out)])
+    rc = an.main(
+        [str(tmp_path / "a"), str(tmp_path / "b"), "--thesis", "6.7", "--thesis", "6.8", "--out", str(out)]
+    )
     assert rc == 0
     text = capsys.readouterr().out
     metrics = json.loads((tmp_path / "a" / "metrics.json").read_text())
@@ -227,15 +288,37 @@ def test_ops_run_with_rerun_save_gives_mcap_rrd_and_a_report_that_reanalysis_rep
     rerun = str(Path(sys.executable).with_name("rerun"))
     subprocess.run([rerun, "analytics", "disable"], env=env, check=True, capture_output=True, timeout=60)
     # the scenario after `--rerun save` is the scenario, not the .rrd's name (issue 11)
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--duration", "2", "--out", str(tmp_path / "runs"),
-                        "--quiet", "--rerun", "save", "inspection_2020_short"],
-                       env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--duration",
+            "2",
+            "--out",
+            str(tmp_path / "runs"),
+            "--quiet",
+            "--rerun",
+            "save",
+            "inspection_2020_short",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next((tmp_path / "runs").iterdir())
     assert run_dir.name.startswith("inspection_2020_short-") and not Path("inspection_2020_short").exists()
     assert (run_dir / "run.mcap").stat().st_size > 0
-    v = subprocess.run([rerun, "rrd", "verify", str(run_dir / "run.rrd")], env=env, capture_output=True,
-                       text=True, timeout=120)
+    v = subprocess.run(
+        [rerun, "rrd", "verify", str(run_dir / "run.rrd")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert v.returncode == 0, v.stderr
     for png in ("states.png", "errors.png", "inputs.png", "sigma.png", "timing.png"):
         assert (run_dir / "report" / png).stat().st_size > 1000

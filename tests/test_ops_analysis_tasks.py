@@ -33,8 +33,11 @@ def _configs(k):
     q_d = np.array([0.6, 0.0, 0.6, 0.0, 0.6, 0.0, 0.6, 0.0]) if k < N // 2 else np.full(8, 0.2)
     x_d = np.r_[1.0 + 0.1 * t, -0.5, -1.0, _quat(0.0, 0.05, 0.3 + 0.1 * t), q_d]
     q = q_d + 0.05 * np.sin(2 * math.pi * t + np.arange(8))
-    x = np.r_[x_d[:3] + [0.02 * math.sin(2 * math.pi * t), 0.01, -0.005],
-              _quat(0.03 * math.cos(4 * math.pi * t), 0.07, 0.32 + 0.1 * t), q]
+    x = np.r_[
+        x_d[:3] + [0.02 * math.sin(2 * math.pi * t), 0.01, -0.005],
+        _quat(0.03 * math.cos(4 * math.pi * t), 0.07, 0.32 + 0.1 * t),
+        q,
+    ]
     return x, x_d
 
 
@@ -47,16 +50,44 @@ def _write(path, plant_name, base_link, wrong_task_error):
         x, x_d = _configs(k)
         p, R = vehicle.link_poses(plant, pdata, x)
         lq = [Rotation.from_matrix(r).as_quat().tolist() for r in R]
-        truth = bm.Truth(header=_hdr(k, "plant"), tick=k, position=x[:3].tolist(), quaternion=x[3:7].tolist(),
-                         q=x[7:].tolist(), v=[0.0] * 3, omega=[0.0] * 3, qdot=z, thrust=[0.0] * 12,
-                         joint_torque=z, link_position=p.tolist(), link_quaternion=lq)
+        truth = bm.Truth(
+            header=_hdr(k, "plant"),
+            tick=k,
+            position=x[:3].tolist(),
+            quaternion=x[3:7].tolist(),
+            q=x[7:].tolist(),
+            v=[0.0] * 3,
+            omega=[0.0] * 3,
+            qdot=z,
+            thrust=[0.0] * 12,
+            joint_torque=z,
+            link_position=p.tolist(),
+            link_quaternion=lq,
+        )
         tel = bm.ControllerTelemetry(
-            header=_hdr(k, "controller"), tick=k, law="gsta_adaptive", observer="ekf", sigma=[0.0] * 14,
-            k1=[], k2=[], position_d=x_d[:3].tolist(), quaternion_d=x_d[3:7].tolist(), q_d=x_d[7:].tolist(),
-            zeta_d=[0.0] * 14, position_hat=x[:3].tolist(), quaternion_hat=x[3:7].tolist(),
-            q_hat=x[7:].tolist(), zeta_hat=[0.0] * 14, tau=[0.0] * 14, wrench_error=[0.0] * 6,
-            task_error=wrong_task_error, compute_ns=1000, budget_ns=10_000_000, deadline_misses=0,
-            input_age_ns={})
+            header=_hdr(k, "controller"),
+            tick=k,
+            law="gsta_adaptive",
+            observer="ekf",
+            sigma=[0.0] * 14,
+            k1=[],
+            k2=[],
+            position_d=x_d[:3].tolist(),
+            quaternion_d=x_d[3:7].tolist(),
+            q_d=x_d[7:].tolist(),
+            zeta_d=[0.0] * 14,
+            position_hat=x[:3].tolist(),
+            quaternion_hat=x[3:7].tolist(),
+            q_hat=x[7:].tolist(),
+            zeta_hat=[0.0] * 14,
+            tau=[0.0] * 14,
+            wrench_error=[0.0] * 6,
+            task_error=wrong_task_error,
+            compute_ns=1000,
+            budget_ns=10_000_000,
+            deadline_misses=0,
+            input_age_ns={},
+        )
         for suffix, msg in (("plant/truth", truth), ("controller/telemetry", tel)):
             log.write(keys.key("tasks", suffix), codec.encode(msg), recv_ns=k)
     log.finish()
@@ -78,15 +109,20 @@ def _expected(model_name, plant_name, base_link):
         (pf_d, Rf_d), (pb_d, Rb_d) = vehicle.end_poses(nominal, nd_, x_d)
         p, R = vehicle.link_poses(plant, pd_, x)
         p_d, R_d = vehicle.link_poses(nominal, nd_, x_d)
-        for name, a, b in (("front", (pf, Rf), (pf_d, Rf_d)), ("back", (pb, Rb), (pb_d, Rb_d)),
-                           ("centre", (p[4], R[4]), (p_d[4], R_d[4]))):
+        for name, a, b in (
+            ("front", (pf, Rf), (pf_d, Rf_d)),
+            ("back", (pb, Rb), (pb_d, Rb_d)),
+            ("centre", (p[4], R[4]), (p_d[4], R_d[4])),
+        ):
             out[name].append(np.r_[a[0] - b[0], an.wrap(_euler(a[1]) - _euler(b[1]))])
     return {k: np.asarray(v) for k, v in out.items()}
 
 
 def _sc(tasks, model, plant="", base_link=5):
-    return {"controller": {"reference": "srmtp", "tasks": tasks},
-            "vehicle": {"model": model, "base_link": base_link, "plant_model": plant}}
+    return {
+        "controller": {"reference": "srmtp", "tasks": tasks},
+        "vehicle": {"model": model, "base_link": base_link, "plant_model": plant},
+    }
 
 
 def test_front_and_back_pose_metrics_come_from_the_logged_link_poses(tmp_path):
@@ -144,12 +180,33 @@ def test_rig_run_truth_task_errors_agree_with_the_controller_given_the_true_stat
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2020",
-                        "--observer", "truth-velocity", "--duration", "6",
-                        "--set", "reference.times_s=[0.0, 0.5]",
-                        "--set", "reference.x_m=[0.0, 0.2]", "--set", "reference.roll_deg=[0.0, 8.0]",
-                        "--set", "reference.omega_rad_s=1.0", "--out", str(tmp_path / "runs"), "--quiet"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "task_priority_2020",
+            "--observer",
+            "truth-velocity",
+            "--duration",
+            "6",
+            "--set",
+            "reference.times_s=[0.0, 0.5]",
+            "--set",
+            "reference.x_m=[0.0, 0.2]",
+            "--set",
+            "reference.roll_deg=[0.0, 8.0]",
+            "--set",
+            "reference.omega_rad_s=1.0",
+            "--out",
+            str(tmp_path / "runs"),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next((tmp_path / "runs").iterdir())
     tr = json.loads((run_dir / "metrics.json").read_text())["tracking"]

@@ -17,8 +17,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def ops(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "ops", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "ops", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
 
 
 def test_rerun_takes_one_word_so_the_scenario_after_it_stays_the_scenario():
@@ -26,7 +31,10 @@ def test_rerun_takes_one_word_so_the_scenario_after_it_stays_the_scenario():
     assert args.scenario == "inspection_2020" and cli._rerun(args.rerun) == ("save", "")
     args = cli.parser().parse_args(["run", "inspection_2020", "--rerun", "save=/tmp/x.rrd"])
     assert cli._rerun(args.rerun) == ("save", "/tmp/x.rrd")
-    assert cli._rerun("connect=rerun+http://127.0.0.1:9876/proxy") == ("connect", "rerun+http://127.0.0.1:9876/proxy")
+    assert cli._rerun("connect=rerun+http://127.0.0.1:9876/proxy") == (
+        "connect",
+        "rerun+http://127.0.0.1:9876/proxy",
+    )
     for bad in ("save=", "spawn=a", "keep"):
         with pytest.raises(cli.ConfigError, match="--rerun"):
             cli._rerun(bad)
@@ -36,9 +44,11 @@ def test_rerun_takes_one_word_so_the_scenario_after_it_stays_the_scenario():
 def bad_logs(tmp_path):
     (tmp_path / "text.mcap").write_text("not a log\n")
     _foreign(tmp_path / "foreign.mcap")
-    return {"missing": (tmp_path / "missing.mcap", "no such file"),
-            "not mcap": (tmp_path / "text.mcap", "not an MCAP file"),
-            "foreign": (tmp_path / "foreign.mcap", "not a log of this rig")}
+    return {
+        "missing": (tmp_path / "missing.mcap", "no such file"),
+        "not mcap": (tmp_path / "text.mcap", "not an MCAP file"),
+        "foreign": (tmp_path / "foreign.mcap", "not a log of this rig"),
+    }
 
 
 @pytest.mark.parametrize("command", ["analyze", "replay"])
@@ -51,8 +61,15 @@ def test_analyze_and_replay_of_a_missing_foreign_or_non_mcap_file_exit_2(bad_log
 
 
 def test_monitor_of_a_mistyped_or_finished_run_exits_2(tmp_path):
-    r = ops("monitor", "no_such_run-20260101-000000-abcd", "--runs", tmp_path, "--rerun",
-            f"save={tmp_path / 'm.rrd'}", timeout=60)
+    r = ops(
+        "monitor",
+        "no_such_run-20260101-000000-abcd",
+        "--runs",
+        tmp_path,
+        "--rerun",
+        f"save={tmp_path / 'm.rrd'}",
+        timeout=60,
+    )
     assert r.returncode == 2 and "is not live" in r.stderr, r.stderr
     finished = tmp_path / "done-20260101-000000-abcd"
     finished.mkdir()

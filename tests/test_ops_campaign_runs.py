@@ -71,8 +71,14 @@ def local(tmp_path_factory):
     argv = [sys.executable, "-m", "ops", "campaign", str(f), "--workers", "2", "--out", str(out)]
     runs = out / "tiny" / campaign.RUNS
     # SIGINT as from a terminal's Ctrl-C, whatever this test process inherited (a background job ignores it)
-    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    p = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     end = time.monotonic() + 150
     while not _completed(runs) and time.monotonic() < end and p.poll() is None:
         time.sleep(0.1)

@@ -27,24 +27,51 @@ def test_the_issues_case_a_law_override_drops_the_gains_of_the_files_law():
 
 
 def test_a_gain_the_law_does_not_have_fails_check_as_it_would_fail_the_controller():
-    s = sc.load("inspection_2020_lab", {"controller.law": "sta_adaptive",
-                                        "controller.gains": {"k1_max": [1.0] * 14}})
+    s = sc.load(
+        "inspection_2020_lab", {"controller.law": "sta_adaptive", "controller.gains": {"k1_max": [1.0] * 14}}
+    )
     with pytest.raises(ConfigError, match=r"controller\.gains\.k1_max: not a gain of sta_adaptive"):
         sc.check_processes(s)
-    r = subprocess.run([sys.executable, "-m", "ops", "check", "inspection_2020_lab", "--controller",
-                        "sta_adaptive", "--set", "controller.gains={k1_max=[1.0]}"],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "check",
+            "inspection_2020_lab",
+            "--controller",
+            "sta_adaptive",
+            "--set",
+            "controller.gains={k1_max=[1.0]}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert r.returncode == 2 and "controller.gains.k1_max: not a gain of sta_adaptive" in r.stderr
 
 
-@pytest.mark.parametrize("scenario,fault,message", [
-    ("inspection_2020_short", {"kind": "thruster_failure", "at_s": 1.0, "index": 40},
-     r"faults\.events\[0\]\.index: thruster 40 does not exist \(the vehicle has \d+ thrusters"),
-    ("inspection_2020_short", {"kind": "joint_failure", "at_s": 1.0, "index": 30},
-     r"faults\.events\[0\]\.index: joint 30 does not exist"),
-    ("c_shape_2016", {"kind": "joint_failure", "at_s": 1.0, "index": 2},
-     r"faults\.events\[0\]\.kind: joint_failure cannot act on position-mode joints"),
-])
+@pytest.mark.parametrize(
+    "scenario,fault,message",
+    [
+        (
+            "inspection_2020_short",
+            {"kind": "thruster_failure", "at_s": 1.0, "index": 40},
+            r"faults\.events\[0\]\.index: thruster 40 does not exist \(the vehicle has \d+ thrusters",
+        ),
+        (
+            "inspection_2020_short",
+            {"kind": "joint_failure", "at_s": 1.0, "index": 30},
+            r"faults\.events\[0\]\.index: joint 30 does not exist",
+        ),
+        (
+            "c_shape_2016",
+            {"kind": "joint_failure", "at_s": 1.0, "index": 2},
+            r"faults\.events\[0\]\.kind: joint_failure cannot act on position-mode joints",
+        ),
+    ],
+)
 def test_faults_that_cannot_act_are_refused_by_name(scenario, fault, message):
     s = sc.load(scenario, {"faults.events": [fault]})
     with pytest.raises(ConfigError, match=message):
@@ -52,6 +79,13 @@ def test_faults_that_cannot_act_are_refused_by_name(scenario, fault, message):
 
 
 def test_faults_that_can_act_pass():
-    s = sc.load("inspection_2020_short", {"faults.events": [
-        {"kind": "thruster_failure", "at_s": 1.0, "index": 0}, {"kind": "joint_failure", "at_s": 1.0, "index": 0}]})
+    s = sc.load(
+        "inspection_2020_short",
+        {
+            "faults.events": [
+                {"kind": "thruster_failure", "at_s": 1.0, "index": 0},
+                {"kind": "joint_failure", "at_s": 1.0, "index": 0},
+            ]
+        },
+    )
     sc.check_processes(s)

@@ -19,6 +19,8 @@ from ops import scenario as sc
 from ops.recorder import read_messages
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
 def ops(*args, timeout=120, cwd=ROOT):
     return subprocess.run(
         [sys.executable, "-m", "ops", *map(str, args)],

@@ -50,15 +50,27 @@ def test_analyze_json_is_the_metrics_of_each_run(capsys, tmp_path):
     assert [r["run"] for r in got["runs"]] == [str(tmp_path / "a"), str(tmp_path / "b")]
     for r in got["runs"]:  # the same numbers as metrics.json, which analyze wrote beside the log
         assert r["metrics"] == json.loads((tmp_path / r["run"] / "metrics.json").read_text())
-    assert got["runs"][1]["metrics"]["integrity"]["matched_samples"] > got["runs"][0]["metrics"]["integrity"][
-        "matched_samples"]
+    assert (
+        got["runs"][1]["metrics"]["integrity"]["matched_samples"]
+        > got["runs"][0]["metrics"]["integrity"]["matched_samples"]
+    )
     assert "|" in got["comparison_markdown"]  # two runs: a comparison table
     assert cli.main(["analyze", str(tmp_path / "none"), "--json"]) == 2
 
 
-@pytest.mark.parametrize("name,law", [("AGSTA", "gsta_adaptive"), ("agsta", "gsta_adaptive"),
-                                      ("STA", "sta_adaptive"), ("Gsta", "gsta"), ("PID", "pid"),
-                                      ("smc", "smc"), ("FL", "fl"), ("gsta_adaptive", "gsta_adaptive")])
+@pytest.mark.parametrize(
+    "name,law",
+    [
+        ("AGSTA", "gsta_adaptive"),
+        ("agsta", "gsta_adaptive"),
+        ("STA", "sta_adaptive"),
+        ("Gsta", "gsta"),
+        ("PID", "pid"),
+        ("smc", "smc"),
+        ("FL", "fl"),
+        ("gsta_adaptive", "gsta_adaptive"),
+    ],
+)
 def test_thesis_abbreviations_name_the_laws(name, law):
     assert canonical_law(name) == law
     assert ControllerConfig.from_mapping({"law": name, "preset": ""}).law == law

@@ -45,9 +45,14 @@ def test_rosbags_reads_every_topic_with_its_ros2_type(exported):
     log, out = exported
     types, got = _read(out)
     pose = "geometry_msgs/msg/PoseStamped"
-    assert types == {"/tf": "tf2_msgs/msg/TFMessage", "/joint_states": "sensor_msgs/msg/JointState",
-                     "/base_pose": pose, "/mocap/pose": pose, "/reference/pose": pose,
-                     "/base_wrench": "geometry_msgs/msg/WrenchStamped"}
+    assert types == {
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/base_pose": pose,
+        "/mocap/pose": pose,
+        "/reference/pose": pose,
+        "/base_wrench": "geometry_msgs/msg/WrenchStamped",
+    }
     n = len(log.get("plant/truth"))
     assert n == 40 and len(got["/tf"]) == len(got["/joint_states"]) == len(got["/base_pose"]) == n
     assert len(got["/mocap/pose"]) == sum(1 for m in log.get("mocap/pose") if m["valid"]) == 36
@@ -58,8 +63,9 @@ def test_rosbags_reads_every_topic_with_its_ros2_type(exported):
 def test_values_are_the_rig_log_s(exported):
     log, out = exported
     _, got = _read(out)
-    for truth, (t, tf), (_, js), (_, pose) in zip(log.get("plant/truth"), got["/tf"], got["/joint_states"],
-                                                   got["/base_pose"], strict=True):
+    for truth, (t, tf), (_, js), (_, pose) in zip(
+        log.get("plant/truth"), got["/tf"], got["/joint_states"], got["/base_pose"], strict=True
+    ):
         stamp = truth["header"]["stamp_ns"]
         assert t == stamp and _ns(tf.transforms[0].header) == stamp and _ns(js.header) == stamp
         assert [x.child_frame_id for x in tf.transforms] == [f"link{i}" for i in range(1, 10)]
@@ -77,8 +83,14 @@ def test_values_are_the_rig_log_s(exported):
     tels = log.get("controller/telemetry")
     for tel, (_, w), (_, ref) in zip(tels, got["/base_wrench"], got["/reference/pose"], strict=True):
         assert w.header.frame_id == "link5"  # the 2020 robot's base link, in whose frame tau is
-        assert [w.wrench.force.x, w.wrench.force.y, w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y,
-                w.wrench.torque.z] == tel["tau"][:6]
+        assert [
+            w.wrench.force.x,
+            w.wrench.force.y,
+            w.wrench.force.z,
+            w.wrench.torque.x,
+            w.wrench.torque.y,
+            w.wrench.torque.z,
+        ] == tel["tau"][:6]
         assert [ref.pose.position.x, ref.pose.position.y, ref.pose.position.z] == tel["position_d"]
     valid = [m for m in log.get("mocap/pose") if m["valid"]]
     assert [_ns(p.header) for _, p in got["/mocap/pose"]] == [m["sample_ns"] for m in valid]

@@ -50,8 +50,9 @@ def test_channels_have_foxglove_schemas_and_every_message_validates(plant_log):
             assert (schema.name, schema.encoding, channel.message_encoding) == (name, "jsonschema", "json")
             jsonschema.validate(json.loads(message.data), json.loads(schema.data))
     with pytest.raises(jsonschema.ValidationError):  # the schema does check: a rotation without w fails
-        bad = msgspec.to_builtins(fx.frame_transforms({"link_position": [[0, 0, 0]],
-                                                       "link_quaternion": [[0, 0, 0, 1]]}, 0))
+        bad = msgspec.to_builtins(
+            fx.frame_transforms({"link_position": [[0, 0, 0]], "link_quaternion": [[0, 0, 0, 1]]}, 0)
+        )
         del bad["transforms"][0]["rotation"]["w"]
         jsonschema.validate(bad, fx.SCHEMAS["foxglove.FrameTransforms"])
 
@@ -114,7 +115,7 @@ def test_layout_names_only_topics_a_log_has(plant_log):
     _, _, by_topic = plant_log
     layout = json.loads(LAYOUT.read_text())
     text = json.dumps(layout)
-    named = {t for t in set(by_topic) if f'"{t}' in text or f'{t}.' in text}
+    named = {t for t in set(by_topic) if f'"{t}' in text or f"{t}." in text}
     assert {fx.TRANSFORMS_TOPIC, fx.SCENE_TOPIC, "/plant/truth"} <= named
     import re
 
@@ -132,9 +133,24 @@ def test_a_real_run_s_log_carries_the_foxglove_channels_the_scenario_and_its_sta
 
     from ops.recorder import read_attachment, read_messages
 
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "inspection_2020_short", "--duration", "1",
-                        "--out", str(tmp_path), "--no-report", "--quiet"], capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "inspection_2020_short",
+            "--duration",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--no-report",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = next(tmp_path.iterdir())
     log = run_dir / "run.mcap"
@@ -159,8 +175,9 @@ def test_deferred_foxglove_messages_wait_for_an_idle_recorder(tmp_path, monkeypa
     from tests.test_ops_recorder import tick_messages
 
     def run(path, n):
-        log = recorder.McapLog(path, "d1", foxglove=fx.FoxgloveScene(Geometry.from_name("eelume_2020")),
-                               defer_derived=True)
+        log = recorder.McapLog(
+            path, "d1", foxglove=fx.FoxgloveScene(Geometry.from_name("eelume_2020")), defer_derived=True
+        )
         for k in range(n):
             for suffix, msg in tick_messages(k):
                 log.write(keys.key("d1", suffix), codec.encode(msg))

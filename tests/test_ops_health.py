@@ -25,9 +25,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def _driver(log, run_id, n, saturated_from=None):
     for k in range(n):
         u = 100.0 if saturated_from is not None and k >= saturated_from else 10.0
-        cmd = bm.DriverCommand(header=_hdr(k, k, "thruster_driver"), tick=k, thruster_command=[u] + [0.0] * 9,
-                               joint_torque=[0.0] * 8, joint_reference=[0.0] * 8, armed=True, watchdog=False,
-                               desired_age_ns=0)
+        cmd = bm.DriverCommand(
+            header=_hdr(k, k, "thruster_driver"),
+            tick=k,
+            thruster_command=[u] + [0.0] * 9,
+            joint_torque=[0.0] * 8,
+            joint_reference=[0.0] * 8,
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
         log.write(keys.key(run_id, "driver/command"), codec.encode(cmd), log_ns=k)
 
 
@@ -43,11 +50,23 @@ def test_saturation_volume_exit_and_refused_inputs_make_it_degraded_with_first_i
     log = write_run(tmp_path / "run.mcap", n=200, finish=False, mocap_invalid=())
     _driver(log, "ana", 200, saturated_from=120)  # 40 % of the ticks at +100
     for k in (150, 151):
-        m = bm.MocapPose(header=_hdr(500 + k, k, "mocap"), tick=k, frame=k, sample_ns=round(k * PERIOD * 1e9),
-                         valid=False, position=[0.0] * 3, quaternion=[0.0, 0.0, 0.0, 1.0], reason="volume")
+        m = bm.MocapPose(
+            header=_hdr(500 + k, k, "mocap"),
+            tick=k,
+            frame=k,
+            sample_ns=round(k * PERIOD * 1e9),
+            valid=False,
+            position=[0.0] * 3,
+            quaternion=[0.0, 0.0, 0.0, 1.0],
+            reason="volume",
+        )
         log.write(keys.key("ana", "mocap/pose"), codec.encode(m), log_ns=k)
-    perf = bm.OpsEvent(header=_hdr(0, 199, "controller"), kind="info", node="controller",
-                       text=json.dumps({"ticks": 200, "malformed": 3}))
+    perf = bm.OpsEvent(
+        header=_hdr(0, 199, "controller"),
+        kind="info",
+        node="controller",
+        text=json.dumps({"ticks": 200, "malformed": 3}),
+    )
     log.write(keys.key("ana", "ops/events"), codec.encode(perf), log_ns=199)
     log.finish()
     h = an.health(an.read_mcap(tmp_path / "run.mcap"))
@@ -83,12 +102,30 @@ def test_a_real_run_with_refused_inputs_is_degraded_and_strict_exits_1(tmp_path)
     from bus.config import from_mapping
     from bus.session import BusConfig, open_session
 
-    proc = subprocess.Popen([sys.executable, "-m", "ops", "run", "--duration", "4", "--out", str(tmp_path),
-                             "--quiet", "--strict"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=ROOT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--duration",
+            "4",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+            "--strict",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
     try:
         end = time.monotonic() + 120
-        while not list(tmp_path.glob("*/run.mcap")) or list(tmp_path.glob("*/run.mcap"))[0].stat().st_size < 5000:
+        while (
+            not list(tmp_path.glob("*/run.mcap"))
+            or list(tmp_path.glob("*/run.mcap"))[0].stat().st_size < 5000
+        ):
             assert proc.poll() is None and time.monotonic() < end, proc.communicate()
             time.sleep(0.05)
         run_dir = next(tmp_path.glob("*/bus.json")).parent

@@ -115,9 +115,16 @@ def test_lab_profile_with_faults_records_the_zenoh_rigs_bytes(tmp_path):
 def test_rates_that_divide_the_tick_and_a_command_delay(tmp_path):
     """Sensors and mocap at 50 Hz on the 100 Hz tick (the controller gates on them every other tick) and
     scenario.command_delay_ticks = 1: the same bytes on both transports."""
-    runs = both(tmp_path, "inspection_2020_short", {
-        "scenario.duration_s": 2.0, "rates.sensors_hz": 50.0, "rates.mocap_hz": 50.0,
-        "scenario.command_delay_ticks": 1})
+    runs = both(
+        tmp_path,
+        "inspection_2020_short",
+        {
+            "scenario.duration_s": 2.0,
+            "rates.sensors_hz": 50.0,
+            "rates.mocap_hz": 50.0,
+            "scenario.command_delay_ticks": 1,
+        },
+    )
     (z, _), (i, _) = runs["zenoh"], runs["inproc"]
     assert len(i["robot/sensors"]) == len(i["mocap/pose"]) == 101 and len(i["clock"]) == 201
     for suffix in DATA_TOPICS:
@@ -132,8 +139,12 @@ def test_rates_that_divide_the_tick_and_a_command_delay(tmp_path):
 
 
 def _short(**over):
-    return {"scenario": {"name": "inproc_unit", "duration_s": 1.0, "seed": 3},
-            "plant": {"profile": "lab"}, "mocap": {"profile": "lab"}, **over}
+    return {
+        "scenario": {"name": "inproc_unit", "duration_s": 1.0, "seed": 3},
+        "plant": {"profile": "lab"},
+        "mocap": {"profile": "lab"},
+        **over,
+    }
 
 
 def _encoded(res, suffix):
@@ -146,14 +157,19 @@ def test_a_short_pause_changes_nothing_and_a_long_one_is_a_stall():
     """pause (SIGSTOP in the Zenoh rig) of the controller: shorter than bus.lockstep_timeout_s, the chain
     waits and the run is the same; longer, the driver that waits on it reports the stall and the run fails."""
     plain = inproc.run(_short())
-    paused = inproc.run(_short(faults={"events": [
-        {"kind": "pause", "node": "controller", "at_s": 0.5, "duration_s": 0.2}]}))
+    paused = inproc.run(
+        _short(faults={"events": [{"kind": "pause", "node": "controller", "at_s": 0.5, "duration_s": 0.2}]})
+    )
     assert plain.outcome.ok and paused.outcome.ok
     assert paused.outcome.wall_time_s > 0.2
     for suffix in ("plant/truth", "mocap/pose", "controller/desired", "driver/command"):
         assert _encoded(plain, suffix) == _encoded(paused, suffix), suffix
-    stalled = inproc.run(_short(bus={"lockstep_timeout_s": 0.1}, faults={"events": [
-        {"kind": "pause", "node": "controller", "at_s": 0.5, "duration_s": 0.3}]}))
+    stalled = inproc.run(
+        _short(
+            bus={"lockstep_timeout_s": 0.1},
+            faults={"events": [{"kind": "pause", "node": "controller", "at_s": 0.5, "duration_s": 0.3}]},
+        )
+    )
     o = stalled.outcome
     assert not o.ok and o.failed_node == "thruster_driver"
     assert "stall" in o.reason and "controller" in o.reason
@@ -163,8 +179,9 @@ def test_a_short_pause_changes_nothing_and_a_long_one_is_a_stall():
 
 
 def test_kill_ends_the_run_failed_naming_the_node(tmp_path):
-    res = inproc.run(_short(faults={"events": [{"kind": "kill", "node": "mocap_bridge", "at_s": 0.3}]}),
-                     out_dir=tmp_path)
+    res = inproc.run(
+        _short(faults={"events": [{"kind": "kill", "node": "mocap_bridge", "at_s": 0.3}]}), out_dir=tmp_path
+    )
     o = res.outcome
     assert not o.ok and o.failed_node == "mocap_bridge" and "killed" in o.reason
     assert len(res.messages["plant/truth"]) == 30  # ticks 0..29 ran, tick 30 (0.3 s) did not
@@ -178,8 +195,9 @@ def test_a_node_error_fails_the_run_naming_the_node():
     with the error on ops/events under the node's name, as the Zenoh rig's runner reports it."""
     sc = scenarios.validate(_short())
     events = []
-    rig = inproc.build(sc.resolved(), "unit-error", tap=lambda s, m: events.append(m) if s == "ops/events"
-                       else None)
+    rig = inproc.build(
+        sc.resolved(), "unit-error", tap=lambda s, m: events.append(m) if s == "ops/events" else None
+    )
     node = rig.runners["controller"].node
     real = node.on_tick
 
@@ -209,8 +227,20 @@ def test_realtime_is_refused_by_name():
 def test_ops_run_transport_inproc(tmp_path):
     """`ops run --transport inproc` as a real process: exit 0, the run directory on stdout's last line with
     the MCAP, the status, the analysis; realtime with inproc exits 2 naming the key, before anything runs."""
-    cmd = [sys.executable, "-m", "ops", "run", "inspection_2020_short", "--transport", "inproc",
-           "--duration", "0.5", "--out", str(tmp_path), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "ops",
+        "run",
+        "inspection_2020_short",
+        "--transport",
+        "inproc",
+        "--duration",
+        "0.5",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert p.returncode == 0, p.stderr
     run_dir = Path(p.stdout.strip().splitlines()[-1])
@@ -218,8 +248,13 @@ def test_ops_run_transport_inproc(tmp_path):
     assert json.loads((run_dir / "status.json").read_text())["ok"]
     assert (run_dir / "metrics.json").is_file()
     assert len(by_suffix(run_dir / "run.mcap")["clock"]) == 51
-    p = subprocess.run([*cmd[:-3], "--mode", "realtime", "--out", str(tmp_path / "rt")], capture_output=True,
-                       text=True, cwd=ROOT, timeout=120)
+    p = subprocess.run(
+        [*cmd[:-3], "--mode", "realtime", "--out", str(tmp_path / "rt")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert p.returncode == 2 and "scenario.transport" in p.stderr
     assert not (tmp_path / "rt").exists()
 

@@ -137,8 +137,7 @@ def test_headerless_messages_among_good_ones_are_counted_and_left_out(tmp_path):
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(cut=st.floats(0.0, 1.0), flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 7)),
-                                                 max_size=4))
+@given(cut=st.floats(0.0, 1.0), flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 7)), max_size=4))
 def test_fuzz_truncated_and_bit_flipped_logs(log_bytes, cut, flips):
     data = bytearray(log_bytes[: int(len(log_bytes) * cut)])
     for where, bit in flips:

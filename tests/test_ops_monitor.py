@@ -43,19 +43,31 @@ def rrd_rows(path) -> Counter:
     """Rows per (entity, first data column) in an .rrd, from `rerun rrd verify` + `rerun rrd print`."""
     v = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
     assert v.returncode == 0, v.stderr + v.stdout
-    out = subprocess.run([RERUN, "rrd", "print", str(path)], capture_output=True, text=True, timeout=120,
-                         check=True).stdout
+    out = subprocess.run(
+        [RERUN, "rrd", "print", str(path)], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
     rows: Counter = Counter()
     for m in re.finditer(r"with (\d+) rows .* - (/\S+) - data columns: \[(\S+)", out):
         rows[(m.group(2), m.group(3).split(":")[0])] += int(m.group(1))
     return rows
 
 
-PLOTS = ("/plots/position/state", "/plots/position/reference", "/plots/error/position",
-         "/plots/error/orientation", "/plots/error/joints", "/plots/sigma/base", "/plots/gains/k1",
-         "/plots/gains/k2", "/plots/thrusters/desired_n", "/plots/thrusters/actual_n",
-         "/plots/joint_torque/desired_nm", "/plots/timing/compute_ms",
-         "/plots/timing/input_age_ms/mocap_pose", "/plots/mocap/valid")
+PLOTS = (
+    "/plots/position/state",
+    "/plots/position/reference",
+    "/plots/error/position",
+    "/plots/error/orientation",
+    "/plots/error/joints",
+    "/plots/sigma/base",
+    "/plots/gains/k1",
+    "/plots/gains/k2",
+    "/plots/thrusters/desired_n",
+    "/plots/thrusters/actual_n",
+    "/plots/joint_torque/desired_nm",
+    "/plots/timing/compute_ms",
+    "/plots/timing/input_age_ms/mocap_pose",
+    "/plots/mocap/valid",
+)
 
 
 def test_replay_sends_every_message_as_columns(tmp_path):
@@ -63,8 +75,12 @@ def test_replay_sends_every_message_as_columns(tmp_path):
     rrd = tmp_path / "replay.rrd"
     stats = mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}")
     # full rate: every message of every topic, 100 Hz in and out
-    assert stats.by_topic == {"plant/truth": N, "controller/telemetry": N, "controller/desired": N,
-                              "mocap/pose": N}
+    assert stats.by_topic == {
+        "plant/truth": N,
+        "controller/telemetry": N,
+        "controller/desired": N,
+        "mocap/pose": N,
+    }
     assert stats.received == 5 * N and stats.malformed == 0 and stats.decimated == 0
     rows = rrd_rows(rrd)
     for entity in PLOTS:
@@ -85,8 +101,12 @@ def test_replay_decimates_in_sim_time_when_asked_as_live(tmp_path):
     stats = mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}", scene_hz=20.0, plot_hz=50.0, columns=False)
     # 100 Hz in, plots at 50 Hz (even ticks), the 3D scene at 20 Hz (every 5th tick): truth is logged on
     # the union of both (200 + 80 - 40 ticks), the other topics on even ticks
-    assert stats.by_topic == {"plant/truth": 240, "controller/telemetry": 200, "controller/desired": 200,
-                              "mocap/pose": 200}
+    assert stats.by_topic == {
+        "plant/truth": 240,
+        "controller/telemetry": 200,
+        "controller/desired": 200,
+        "mocap/pose": 200,
+    }
     rows = rrd_rows(rrd)
     for entity in PLOTS:
         assert rows[(entity, "Scalars")] == 200, entity
@@ -139,8 +159,13 @@ def test_live_monitor_token_is_declared_once_subscribed_and_gone_on_close(tmp_pa
         out = Outlet(session, run_id, "plant")
         time.sleep(0.2)
         assert mon.NODE not in alive.alive()
-        th = threading.Thread(target=lambda: result.update(stats=mon.attach(
-            run_id, f"save {tmp_path / 'a.rrd'}", stop=stop, duration_s=30, bus_config=node)))
+        th = threading.Thread(
+            target=lambda: result.update(
+                stats=mon.attach(
+                    run_id, f"save {tmp_path / 'a.rrd'}", stop=stop, duration_s=30, bus_config=node
+                )
+            )
+        )
         th.start()
         try:
             assert alive.wait(lambda a: a == {mon.NODE}, 20)
@@ -170,10 +195,24 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
     rrd = tmp_path / "live.rrd"
     with open_session(hub) as session:
         alive = Liveliness(session, run_id)
-        proc = subprocess.Popen([sys.executable, "-m", "ops.monitor", "--run-id", run_id, "--scenario",
-                                 str(scenario), "--rerun", "save", str(rrd)],
-                                env={**os.environ, **env_for(node)}, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "ops.monitor",
+                "--run-id",
+                run_id,
+                "--scenario",
+                str(scenario),
+                "--rerun",
+                "save",
+                str(rrd),
+            ],
+            env={**os.environ, **env_for(node)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             end = time.monotonic() + 30
             while not alive.wait(lambda a: mon.NODE in a, 0.1):  # what the launcher's barrier would wait for
@@ -187,8 +226,11 @@ def test_live_monitor_process_follows_a_run_on_zenoh(tmp_path):
             for k in range(100):
                 for suffix in ("clock", "plant/truth", "controller/telemetry", "controller/desired"):
                     msg = log.get(suffix)[k]
-                    out.publish(suffix, codec.decode(bm.TOPICS[suffix], json.dumps(msg).encode(), suffix),
-                                msg["header"]["stamp_ns"])
+                    out.publish(
+                        suffix,
+                        codec.decode(bm.TOPICS[suffix], json.dumps(msg).encode(), suffix),
+                        msg["header"]["stamp_ns"],
+                    )
             out.publish("ops/events", bm.OpsEvent(kind="stop", text="end"), 100 * 10_000_000)
             stdout, stderr = proc.communicate(timeout=30)
         finally:
@@ -224,17 +266,20 @@ def test_replayed_link_transforms_are_the_logged_link_poses_on_both_timelines(tm
     truths = write_plant_log(tmp_path / "run.mcap", n=30)
     rrd = tmp_path / "p.rrd"
     mon.replay(tmp_path / "run.mcap", sink=f"save {rrd}")
-    out = subprocess.run([RERUN, "rrd", "print", "-vvv", str(rrd)], capture_output=True, text=True,
-                         timeout=120, check=True).stdout
+    out = subprocess.run(
+        [RERUN, "rrd", "print", "-vvv", str(rrd)], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
     row = re.compile(r"┆ P(?:T([0-9.]+)S|0D)\s*┆ (\d+)\s*┆ \[\[([^\]]+)\]\]\s*┆ \[\[([^\]]+)\]\]")
     for link in (1, 5, 9):
         start = out.index(f"- /world/robot/link{link} - ")
-        chunk = out[start:out.index("Chunk(", start + 10)]
+        chunk = out[start : out.index("Chunk(", start + 10)]
         rows = row.findall(chunk)
         assert [int(r[1]) for r in rows] == [t["tick"] for t in truths]
         for (sim, _tick, q, p), truth in zip(rows, truths, strict=True):
             assert float(sim or 0) == pytest.approx(truth["header"]["stamp_ns"] * 1e-9, abs=1e-9)
-            np.testing.assert_allclose([float(x) for x in q.split(",")], truth["link_quaternion"][link - 1],
-                                       atol=1e-6)
-            np.testing.assert_allclose([float(x) for x in p.split(",")], truth["link_position"][link - 1],
-                                       atol=1e-6)
+            np.testing.assert_allclose(
+                [float(x) for x in q.split(",")], truth["link_quaternion"][link - 1], atol=1e-6
+            )
+            np.testing.assert_allclose(
+                [float(x) for x in p.split(",")], truth["link_position"][link - 1], atol=1e-6
+            )

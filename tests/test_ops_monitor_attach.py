@@ -22,19 +22,35 @@ def test_monitor_attaches_to_a_live_run_by_its_directory(tmp_path):
     from bus.session import open_session
     from ops.cli import find_live_run
 
-    argv = [OPS, "run", "--mode", "realtime", "--duration", "120", "--out", str(tmp_path / "runs"),
-            "--no-report", "--quiet"]
+    argv = [
+        OPS,
+        "run",
+        "--mode",
+        "realtime",
+        "--duration",
+        "120",
+        "--out",
+        str(tmp_path / "runs"),
+        "--no-report",
+        "--quiet",
+    ]
     run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     mon = None
     try:
-        until(lambda: run.poll() is not None or list((tmp_path / "runs").glob("*/bus.json")),
-              what="the run's bus.json")
+        until(
+            lambda: run.poll() is not None or list((tmp_path / "runs").glob("*/bus.json")),
+            what="the run's bus.json",
+        )
         assert run.poll() is None, run.stdout.read()
         run_dir = next((tmp_path / "runs").glob("*/bus.json")).parent
         run_id, _, bus = find_live_run(str(run_dir), str(tmp_path / "runs"))
         rrd = tmp_path / "live.rrd"
-        mon = subprocess.Popen([OPS, "monitor", str(run_dir), "--rerun", f"save={rrd}"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        mon = subprocess.Popen(
+            [OPS, "monitor", str(run_dir), "--rerun", f"save={rrd}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         with open_session(bus) as session:
             alive = Liveliness(session, run_id)
             clock = PassiveSubscriber(session, run_id, f"aiauv/{run_id}/clock")

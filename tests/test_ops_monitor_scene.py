@@ -24,13 +24,19 @@ def test_capsules_span_each_link_from_end_to_end():
     radii = np.asarray(g.radii)[:, None]
     back, front = pos - x * np.asarray(g.lengths)[:, None] / 2, pos + x * np.asarray(g.lengths)[:, None] / 2
     np.testing.assert_allclose(start - radii * x, back, atol=1e-12)  # cap sphere reaches the back end
-    np.testing.assert_allclose(start + r_cap.apply(np.c_[0 * length, 0 * length, length]) + radii * x, front,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        start + r_cap.apply(np.c_[0 * length, 0 * length, length]) + radii * x, front, atol=1e-12
+    )
 
 
 def test_thrust_arrows_start_at_the_thruster_and_point_along_it():
-    g = mon.Geometry(lengths=(1.0, 1.0), radii=(0.1, 0.1), thruster_link=(1, 1), thruster_x=(0.2, -0.3),
-                     thruster_dir=((1.0, 0.0, 0.0), (0.0, -1.0, 0.0)))
+    g = mon.Geometry(
+        lengths=(1.0, 1.0),
+        radii=(0.1, 0.1),
+        thruster_link=(1, 1),
+        thruster_x=(0.2, -0.3),
+        thruster_dir=((1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+    )
     pos = np.array([[0.0, 0.0, -1.0], [1.0, 2.0, -1.0]])
     quat = np.array([[0, 0, 0, 1.0], Rotation.from_euler("z", 90, degrees=True).as_quat()])
     origins, vectors = mon.thruster_arrows(pos, quat, np.array([0.1, -0.25]), g)
@@ -61,8 +67,9 @@ def test_link_frame_shapes_are_the_world_frame_shapes_once_transformed():
         start, q_cap, length = mon.local_capsule(g, i)
         r = Rotation.from_quat(quat[i])
         np.testing.assert_allclose(pos[i] + r.apply(start), start_w[i], atol=1e-12)
-        np.testing.assert_allclose((r * Rotation.from_quat(q_cap)).as_matrix(),
-                                   Rotation.from_quat(q_w[i]).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(
+            (r * Rotation.from_quat(q_cap)).as_matrix(), Rotation.from_quat(q_w[i]).as_matrix(), atol=1e-12
+        )
         assert length == pytest.approx(length_w[i])
     origins_w, vectors_w = mon.thruster_arrows(pos, quat, thrust * 0.01, g)
     seen = []

@@ -370,8 +370,10 @@ def test_scenario_and_run_status_are_attached(tmp_path):
     log = McapLog(path, "r1", scenario=scenario)
     status = {"ok": False, "reason": "controller stalled", "exit_code": 1}
     log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="a status came after")))
-    log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="info", node="recorder",
-                                                                  text=json.dumps(status))))
+    log.write(
+        keys.key("r1", "ops/events"),
+        codec.encode(OpsEvent(kind="info", node="recorder", text=json.dumps(status))),
+    )
     log.finish()
     assert read_attachment(path, "scenario.json") == scenario
     got = json.loads(read_attachment(path, "status.json"))
@@ -384,6 +386,8 @@ def test_scenario_and_run_status_are_attached(tmp_path):
     log.write(keys.key("r1", "ops/events"), codec.encode(OpsEvent(kind="stop", text="duration reached")))
     log.finish()
     assert json.loads(read_attachment(tmp_path / "t.mcap", "status.json")) == {
-        "known": "true", "reason": "duration reached"}
+        "known": "true",
+        "reason": "duration reached",
+    }
     McapLog(tmp_path / "u.mcap", "r1").finish()
     assert json.loads(read_attachment(tmp_path / "u.mcap", "status.json")) == {"known": "false"}

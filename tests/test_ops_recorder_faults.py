@@ -33,10 +33,27 @@ def test_a_full_disk_stops_the_recorder_naming_the_file_and_the_log_reads(tmp_pa
     out = tmp_path / "full.mcap"
     env = {**os.environ, **env_for(node), "PYTHONPATH": str(ROOT)}
     with Control("dfull", hub) as ctl:
-        proc = subprocess.Popen([sys.executable, "-m", "ops.recorder", "--run-id", "dfull", "--out", str(out),
-                                 "--compression", "none", "--chunk-size", "8192"], env=env, cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                preexec_fn=_limit_file_size)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "ops.recorder",
+                "--run-id",
+                "dfull",
+                "--out",
+                str(out),
+                "--compression",
+                "none",
+                "--chunk-size",
+                "8192",
+            ],
+            env=env,
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=_limit_file_size,
+        )
         try:
             ctl.wait_for(["recorder"], timeout_s=20)
             time.sleep(0.3)
@@ -62,9 +79,25 @@ def test_a_full_disk_stops_the_recorder_naming_the_file_and_the_log_reads(tmp_pa
 
 
 def test_ops_run_fails_naming_the_recorders_file_when_the_disk_fills(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--duration", "30", "--out", str(tmp_path),
-                        "--no-report", "--quiet"], capture_output=True, text=True, timeout=240, cwd=ROOT,
-                       preexec_fn=_limit_file_size)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--duration",
+            "30",
+            "--out",
+            str(tmp_path),
+            "--no-report",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=ROOT,
+        preexec_fn=_limit_file_size,
+    )
     assert r.returncode == 1, r.stderr[-2000:]
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     status = json.loads((run_dir / "status.json").read_text())

@@ -21,7 +21,7 @@ def _thesis_rows(text: str, number: str) -> dict[tuple[str, str], list[float]]:
     lines = text.splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith(f"Table {number}:"))
     rows, alg = {}, ""
-    for ln in lines[start + 1:start + 25]:
+    for ln in lines[start + 1 : start + 25]:
         cells = [c.strip() for c in ln.split("\t")]
         nums = [float(c) for c in cells if NUM.match(c)]
         if not nums:

@@ -25,8 +25,16 @@ PERIOD_NS = 10_000_000
 
 
 def test_initial_state_from_the_reference():
-    sc = {"reference": {"x_m": [0.5, 1.0], "y_m": 0.2, "z_m": [-0.7, -0.5], "yaw_deg": [90.0, 0.0],
-                        "shape": "c_shape", "shape_angle_deg": 55.0}}
+    sc = {
+        "reference": {
+            "x_m": [0.5, 1.0],
+            "y_m": 0.2,
+            "z_m": [-0.7, -0.5],
+            "yaw_deg": [90.0, 0.0],
+            "shape": "c_shape",
+            "shape_angle_deg": 55.0,
+        }
+    }
     s = initial_state(sc, 8)
     assert s["position"] == (0.5, 0.2, -0.7)
     np.testing.assert_allclose(s["quaternion"], [0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
@@ -48,21 +56,26 @@ def test_euler_to_quaternion_is_fossens_zyx():
     rng = np.random.default_rng(0)
     for _ in range(5):
         r, p, y = rng.uniform(-1, 1, 3)
-        np.testing.assert_allclose(Rotation.from_quat(euler_to_quaternion(r, p, y)).as_matrix(),
-                                   Rotation.from_euler("ZYX", [y, p, r]).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(
+            Rotation.from_quat(euler_to_quaternion(r, p, y)).as_matrix(),
+            Rotation.from_euler("ZYX", [y, p, r]).as_matrix(),
+            atol=1e-12,
+        )
 
 
 # --- processes -------------------------------------------------------------------------------------------
 
 
-
 def scenario(tmp_path, duration_s, profile="ideal", seed=3, mocap=None, **plant):
-    sc = {"scenario": {"name": "t", "mode": "lockstep", "duration_s": duration_s, "seed": seed},
-          "vehicle": {"model": "eelume_2020", "base_link": 5},
-          "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "truth_hz": 100.0, "mocap_hz": 100.0},
-          "plant": {"profile": profile, **plant}, "mocap": mocap or {"profile": "ideal"},
-          "driver": {"watchdog_timeout_s": 0.1},
-          "reference": {"x_m": 0.0, "y_m": 0.0, "z_m": -1.0, "shape": "c_shape", "shape_angle_deg": 45.0}}
+    sc = {
+        "scenario": {"name": "t", "mode": "lockstep", "duration_s": duration_s, "seed": seed},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "rates": {"controller_hz": 100.0, "sensors_hz": 100.0, "truth_hz": 100.0, "mocap_hz": 100.0},
+        "plant": {"profile": profile, **plant},
+        "mocap": mocap or {"profile": "ideal"},
+        "driver": {"watchdog_timeout_s": 0.1},
+        "reference": {"x_m": 0.0, "y_m": 0.0, "z_m": -1.0, "shape": "c_shape", "shape_angle_deg": 45.0},
+    }
     path = tmp_path / f"scenario-{uuid.uuid4().hex[:6]}.json"
     path.write_text(json.dumps(sc))
     return path
@@ -79,9 +92,12 @@ class Rig:
         self.logs, self.procs = {}, {}
         for n in nodes:
             self.logs[n] = open(tmp_path / f"{n}-{self.run_id}.log", "w+")  # noqa: SIM115
-            self.procs[n] = subprocess.Popen([sys.executable, "-m", n, "--scenario", str(path), "--run-id",
-                                              self.run_id], env={**os.environ, **env_for(node_cfg)},
-                                             stdout=self.logs[n], stderr=subprocess.STDOUT)
+            self.procs[n] = subprocess.Popen(
+                [sys.executable, "-m", n, "--scenario", str(path), "--run-id", self.run_id],
+                env={**os.environ, **env_for(node_cfg)},
+                stdout=self.logs[n],
+                stderr=subprocess.STDOUT,
+            )
         self.got: dict[str, dict[int, object]] = {}
         self.raw: dict[str, dict[int, bytes]] = {}
         self.events: list[OpsEvent] = []
@@ -95,7 +111,7 @@ class Rig:
         item = self.sub.get(timeout_s)
         while item is not None:
             key, payload, _ = item
-            suffix = key[len(self.prefix):]
+            suffix = key[len(self.prefix) :]
             if suffix in TOPICS and suffix != "ops/events":
                 m = decode(TOPICS[suffix], payload, key)
                 self.got.setdefault(suffix, {})[m.tick] = m
@@ -150,9 +166,19 @@ def drive_plant(tmp_path, path, ticks, command):
                 rig.pump(0.0)
                 assert 6 not in rig.got.get("plant/truth", {})
             thrust, torque = command(k)
-            rig.out.publish("driver/command", DriverCommand(
-                tick=k, thruster_command=list(thrust), joint_torque=list(torque), joint_reference=[0.0] * 8,
-                armed=True, watchdog=False, desired_age_ns=0), k * PERIOD_NS)
+            rig.out.publish(
+                "driver/command",
+                DriverCommand(
+                    tick=k,
+                    thruster_command=list(thrust),
+                    joint_torque=list(torque),
+                    joint_reference=[0.0] * 8,
+                    armed=True,
+                    watchdog=False,
+                    desired_age_ns=0,
+                ),
+                k * PERIOD_NS,
+            )
         codes = rig.finish()
         assert codes == {"plant_emulator": 0}, rig.text()
         return rig
@@ -176,16 +202,24 @@ def test_plant_alone_hovers_moves_and_is_deterministic(tmp_path):
     assert s.q == truth[50].q and s.quaternion == pytest.approx(truth[50].quaternion, abs=1e-15)
 
     # joint torque on joint 1 moves joint 1 only in the expected direction; thrust on the body moves it
-    push = drive_plant(tmp_path, scenario(tmp_path, 1.0), n,
-                       lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)))
+    push = drive_plant(
+        tmp_path,
+        scenario(tmp_path, 1.0),
+        n,
+        lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)),
+    )
     t2 = push.got["plant/truth"]
     assert t2[n - 1].q[0] > t2[0].q[0] + 1e-3
     assert np.linalg.norm(np.array(t2[n - 1].position) - t2[0].position) > 1e-3
     np.testing.assert_allclose(t2[50].thrust, np.full(12, 12.0), atol=1e-9)  # ideal: 20 % of 60 N, at once
     np.testing.assert_allclose(t2[50].joint_torque[0], 2.0, atol=1e-12)
 
-    again = drive_plant(tmp_path, scenario(tmp_path, 1.0), n,
-                        lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)))
+    again = drive_plant(
+        tmp_path,
+        scenario(tmp_path, 1.0),
+        n,
+        lambda k: (np.full(12, 20.0) * (k >= 10), np.array([2.0] + [0.0] * 7)),
+    )
     assert push.raw["plant/truth"] == again.raw["plant/truth"]  # lockstep: byte-identical
 
 
@@ -221,8 +255,11 @@ def test_plant_mocap_driver_chain(tmp_path):
         for k in range(n):
             rig.wait("robot/sensors", k)
             rig.wait("mocap/pose", k)
-            rig.out.publish("controller/desired", Desired(tick=k, thrust=list(thrust), joint_torque=[0.0] * 8,
-                                                          joint_reference=[0.0] * 8), k * PERIOD_NS)
+            rig.out.publish(
+                "controller/desired",
+                Desired(tick=k, thrust=list(thrust), joint_torque=[0.0] * 8, joint_reference=[0.0] * 8),
+                k * PERIOD_NS,
+            )
         codes = rig.finish()
     finally:
         rig.close()
@@ -257,9 +294,19 @@ def test_realtime_plant_holds_the_latest_command(tmp_path):
         while base_ns() < start_ns + 300_000_000:
             time.sleep(0.01)
         # one command at ~0.3 s, then silence: the plant must keep applying it (zero-order hold)
-        rig.out.publish("driver/command", DriverCommand(
-            tick=0, thruster_command=[20.0] * 12, joint_torque=[0.0] * 8, joint_reference=[0.0] * 8,
-            armed=True, watchdog=False, desired_age_ns=0), base_ns())
+        rig.out.publish(
+            "driver/command",
+            DriverCommand(
+                tick=0,
+                thruster_command=[20.0] * 12,
+                joint_torque=[0.0] * 8,
+                joint_reference=[0.0] * 8,
+                armed=True,
+                watchdog=False,
+                desired_age_ns=0,
+            ),
+            base_ns(),
+        )
         codes = rig.finish()
     finally:
         rig.close()
@@ -282,17 +329,27 @@ def test_2016_node_in_process_drives_the_joint_servo_from_references():
     from bus.node import Inputs, Received, tick_outputs
     from plant_emulator.node import build
 
-    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
-          "vehicle": {"model": "eelume_2016", "base_link": 1}, "plant": {"profile": "ideal"},
-          "reference": {"shape": "i_shape", "z_m": -0.7}}
+    sc = {
+        "scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
+        "vehicle": {"model": "eelume_2016", "base_link": 1},
+        "plant": {"profile": "ideal"},
+        "reference": {"shape": "i_shape", "z_m": -0.7},
+    }
     node, kwargs = build(sc)
     assert node.position_mode and node.m == 7 and kwargs["duration_ticks"] == 101
     ref = [0.3, 0, 0, 0, 0, 0, 0, 0]
     out = tick_outputs(node, 0, 0.0, None)
     assert out["plant/truth"].q == [0.0] * 8 and out["plant/truth"].position == [0.0, 0.0, -0.7]
     for k in range(1, 151):
-        c = DriverCommand(tick=k - 1, thruster_command=[0.0] * 7, joint_torque=[0.0] * 8, joint_reference=ref,
-                          armed=True, watchdog=False, desired_age_ns=0)
+        c = DriverCommand(
+            tick=k - 1,
+            thruster_command=[0.0] * 7,
+            joint_torque=[0.0] * 8,
+            joint_reference=ref,
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
         out = tick_outputs(node, k, k * 0.01, _delivered(c, k))
     q = out["plant/truth"].q
     assert q[0] == pytest.approx(0.3, abs=0.03) and max(abs(x) for x in q[1:]) < 0.05
@@ -311,17 +368,29 @@ def test_thruster_and_joint_failures_act_in_sim_time():
     from bus.node import tick_outputs
     from plant_emulator.node import build
 
-    faults = [{"kind": "thruster_failure", "index": 3, "at_s": 0.05, "duration_s": 0.1},
-              {"kind": "joint_failure", "index": 2, "at_s": 0.1, "duration_s": 0.0}]
-    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
-          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"},
-          "faults": {"events": faults}}
+    faults = [
+        {"kind": "thruster_failure", "index": 3, "at_s": 0.05, "duration_s": 0.1},
+        {"kind": "joint_failure", "index": 2, "at_s": 0.1, "duration_s": 0.0},
+    ]
+    sc = {
+        "scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "plant": {"profile": "ideal"},
+        "faults": {"events": faults},
+    }
     node, _ = build(sc)
     tick_outputs(node, 0, 0.0, None)
     thrust, torque = {}, {}
     for k in range(1, 31):
-        c = DriverCommand(tick=k - 1, thruster_command=[50.0] * 12, joint_torque=[2.0] * 8,
-                          joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+        c = DriverCommand(
+            tick=k - 1,
+            thruster_command=[50.0] * 12,
+            joint_torque=[2.0] * 8,
+            joint_reference=[0.0] * 8,
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
         inputs = _delivered(c, k)
         tr = tick_outputs(node, k, k * 0.01, inputs)["plant/truth"]
         # truth k carries what acted over [t_{k-1}, t_k]: the command of tick k-1 under the faults at t_{k-1}
@@ -342,14 +411,24 @@ def test_command_delay_takes_the_command_of_tick_k_minus_1_minus_d():
     from bus.node import Inputs, Received, tick_outputs
     from plant_emulator.node import build
 
-    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0, "command_delay_ticks": 1},
-          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+    sc = {
+        "scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0, "command_delay_ticks": 1},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "plant": {"profile": "ideal"},
+    }
     node, _ = build(sc)
     assert node.gates == [("driver/command", -2)]
 
     def cmd(j):
-        return DriverCommand(tick=j, thruster_command=[10.0 * (j + 1)] * 12, joint_torque=[0.0] * 8,
-                             joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+        return DriverCommand(
+            tick=j,
+            thruster_command=[10.0 * (j + 1)] * 12,
+            joint_torque=[0.0] * 8,
+            joint_reference=[0.0] * 8,
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
 
     tick_outputs(node, 0, 0.0, None)
     seen = {}
@@ -379,12 +458,22 @@ def test_a_command_that_does_not_fit_the_robot_is_held_not_applied(capsys):
     from plant_emulator.node import build
 
     def cmd(j, n=12, value=50.0):
-        return DriverCommand(tick=j, thruster_command=[value] * n, joint_torque=[0.0] * 8,
-                             joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+        return DriverCommand(
+            tick=j,
+            thruster_command=[value] * n,
+            joint_torque=[0.0] * 8,
+            joint_reference=[0.0] * 8,
+            armed=True,
+            watchdog=False,
+            desired_age_ns=0,
+        )
 
     for mode in ("lockstep", "realtime"):
-        sc = {"scenario": {"mode": mode, "duration_s": 1.0, "seed": 0},
-              "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+        sc = {
+            "scenario": {"mode": mode, "duration_s": 1.0, "seed": 0},
+            "vehicle": {"model": "eelume_2020", "base_link": 5},
+            "plant": {"profile": "ideal"},
+        }
         node, _ = build(sc)
         node.on_start(0)
         tick_outputs(node, 0, 0.0, None)
@@ -405,15 +494,25 @@ def test_tick_times_are_the_clocks_whole_nanoseconds_at_300_hz():
     from bus.node import tick_outputs
     from plant_emulator.node import build
 
-    sc = {"scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
-          "rates": {"controller_hz": 300.0, "sensors_hz": 300.0, "truth_hz": 300.0},
-          "vehicle": {"model": "eelume_2020", "base_link": 5}, "plant": {"profile": "ideal"}}
+    sc = {
+        "scenario": {"mode": "lockstep", "duration_s": 1.0, "seed": 0},
+        "rates": {"controller_hz": 300.0, "sensors_hz": 300.0, "truth_hz": 300.0},
+        "vehicle": {"model": "eelume_2020", "base_link": 5},
+        "plant": {"profile": "ideal"},
+    }
     node, _ = build(sc)
     assert node.period_s == period_s(300.0) != 1.0 / 300.0
     clk = LockstepClock(1.0 / 300.0)
     tick_outputs(node, 0, 0.0, None)
-    c = DriverCommand(tick=299, thruster_command=[0.0] * 12, joint_torque=[0.0] * 8,
-                      joint_reference=[0.0] * 8, armed=True, watchdog=False, desired_age_ns=0)
+    c = DriverCommand(
+        tick=299,
+        thruster_command=[0.0] * 12,
+        joint_torque=[0.0] * 8,
+        joint_reference=[0.0] * 8,
+        armed=True,
+        watchdog=False,
+        desired_age_ns=0,
+    )
     out = tick_outputs(node, 300, clk.t(300), _delivered(c, 300))
     assert out["clock"].sim_ns == clk.stamp_ns(300) == 999_999_900
     assert node.plant.state.t == pytest.approx(0.9999999, abs=1e-12)

@@ -23,10 +23,27 @@ DRIVER_PERIOD_NS = 10_000_000
 
 
 def start_run(out: Path, duration_s: float, *sets: str) -> tuple[subprocess.Popen, Path]:
-    argv = [*OPS, "run", "inspection_2020_short", "--mode", "realtime", "--duration", str(duration_s),
-            "--out", str(out), "--no-report", "--quiet", *(a for s in sets for a in ("--set", s))]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    argv = [
+        *OPS,
+        "run",
+        "inspection_2020_short",
+        "--mode",
+        "realtime",
+        "--duration",
+        str(duration_s),
+        "--out",
+        str(out),
+        "--no-report",
+        "--quiet",
+        *(a for s in sets for a in ("--set", s)),
+    ]
+    proc = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     end = time.monotonic() + 60
     while not list(out.glob("*/bus.json")):
         assert time.monotonic() < end and proc.poll() is None, proc.communicate()
@@ -73,8 +90,11 @@ def first_log_ns(log: Log, suffix: str) -> int:
 
 
 def event_ns(log: Log, kind: str, text: str) -> int:
-    hits = [m.log_ns for m in log.by_suffix["ops/events"]
-            if json.loads(m.data)["kind"] == kind and text in json.loads(m.data)["text"]]
+    hits = [
+        m.log_ns
+        for m in log.by_suffix["ops/events"]
+        if json.loads(m.data)["kind"] == kind and text in json.loads(m.data)["text"]
+    ]
     assert hits, f"no {kind} event with {text!r}"
     return hits[0]
 

@@ -22,10 +22,30 @@ PAUSE = '[{kind = "pause", node = "thruster_driver", at_s = 2.0, duration_s = 2.
 
 def _run(tmp_path, timeout_s):
     out = tmp_path / f"t{timeout_s}"
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--mode", "realtime", "--duration", "6", "--out",
-                        str(out), "--no-report", "--quiet", "--set", f"faults.events={PAUSE}", "--set",
-                        f"plant.command_timeout_s={timeout_s}"], capture_output=True, text=True, timeout=240,
-                       cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--mode",
+            "realtime",
+            "--duration",
+            "6",
+            "--out",
+            str(out),
+            "--no-report",
+            "--quiet",
+            "--set",
+            f"faults.events={PAUSE}",
+            "--set",
+            f"plant.command_timeout_s={timeout_s}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     log = an.read_mcap(run_dir / "run.mcap")
@@ -35,7 +55,9 @@ def _run(tmp_path, timeout_s):
     t = (an._stamps(truth) - t_fault) * 1e-9
     thrust = np.abs(an._stack(truth, "thrust")).max(axis=1)
     status = json.loads((run_dir / "status.json").read_text())
-    assert status["status"] == "degraded" and any("thruster_driver hung" in f["text"] for f in status["findings"])
+    assert status["status"] == "degraded" and any(
+        "thruster_driver hung" in f["text"] for f in status["findings"]
+    )
     return t, thrust, (run_dir / "logs" / "plant_emulator.log").read_text()
 
 

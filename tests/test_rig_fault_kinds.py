@@ -17,23 +17,45 @@ from ops import analysis as an
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
-FAULTS = ("[" + ", ".join([
-    '{kind = "thruster_stuck", index = 0, value = 60.0, at_s = 0.5, duration_s = 0.5}',
-    '{kind = "thruster_reversed", index = 1, at_s = 1.0, duration_s = 0.5}',
-    '{kind = "sensor_freeze", at_s = 1.5, duration_s = 0.3}',
-    '{kind = "mocap_frozen", at_s = 1.0, duration_s = 0.3}',
-    '{kind = "mocap_outliers", value = 0.5, at_s = 2.0, duration_s = 0.2}',
-    '{kind = "joint_torque_limited", index = 2, value = 0.0, at_s = 2.3, duration_s = 0.5}',
-    '{kind = "current_step", value = 0.3, at_s = 2.5}',
-]) + "]")
+FAULTS = (
+    "["
+    + ", ".join(
+        [
+            '{kind = "thruster_stuck", index = 0, value = 60.0, at_s = 0.5, duration_s = 0.5}',
+            '{kind = "thruster_reversed", index = 1, at_s = 1.0, duration_s = 0.5}',
+            '{kind = "sensor_freeze", at_s = 1.5, duration_s = 0.3}',
+            '{kind = "mocap_frozen", at_s = 1.0, duration_s = 0.3}',
+            '{kind = "mocap_outliers", value = 0.5, at_s = 2.0, duration_s = 0.2}',
+            '{kind = "joint_torque_limited", index = 2, value = 0.0, at_s = 2.3, duration_s = 0.5}',
+            '{kind = "current_step", value = 0.3, at_s = 2.5}',
+        ]
+    )
+    + "]"
+)
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("kinds")
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--duration", "3", "--out", str(out), "--quiet",
-                        "--set", f"faults.events={FAULTS}"], capture_output=True, text=True, timeout=300,
-                       cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--duration",
+            "3",
+            "--out",
+            str(out),
+            "--quiet",
+            "--set",
+            f"faults.events={FAULTS}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     return run_dir, an.read_mcap(run_dir / "run.mcap")
@@ -57,13 +79,18 @@ def test_thrusters_stuck_and_reversed(run):
 def test_sensors_and_mocap_frozen_and_outliers(run):
     _, log = run
     sens = _window(log.get("robot/sensors"), 1.5, 1.8)
-    assert len(sens) >= 25 and all(m["q"] == sens[0]["q"] and m["sample_ns"] == sens[0]["sample_ns"] for m in sens)
+    assert len(sens) >= 25 and all(
+        m["q"] == sens[0]["q"] and m["sample_ns"] == sens[0]["sample_ns"] for m in sens
+    )
     assert _window(log.get("robot/sensors"), 1.8, 1.9)[-1]["q"] != sens[0]["q"]  # live again after
     frozen = [m for m in _window(log.get("mocap/pose"), 1.02, 1.3) if m["valid"]]
     assert len(frozen) > 20 and all(m["position"] == frozen[0]["position"] for m in frozen)
     truth = {m["tick"]: m for m in log.get("plant/truth")}
-    off = [np.linalg.norm(np.subtract(m["position"], truth[m["tick"]]["position"]))
-           for m in _window(log.get("mocap/pose"), 2.0, 2.2) if m["valid"]]
+    off = [
+        np.linalg.norm(np.subtract(m["position"], truth[m["tick"]]["position"]))
+        for m in _window(log.get("mocap/pose"), 2.0, 2.2)
+        if m["valid"]
+    ]
     assert off and min(off) > 0.4 and max(off) < 0.6  # 0.5 m outliers (plus the frames' latency)
 
 

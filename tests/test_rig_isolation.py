@@ -26,8 +26,13 @@ def test_two_runs_at_once_do_not_see_each_other(tmp_path):
     rigs = {}
     try:
         for seed in (1, 2):
-            sc = load("inspection_2020_short", scenario__duration_s=DURATION_S, scenario__seed=seed,
-                      plant__profile="lab", mocap__profile="lab")
+            sc = load(
+                "inspection_2020_short",
+                scenario__duration_s=DURATION_S,
+                scenario__seed=seed,
+                plant__profile="lab",
+                mocap__profile="lab",
+            )
             rigs[seed] = ManualRig(sc, tmp_path / f"seed{seed}")
         for rig in rigs.values():
             rig.ctl.wait_for([s.name for s in rig.specs if s.alive_token], 120)
@@ -40,9 +45,14 @@ def test_two_runs_at_once_do_not_see_each_other(tmp_path):
         for rig in rigs.values():
             rig.close()
     assert codes == {seed: dict.fromkeys(RIG, 0) for seed in rigs}, codes
-    runs = {seed: SimpleNamespace(run_dir=rig.run_dir, log=logs[seed],
-                                  resolved=json.loads((rig.run_dir / "scenario.json").read_text()))
-            for seed, rig in rigs.items()}
+    runs = {
+        seed: SimpleNamespace(
+            run_dir=rig.run_dir,
+            log=logs[seed],
+            resolved=json.loads((rig.run_dir / "scenario.json").read_text()),
+        )
+        for seed, rig in rigs.items()
+    }
     a, b = runs[1], runs[2]
     id_a, id_b = a.run_dir.name, b.run_dir.name
     assert id_a != id_b
@@ -54,8 +64,11 @@ def test_two_runs_at_once_do_not_see_each_other(tmp_path):
         assert all(m.topic == "/" + m.suffix for m in log.messages)  # no run id in the topic names
         assert log.suffixes() == set(TOPICS)
         for suffix in (*PER_TICK, "mocap/pose"):
-            assert log.count(suffix) == expected_count(mine.resolved, suffix), (suffix, log.ticks(suffix)[:3],
-                                                                                log.ticks(suffix)[-3:])
+            assert log.count(suffix) == expected_count(mine.resolved, suffix), (
+                suffix,
+                log.ticks(suffix)[:3],
+                log.ticks(suffix)[-3:],
+            )
             assert all(gaps == [] for gaps in log.seq_gaps(suffix).values()), suffix
         assert log.summary["gaps"] == 0
         assert all(s["reordered"] == 0 for s in log.summary["topics"].values())

@@ -39,9 +39,15 @@ pytestmark = pytest.mark.slow
 DURATION_S = 30.0
 TRANSIENT_S = 15.0  # the set-point change at 5 s has settled (the filter at 0.8 rad/s: ~10 s)
 BOUND_POSITION_M, BOUND_ORIENTATION_DEG, BOUND_JOINT_DEG = 0.01, 1.0, 1.0  # the closed-loop test's bounds
-PUBLISHER = {"clock": "plant_emulator", "plant/truth": "plant_emulator", "robot/sensors": "plant_emulator",
-             "mocap/pose": "mocap_bridge", "controller/desired": "controller",
-             "controller/telemetry": "controller", "driver/command": "thruster_driver"}
+PUBLISHER = {
+    "clock": "plant_emulator",
+    "plant/truth": "plant_emulator",
+    "robot/sensors": "plant_emulator",
+    "mocap/pose": "mocap_bridge",
+    "controller/desired": "controller",
+    "controller/telemetry": "controller",
+    "driver/command": "thruster_driver",
+}
 """docs/ARCHITECTURE.md's key table: who publishes what."""
 
 
@@ -153,8 +159,13 @@ DET_DURATION_S = 1.5
 
 
 def lab_run(tmp_path, seed):
-    sc = load("inspection_2020_short", scenario__duration_s=DET_DURATION_S, scenario__seed=seed,
-              plant__profile="lab", mocap__profile="lab")
+    sc = load(
+        "inspection_2020_short",
+        scenario__duration_s=DET_DURATION_S,
+        scenario__seed=seed,
+        plant__profile="lab",
+        mocap__profile="lab",
+    )
     r = launch(sc, tmp_path)
     assert r.outcome.ok, r.explain()
     return r
@@ -208,8 +219,12 @@ DELAY_DURATION_S = 5.0
 
 @pytest.fixture(scope="module")
 def delayed_run(tmp_path_factory):
-    sc = load("inspection_2020_short", scenario__duration_s=DELAY_DURATION_S, reference__pattern="none",
-              scenario__command_delay_ticks=1)
+    sc = load(
+        "inspection_2020_short",
+        scenario__duration_s=DELAY_DURATION_S,
+        reference__pattern="none",
+        scenario__command_delay_ticks=1,
+    )
     return launch(sc, tmp_path_factory.mktemp("delayed"))
 
 
@@ -258,6 +273,7 @@ def test_the_report_says_the_loop_was_delayed(delayed_run, run, tmp_path):
         shown[name] = (m["run"]["scenario"], md)
     assert shown["delayed"][0]["command_delay_ticks"] == "1" and shown["delayed"][0]["mode"] == "lockstep"
     assert "command delay 1 tick(s)" in shown["delayed"][1]
-    assert "command delay 1 tick(s)" in report.terminal_summary(analysis.compute_metrics(
-        analysis.read_mcap(delayed_run.run_dir / "run.mcap")))
+    assert "command delay 1 tick(s)" in report.terminal_summary(
+        analysis.compute_metrics(analysis.read_mcap(delayed_run.run_dir / "run.mcap"))
+    )
     assert shown["plain"][0]["command_delay_ticks"] == "0" and "command delay" not in shown["plain"][1]

@@ -60,10 +60,27 @@ def run_split(ns: str, out: Path, *args: str) -> Path:
     from bus.session import free_port
 
     port = free_port(HOST_A)
-    argv = [*OPS, "run", "inspection_2020_short", "--out", str(out), "--no-report", "--quiet", "--without",
-            "controller", "--set", f'bus.listen=["tcp/{HOST_A}:{port}"]', *args]
-    run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    argv = [
+        *OPS,
+        "run",
+        "inspection_2020_short",
+        "--out",
+        str(out),
+        "--no-report",
+        "--quiet",
+        "--without",
+        "controller",
+        "--set",
+        f'bus.listen=["tcp/{HOST_A}:{port}"]',
+        *args,
+    ]
+    run = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
         end = time.monotonic() + 60
         while not list(out.glob("*/bus.json")):
@@ -71,9 +88,24 @@ def run_split(ns: str, out: Path, *args: str) -> Path:
             time.sleep(0.05)
         run_dir = next(out.glob("*/bus.json")).parent
         assert json.loads((run_dir / "bus.json").read_text())["connect"] == [f"tcp/{HOST_A}:{port}"]
-        node = subprocess.run(["ip", "netns", "exec", ns, *OPS, "node", "controller", "--run", str(run_dir),
-                               "--connect", f"tcp/{HOST_A}:{port}"], capture_output=True, text=True,
-                              timeout=240)
+        node = subprocess.run(
+            [
+                "ip",
+                "netns",
+                "exec",
+                ns,
+                *OPS,
+                "node",
+                "controller",
+                "--run",
+                str(run_dir),
+                "--connect",
+                f"tcp/{HOST_A}:{port}",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=240,
+        )
         _, err = run.communicate(timeout=180)
     finally:
         if run.poll() is None:
@@ -97,8 +129,22 @@ def test_lockstep_across_the_link_records_the_same_payloads(netns, tmp_path):
     from bus.messages import TOPICS
 
     split = Log(run_split(netns, tmp_path / "split", "--duration", "2") / "run.mcap")
-    one = subprocess.run([*OPS, "run", "inspection_2020_short", "--duration", "2", "--out", str(tmp_path / "one"),
-                          "--no-report", "--quiet"], capture_output=True, text=True, timeout=300)
+    one = subprocess.run(
+        [
+            *OPS,
+            "run",
+            "inspection_2020_short",
+            "--duration",
+            "2",
+            "--out",
+            str(tmp_path / "one"),
+            "--no-report",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert one.returncode == 0, one.stderr
     local = Log(next((tmp_path / "one").glob("*/run.mcap")))
     for suffix in set(TOPICS) - {"ops/events", "ops/control"}:  # events: wall-clock counters and stamps
@@ -111,7 +157,9 @@ def test_real_time_across_the_link_runs_with_input_ages_measured(netns, tmp_path
     log = Log(run_dir / "run.mcap")
     tel = log.decoded("controller/telemetry")
     assert len(tel) > 200
-    ages = np.array([m.input_age_ns["robot/sensors"] for m in tel if "robot/sensors" in m.input_age_ns]) * 1e-6
+    ages = (
+        np.array([m.input_age_ns["robot/sensors"] for m in tel if "robot/sensors" in m.input_age_ns]) * 1e-6
+    )
     assert len(ages) > 200 and np.all(np.isfinite(ages))
     # measured: this period's sensors (< 2 ms) on a quiet host, the previous period's (~10.7 ms) when the two
     # hops through the router take longer than the controller's 2 ms phase; more than 3 periods is broken

@@ -22,10 +22,25 @@ OPS = [sys.executable, "-m", "ops"]
 
 def test_the_controller_joins_from_elsewhere_and_the_run_completes(tmp_path):
     out = tmp_path / "runs"
-    run = subprocess.Popen([*OPS, "run", "inspection_2020_short", "--duration", "2", "--out", str(out),
-                            "--no-report", "--quiet", "--without", "controller"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    run = subprocess.Popen(
+        [
+            *OPS,
+            "run",
+            "inspection_2020_short",
+            "--duration",
+            "2",
+            "--out",
+            str(out),
+            "--no-report",
+            "--quiet",
+            "--without",
+            "controller",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
         end = time.monotonic() + 60
         while not list(out.glob("*/bus.json")):
@@ -39,11 +54,20 @@ def test_the_controller_joins_from_elsewhere_and_the_run_completes(tmp_path):
         shutil.copy2(run_dir / "access" / "controller.json", there / "access")
         endpoint = json.loads((run_dir / "bus.json").read_text())["connect"][0]
         assert not (run_dir / "logs" / "controller.log").exists()  # not started here
-        missing = subprocess.run([*OPS, "node", "controller", "--run", str(tmp_path / "nowhere"),
-                                  "--connect", endpoint], capture_output=True, text=True, timeout=60)
+        missing = subprocess.run(
+            [*OPS, "node", "controller", "--run", str(tmp_path / "nowhere"), "--connect", endpoint],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert missing.returncode == 2 and "no resolved scenario" in missing.stderr
-        node = subprocess.run([*OPS, "node", "controller", "--run", str(there), "--connect", endpoint],
-                              capture_output=True, text=True, timeout=180, cwd=tmp_path)
+        node = subprocess.run(
+            [*OPS, "node", "controller", "--run", str(there), "--connect", endpoint],
+            capture_output=True,
+            text=True,
+            timeout=180,
+            cwd=tmp_path,
+        )
         _, err = run.communicate(timeout=120)
     finally:
         if run.poll() is None:
@@ -63,9 +87,14 @@ def test_the_controller_joins_from_elsewhere_and_the_run_completes(tmp_path):
 def test_a_node_without_its_credentials_is_refused_by_name(tmp_path):
     (tmp_path / "r1").mkdir()
     (tmp_path / "r1" / "scenario.json").write_text("{}")
-    p = subprocess.run([*OPS, "node", "controller", "--run", str(tmp_path / "r1"), "--connect",
-                        "tcp/127.0.0.1:9"], capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        [*OPS, "node", "controller", "--run", str(tmp_path / "r1"), "--connect", "tcp/127.0.0.1:9"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert p.returncode == 2 and "access/controller.json" in p.stderr
-    p = subprocess.run([*OPS, "estop", str(Path(tmp_path / "no-such-run"))], capture_output=True, text=True,
-                       timeout=60)
+    p = subprocess.run(
+        [*OPS, "estop", str(Path(tmp_path / "no-such-run"))], capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 2 and "no run at" in p.stderr

@@ -23,11 +23,29 @@ pytestmark = pytest.mark.slow
 
 def test_a_stopped_recorder_loses_messages_not_the_loop(tmp_path):
     pause = '[{kind = "pause", node = "recorder", at_s = 3.0, duration_s = 22.0}]'
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--mode", "realtime", "--duration", "30", "--out",
-                        str(tmp_path), "--quiet", "--set", f"faults.events={pause}",
-                        "--set", "scenario.hang_timeout_s=3.0"],  # a loaded host's hiccups are not the point
-                       capture_output=True,
-                       text=True, timeout=400, cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+            "--set",
+            f"faults.events={pause}",
+            "--set",
+            "scenario.hang_timeout_s=3.0",
+        ],  # a loaded host's hiccups are not the point
+        capture_output=True,
+        text=True,
+        timeout=400,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     run_dir = Path(r.stdout.strip().splitlines()[-1])
     status = json.loads((run_dir / "status.json").read_text())

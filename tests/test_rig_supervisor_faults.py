@@ -21,9 +21,29 @@ pytestmark = pytest.mark.slow
 
 
 def _run(tmp_path, faults: str, *extra, mode="realtime", duration=6):
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "--mode", mode, "--duration", str(duration), "--out",
-                        str(tmp_path), "--no-report", "--quiet", "--set", f"faults.events={faults}", *extra],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "--mode",
+            mode,
+            "--duration",
+            str(duration),
+            "--out",
+            str(tmp_path),
+            "--no-report",
+            "--quiet",
+            "--set",
+            f"faults.events={faults}",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     run_dir = Path(r.stdout.strip().splitlines()[-1]) if r.stdout.strip() else None
     status = json.loads((run_dir / "status.json").read_text()) if run_dir else {}
     return r, run_dir, status
@@ -32,13 +52,17 @@ def _run(tmp_path, faults: str, *extra, mode="realtime", duration=6):
 def test_a_hung_controller_is_named_and_the_run_stopped(tmp_path):
     r, _, status = _run(tmp_path, '[{kind = "pause", node = "controller", at_s = 2.0, duration_s = 5.0}]')
     assert r.returncode == 1, r.stderr[-2000:]
-    assert status["failed_node"] == "controller" and "controller hung: no controller/telemetry" in status["reason"]
+    assert (
+        status["failed_node"] == "controller"
+        and "controller hung: no controller/telemetry" in status["reason"]
+    )
     assert status["sim_time_s"] < 2.0 + 5.0  # found while it was still stopped, not after
 
 
 def test_a_killed_controller_with_continue_leaves_a_degraded_run_with_zero_thrust(tmp_path):
-    r, run_dir, status = _run(tmp_path, '[{kind = "kill", node = "controller", at_s = 2.0, '
-                                        'on_failure = "continue"}]')
+    r, run_dir, status = _run(
+        tmp_path, '[{kind = "kill", node = "controller", at_s = 2.0, on_failure = "continue"}]'
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert status["ok"] and status["status"] == "degraded" and "DEGRADED" in r.stderr
     assert status["exit_codes"]["controller"] == -9 and status["sim_time_s"] >= 6.0 - 0.05
@@ -52,8 +76,11 @@ def test_a_killed_controller_with_continue_leaves_a_degraded_run_with_zero_thrus
 
 
 def test_a_killed_controller_restarts_and_rejoins(tmp_path):
-    r, run_dir, status = _run(tmp_path, '[{kind = "kill", node = "controller", at_s = 2.0, '
-                                        'on_failure = "continue", restart = true}]', duration=30)
+    r, run_dir, status = _run(
+        tmp_path,
+        '[{kind = "kill", node = "controller", at_s = 2.0, on_failure = "continue", restart = true}]',
+        duration=30,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     texts = [f["text"] for f in status["findings"]]
     assert status["status"] == "degraded" and any("controller restarted" in x for x in texts)
@@ -70,12 +97,17 @@ def test_a_killed_controller_restarts_and_rejoins(tmp_path):
 
 
 def test_a_lockstep_pause_stops_sim_time_for_its_wall_duration(tmp_path):
-    r, run_dir, status = _run(tmp_path, '[{kind = "pause", node = "controller", at_s = 1.0, duration_s = 6.0}]',
-                              mode="lockstep", duration=4)
+    r, run_dir, status = _run(
+        tmp_path,
+        '[{kind = "pause", node = "controller", at_s = 1.0, duration_s = 6.0}]',
+        mode="lockstep",
+        duration=4,
+    )
     assert r.returncode == 0, r.stderr[-2000:]  # longer than the 5 s stall timeout: not a stall
     from ops.mcapfile import scan
 
-    clock = sorted(m.log_time for ch, m in scan(run_dir / "run.mcap").messages
-                   if ch and ch.topic.endswith("/clock"))
+    clock = sorted(
+        m.log_time for ch, m in scan(run_dir / "run.mcap").messages if ch and ch.topic.endswith("/clock")
+    )
     gaps = np.diff(clock) * 1e-9
     assert gaps.max() >= 6.0 * 0.9 and len(clock) == 401  # one wall gap of the pause; every tick there

@@ -33,16 +33,27 @@ def _transitions(commands) -> list[int]:
 
 
 def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp_path):
-    sc = load("inspection_2020_short", scenario__mode="realtime", scenario__duration_s=DURATION_S,
-              plant__profile="lab", mocap__profile="lab", driver__watchdog_timeout_s=WATCHDOG_S)
+    sc = load(
+        "inspection_2020_short",
+        scenario__mode="realtime",
+        scenario__duration_s=DURATION_S,
+        plant__profile="lab",
+        mocap__profile="lab",
+        driver__watchdog_timeout_s=WATCHDOG_S,
+    )
     with ManualRig(sc, tmp_path) as rig:
         from bus.lifecycle import PassiveSubscriber
 
         cmds = PassiveSubscriber(rig.ctl.session, rig.run_id, f"aiauv/{rig.run_id}/driver/command")
         start_ns = rig.start()
         # kill once the loop demonstrably runs: the driver has passed on the controller's commands, armed
-        collect(cmds, lambda g: sum(b'"armed":true' in p and b'"watchdog":false' in p for _, p, _ in g)
-                >= GOOD_BEFORE_KILL, what=f"{GOOD_BEFORE_KILL} armed commands")
+        collect(
+            cmds,
+            lambda g: (
+                sum(b'"armed":true' in p and b'"watchdog":false' in p for _, p, _ in g) >= GOOD_BEFORE_KILL
+            ),
+            what=f"{GOOD_BEFORE_KILL} armed commands",
+        )
         cmds.close()
         kill_ns = rig.kill("controller")
         codes = rig.wait()
@@ -66,7 +77,7 @@ def test_killing_the_controller_zeroes_thrust_by_the_watchdog_after_the_kill(tmp
     for m in run:
         assert m.watchdog == (m.desired_age_ns * 1e-9 > WATCHDOG_S + 1e-9), m
     good = [m for m in armed if not m.watchdog]
-    assert np.median([np.abs(m.thruster_command).max() for m in good[len(good) // 2:]]) > 1.0
+    assert np.median([np.abs(m.thruster_command).max() for m in good[len(good) // 2 :]]) > 1.0
     # the first trip latches: from it on disarmed, zero thrust and torque, to the end of the run
     first = next(i for i, m in enumerate(run) if m.watchdog)
     zero = run[first]

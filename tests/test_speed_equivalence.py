@@ -30,8 +30,14 @@ def _random_state(rng, model):
 
 
 @pytest.mark.parametrize("base_link", [1, 5])
-@pytest.mark.parametrize("hydro", [vehicle.Hydro(), vehicle.Hydro(buoyancy_factor=0.995, cg_offset_m=0.01),
-                                   vehicle.Hydro(drag=False, added_mass=False)])
+@pytest.mark.parametrize(
+    "hydro",
+    [
+        vehicle.Hydro(),
+        vehicle.Hydro(buoyancy_factor=0.995, cg_offset_m=0.01),
+        vehicle.Hydro(drag=False, added_mass=False),
+    ],
+)
 def test_right_hand_side_matches_the_reference(base_link, hydro):
     model = vehicle.build(vehicle.eelume_2020(base_link=base_link), hydro)
     data, pd = vehicle.Data(model), model.pin.createData()
@@ -92,7 +98,8 @@ def test_controller_kinematics_match_the_vehicle_functions():
 
     q = shape_joints("c_shape", 8, math.radians(55.0))
     config = ControllerConfig.from_mapping(
-        {"law": "gsta_adaptive", "preset": "table_7_2", "reference": "srmtp"})
+        {"law": "gsta_adaptive", "preset": "table_7_2", "reference": "srmtp"}
+    )
     ctrl = Controller(vehicle.eelume_2020(), config, Schedule.constant([0.0, 0.0, -1.0], np.zeros(3), q))
     rng = np.random.default_rng(5)
     quat = rng.normal(size=4)
@@ -101,7 +108,14 @@ def test_controller_kinematics_match_the_vehicle_functions():
     m, d = ctrl.model, vehicle.Data(ctrl.model)
     (pf, Rf), (pb, Rb), Jf, Jb = ctrl._end_poses()
     (pf_v, Rf_v), (pb_v, Rb_v) = vehicle.end_poses(m, d, x)
-    pairs = ((ctrl._B, vehicle.thruster_jacobian(m, d, x)), (Jf, vehicle.front_end_jacobian(m, d, x)),
-             (Jb, vehicle.back_end_jacobian(m, d, x)), (pf, pf_v), (pb, pb_v), (Rf, Rf_v), (Rb, Rb_v))
+    pairs = (
+        (ctrl._B, vehicle.thruster_jacobian(m, d, x)),
+        (Jf, vehicle.front_end_jacobian(m, d, x)),
+        (Jb, vehicle.back_end_jacobian(m, d, x)),
+        (pf, pf_v),
+        (pb, pb_v),
+        (Rf, Rf_v),
+        (Rb, Rb_v),
+    )
     for got, want in pairs:
         assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())

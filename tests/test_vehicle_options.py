@@ -27,8 +27,13 @@ def test_options_change_only_what_they_name():
 
 
 def test_from_section_gives_the_plant_and_the_controller_their_models_with_the_options():
-    sec = {"model": "eelume_2016", "base_link": 5, "plant_model": "eelume_2016_short", "joint_mode": "torque",
-           "max_thrust_n": 100.0}
+    sec = {
+        "model": "eelume_2016",
+        "base_link": 5,
+        "plant_model": "eelume_2016_short",
+        "joint_mode": "torque",
+        "max_thrust_n": 100.0,
+    }
     ctrl, plant = from_section(sec), from_section(sec, plant=True)
     assert (ctrl.name, plant.name) == ("eelume_2016", "eelume_2016_short")
     for d in (ctrl, plant):
@@ -66,10 +71,28 @@ def test_rig_run_applies_the_laws_joint_torques_and_the_100_n_limit(tmp_path):
 
     from ops import analysis as an
 
-    r = subprocess.run([sys.executable, "-m", "ops", "run", "task_priority_2016", "--duration", "3",
-                        "--controller", "smc", "--set", "reference.times_s=[0.0, 0.5, 50.0, 90.0]",
-                        "--out", str(tmp_path / "runs"), "--quiet", "--no-report"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ops",
+            "run",
+            "task_priority_2016",
+            "--duration",
+            "3",
+            "--controller",
+            "smc",
+            "--set",
+            "reference.times_s=[0.0, 0.5, 50.0, 90.0]",
+            "--out",
+            str(tmp_path / "runs"),
+            "--quiet",
+            "--no-report",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     log = an.read_mcap(an.find_mcap(next((tmp_path / "runs").iterdir())))
     truth = {m["tick"]: m for m in log.get("plant/truth")}

@@ -71,15 +71,27 @@ class Plant(_Base):
         if tick > 0 and cmd is not None:
             self.q = self.q + self.dt * np.asarray(cmd.joint_torque) + self.rng.normal(0.0, 1e-3, NQ)
         self.ticks_seen.append(tick)
-        return self._emit({
-            "robot/sensors": RobotSensors(tick=tick, sample_ns=round(t * 1e9),
-                                          quaternion=[0.0, 0.0, 0.0, 1.0], q=self.q),
-            "clock": ClockTick(tick=tick, sim_ns=round(t * 1e9)),
-            "plant/truth": Truth(tick=tick, position=[0.0, 0.0, -1.0], quaternion=[0.0, 0.0, 0.0, 1.0],
-                                 q=self.q, v=[0.0] * 3, omega=[0.0] * 3, qdot=[0.0] * NQ, thrust=[0.0] * 12,
-                                 joint_torque=[0.0] * NQ, link_position=[[0.0, 0.0, -1.0]] * N_LINKS,
-                                 link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * N_LINKS),
-        })
+        return self._emit(
+            {
+                "robot/sensors": RobotSensors(
+                    tick=tick, sample_ns=round(t * 1e9), quaternion=[0.0, 0.0, 0.0, 1.0], q=self.q
+                ),
+                "clock": ClockTick(tick=tick, sim_ns=round(t * 1e9)),
+                "plant/truth": Truth(
+                    tick=tick,
+                    position=[0.0, 0.0, -1.0],
+                    quaternion=[0.0, 0.0, 0.0, 1.0],
+                    q=self.q,
+                    v=[0.0] * 3,
+                    omega=[0.0] * 3,
+                    qdot=[0.0] * NQ,
+                    thrust=[0.0] * 12,
+                    joint_torque=[0.0] * NQ,
+                    link_position=[[0.0, 0.0, -1.0]] * N_LINKS,
+                    link_quaternion=[[0.0, 0.0, 0.0, 1.0]] * N_LINKS,
+                ),
+            }
+        )
 
 
 class Mocap(_Base):
@@ -94,8 +106,14 @@ class Mocap(_Base):
         self.ticks_seen.append(tick)
         if tr is None:  # real time, before the first truth: no frame yet
             return None
-        pose = MocapPose(tick=tick, frame=tick, sample_ns=tr.header.stamp_ns, valid=True,
-                         position=tr.position, quaternion=tr.quaternion)
+        pose = MocapPose(
+            tick=tick,
+            frame=tick,
+            sample_ns=tr.header.stamp_ns,
+            valid=True,
+            position=tr.position,
+            quaternion=tr.quaternion,
+        )
         return self._emit({"mocap/pose": pose})
 
 
@@ -116,8 +134,13 @@ class Controller(_Base):
         s = inputs["robot/sensors"]
         q = np.zeros(NQ) if s is None else np.asarray(s.q)
         self.ticks_seen.append(tick)
-        return self._emit({"controller/desired": Desired(tick=tick, thrust=[0.0] * 12, joint_torque=-5.0 * q,
-                                                         joint_reference=[0.0] * NQ)})
+        return self._emit(
+            {
+                "controller/desired": Desired(
+                    tick=tick, thrust=[0.0] * 12, joint_torque=-5.0 * q, joint_reference=[0.0] * NQ
+                )
+            }
+        )
 
 
 class Driver(_Base):
@@ -131,9 +154,19 @@ class Driver(_Base):
         d = inputs.latest.get("controller/desired")
         tau = np.zeros(NQ) if d is None else np.clip(d.msg.joint_torque, -16.0, 16.0)
         self.ticks_seen.append(tick)
-        return self._emit({"driver/command": DriverCommand(
-            tick=tick, thruster_command=[0.0] * 12, joint_torque=tau, joint_reference=[0.0] * NQ, armed=True,
-            watchdog=False, desired_age_ns=0 if d is None else d.age_ns)})
+        return self._emit(
+            {
+                "driver/command": DriverCommand(
+                    tick=tick,
+                    thruster_command=[0.0] * 12,
+                    joint_torque=tau,
+                    joint_reference=[0.0] * NQ,
+                    armed=True,
+                    watchdog=False,
+                    desired_age_ns=0 if d is None else d.age_ns,
+                )
+            }
+        )
 
 
 ROLES = {"plant": Plant, "mocap": Mocap, "controller": Controller, "driver": Driver}
@@ -160,12 +193,21 @@ def main(argv=None) -> int:
     else:
         node = cls(args.rate_hz, args.overrun_s)
     bus = BusConfig(lockstep_timeout_s=args.lockstep_timeout_s).with_env()
-    runner = Runner(node, args.run_id, args.mode, bus=bus, duration_ticks=args.ticks,
-                    wait_start=not args.no_wait_start)
+    runner = Runner(
+        node, args.run_id, args.mode, bus=bus, duration_ticks=args.ticks, wait_start=not args.no_wait_start
+    )
     code = runner.run()
-    report = {"node": node.name, "code": code, "ticks": runner.perf.ticks, "first": node.ticks_seen[:1],
-              "last": node.ticks_seen[-1:], "digest": node.digest.hexdigest(), "seq": runner.outlet.seq,
-              "perf": runner.perf.summary(), "stop_reason": runner.stop_reason}
+    report = {
+        "node": node.name,
+        "code": code,
+        "ticks": runner.perf.ticks,
+        "first": node.ticks_seen[:1],
+        "last": node.ticks_seen[-1:],
+        "digest": node.digest.hexdigest(),
+        "seq": runner.outlet.seq,
+        "perf": runner.perf.summary(),
+        "stop_reason": runner.stop_reason,
+    }
     if args.mode == "realtime":
         report["lateness_ns"] = list(runner.clock.lateness_ns)
     print(json.dumps(report), flush=True)

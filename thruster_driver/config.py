@@ -22,7 +22,8 @@ class DriverConfig:
     torque_limit_nm: float | None = field(None, min=1e-3, doc="joint torque clamp; unset: vehicle's")
     armed_on_start: bool = field(False, doc="armed before any arm/disarm event")
     latch_watchdog: bool = field(
-        True, doc="real time: a watchdog trip disarms until the operator re-arms (lockstep never latches)")
+        True, doc="real time: a watchdog trip disarms until the operator re-arms (lockstep never latches)"
+    )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], prefix: str = "driver") -> DriverConfig:

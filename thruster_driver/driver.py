@@ -48,8 +48,9 @@ class DriverOutput:
 class Driver:
     """Mutable driver state beside its immutable DriverConfig."""
 
-    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None,
-                 latch: bool = False):
+    def __init__(
+        self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None, latch: bool = False
+    ):
         if m < 1 or nq < 0:
             raise ValueError(f"Driver: expected m >= 1 thrusters and nq >= 0 joints, got m={m}, nq={nq}")
         self.config = config
@@ -57,8 +58,9 @@ class Driver:
         f = config.f_max_n if config.f_max_n is not None else (F_MAX_2020_N if f_max is None else f_max)
         self.f_max = np.broadcast_to(np.asarray(f, dtype=float), (self.m,)).copy()
         lim = config.torque_limit_nm
-        self.torque_limit = float(lim if lim is not None else (TORQUE_LIMIT_2020_NM if torque_limit is None
-                                                                 else torque_limit))
+        self.torque_limit = float(
+            lim if lim is not None else (TORQUE_LIMIT_2020_NM if torque_limit is None else torque_limit)
+        )
         # checked once here (force_to_command and clamp_torque would refuse them with these errors)
         self._f_max = positive("f_max", self.f_max).tolist()
         positive("torque limit", self.torque_limit)
@@ -86,14 +88,23 @@ class Driver:
         case (lists of floats, as decoded from the bus); the detailed one, which names the first value at
         fault, otherwise."""
         m, nq = self.m, self.nq
-        if (type(thrust) is list and type(joint_torque) is list and type(joint_reference) is list
-                and len(thrust) == m and len(joint_torque) == nq and len(joint_reference) == nq):
+        if (
+            type(thrust) is list
+            and type(joint_torque) is list
+            and type(joint_reference) is list
+            and len(thrust) == m
+            and len(joint_torque) == nq
+            and len(joint_reference) == nq
+        ):
             values = thrust + joint_torque + joint_reference
             if {*map(type, values)} == _ALL_FLOATS and math.isfinite(sum(values)):
                 return thrust, joint_torque, joint_reference.copy()  # the first two are mapped into new lists
         arrays = []
-        for name, value, n in (("thrust", thrust, self.m), ("joint_torque", joint_torque, self.nq),
-                               ("joint_reference", joint_reference, self.nq)):
+        for name, value, n in (
+            ("thrust", thrust, self.m),
+            ("joint_torque", joint_torque, self.nq),
+            ("joint_reference", joint_reference, self.nq),
+        ):
             a = np.asarray(value, dtype=float)
             if a.shape != (n,):
                 return f"{name}: expected {n} values, got shape {a.shape}"
@@ -143,5 +154,6 @@ class Driver:
     def output(self, t: float) -> DriverOutput:
         """What is sent to the robot at t [s] (see the module docstring)."""
         command, torque, reference, stale, age, event = self.step(t)
-        return DriverOutput(np.array(command), np.array(torque), np.array(reference), self.armed, stale, age,
-                            event)
+        return DriverOutput(
+            np.array(command), np.array(torque), np.array(reference), self.armed, stale, age, event
+        )

@@ -39,8 +39,9 @@ def positive(name: str, value) -> np.ndarray:
 
 def force_to_command(f, f_max=F_MAX_2020_N) -> np.ndarray:
     """Thruster command(s) in [−100, 100] for desired force(s) f [N]; f_max scalar or per thruster."""
-    return np.clip(COMMAND_LIMIT * _finite("desired thrust", f) / positive("f_max", f_max),
-                   -COMMAND_LIMIT, COMMAND_LIMIT)
+    return np.clip(
+        COMMAND_LIMIT * _finite("desired thrust", f) / positive("f_max", f_max), -COMMAND_LIMIT, COMMAND_LIMIT
+    )
 
 
 def command_to_force(u, f_max=F_MAX_2020_N) -> np.ndarray:
@@ -58,8 +59,10 @@ def clamp_torque(tau, limit=TORQUE_LIMIT_2020_NM) -> np.ndarray:
 def commands(f: list[float], f_max: list[float]) -> list[float]:
     """`force_to_command` on lists: f finite, f_max > 0 per thruster (the caller checked both)."""
     lim = COMMAND_LIMIT
-    return [u if -lim <= (u := lim * x / m) <= lim else (lim if u > 0.0 else -lim)
-            for x, m in zip(f, f_max, strict=True)]
+    return [
+        u if -lim <= (u := lim * x / m) <= lim else (lim if u > 0.0 else -lim)
+        for x, m in zip(f, f_max, strict=True)
+    ]
 
 
 def clamped(tau: list[float], limit: float) -> list[float]:

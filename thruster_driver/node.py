@@ -36,8 +36,9 @@ class DriverNode:
     publications = {"driver/command": DriverCommand}
     gates = [("controller/desired", 0)]
 
-    def __init__(self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None,
-                 lockstep: bool = True):
+    def __init__(
+        self, config: DriverConfig, m: int, nq: int, f_max=None, torque_limit=None, lockstep: bool = True
+    ):
         self.driver = Driver(config, m, nq, f_max, torque_limit, latch=not lockstep and config.latch_watchdog)
         self.rate_hz = config.rate_hz
         self.lockstep = lockstep
@@ -59,27 +60,53 @@ class DriverNode:
                 was = d.armed
                 d.arm() if ev.kind == "arm" else d.disarm()
                 if d.armed != was:
-                    events.append(OpsEvent(kind="info", node=NAME, tick=tick,
-                                           text=f"{ev.kind}ed: {ev.text or ev.kind + ' from ops'}"))
+                    events.append(
+                        OpsEvent(
+                            kind="info",
+                            node=NAME,
+                            tick=tick,
+                            text=f"{ev.kind}ed: {ev.text or ev.kind + ' from ops'}",
+                        )
+                    )
         now = t if self.lockstep else self._seconds(base_ns())
         for r in inputs.new.get("controller/desired", ()):
             m = r.msg
-            if not d.accept(self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque,
-                            m.joint_reference, now=now):
+            if not d.accept(
+                self._seconds(m.header.stamp_ns), m.thrust, m.joint_torque, m.joint_reference, now=now
+            ):
                 if d.rejected == 1 or d.rejected % 100 == 0:
-                    events.append(OpsEvent(kind="info", node=NAME, tick=tick,
-                                           text=f"rejected desired #{d.rejected} (tick {m.tick}): "
-                                                f"{d.last_rejection}; holding the last good command"))
+                    events.append(
+                        OpsEvent(
+                            kind="info",
+                            node=NAME,
+                            tick=tick,
+                            text=f"rejected desired #{d.rejected} (tick {m.tick}): "
+                            f"{d.last_rejection}; holding the last good command",
+                        )
+                    )
         command, torque, reference, stale, age, event = d.step(now)
         if event:
-            latched = ("; disarmed until the operator re-arms (ops arm)"
-                       if event == "tripped" and d.latched else "")
-            events.append(OpsEvent(kind="info", node=NAME, tick=tick,
-                                   text=f"watchdog {event}: desired age {age:.3f} s "
-                                        f"(timeout {d.watchdog.timeout_s:g} s){latched}"))
-        cmd = DriverCommand(tick=tick, thruster_command=command, joint_torque=torque,
-                            joint_reference=reference, armed=d.armed, watchdog=stale,
-                            desired_age_ns=int(round(age * 1e9)))
+            latched = (
+                "; disarmed until the operator re-arms (ops arm)" if event == "tripped" and d.latched else ""
+            )
+            events.append(
+                OpsEvent(
+                    kind="info",
+                    node=NAME,
+                    tick=tick,
+                    text=f"watchdog {event}: desired age {age:.3f} s "
+                    f"(timeout {d.watchdog.timeout_s:g} s){latched}",
+                )
+            )
+        cmd = DriverCommand(
+            tick=tick,
+            thruster_command=command,
+            joint_torque=torque,
+            joint_reference=reference,
+            armed=d.armed,
+            watchdog=stale,
+            desired_age_ns=int(round(age * 1e9)),
+        )
         if events:
             return {"driver/command": cmd, "ops/events": events}
         return {"driver/command": cmd}
@@ -107,8 +134,12 @@ def build(scenario: dict) -> tuple[DriverNode, dict]:
     lockstep = mode == "lockstep"
     f_max = np.array([th.max_thrust_n for th in desc.thrusters])
     node = DriverNode(cfg, desc.n_thrusters, desc.n_joints, f_max, desc.joint_torque_limit_nm, lockstep)
-    kwargs = dict(mode=mode, tick_hz=tick_hz, bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
-                  duration_ticks=duration_ticks(scenario, tick_hz, cfg.rate_hz, lockstep))
+    kwargs = dict(
+        mode=mode,
+        tick_hz=tick_hz,
+        bus=BusConfig.from_mapping(scenario.get("bus")).with_env(),
+        duration_ticks=duration_ticks(scenario, tick_hz, cfg.rate_hz, lockstep),
+    )
     return node, kwargs
 
 

@@ -234,8 +234,9 @@ def by_name(name: str, base_link: int | None = None) -> Description:
     return DESCRIPTIONS[name]() if base_link is None else DESCRIPTIONS[name](base_link)
 
 
-def with_options(desc: Description, joint_mode: str = "", max_thrust_n: float = 0.0,
-                 joint_torque_limit_nm: float = 0.0) -> Description:
+def with_options(
+    desc: Description, joint_mode: str = "", max_thrust_n: float = 0.0, joint_torque_limit_nm: float = 0.0
+) -> Description:
     """`desc` with a scenario's [vehicle] options: joint_mode 'torque' | 'position' ('' keeps the
     description's), max_thrust_n [N] > 0 the limit of every thruster, joint_torque_limit_nm [Nm] > 0 that of
     every joint (0 keeps the description's), e.g. the 2016 robot of Section 7.4: torque-driven joints and
@@ -250,8 +251,9 @@ def with_options(desc: Description, joint_mode: str = "", max_thrust_n: float = 
     if joint_torque_limit_nm > 0.0:
         desc = replace(desc, joint_torque_limit_nm=float(joint_torque_limit_nm))
     if max_thrust_n > 0.0:
-        desc = replace(desc, thrusters=tuple(replace(th, max_thrust_n=float(max_thrust_n))
-                                             for th in desc.thrusters))
+        desc = replace(
+            desc, thrusters=tuple(replace(th, max_thrust_n=float(max_thrust_n)) for th in desc.thrusters)
+        )
     return desc
 
 
@@ -262,6 +264,9 @@ def from_section(section, plant: bool = False) -> Description:
     section = section or {}
     name = (section.get("plant_model") if plant else "") or section.get("model", "eelume_2020")
     desc = by_name(name, section.get("base_link"))
-    return with_options(desc, section.get("joint_mode", ""), float(section.get("max_thrust_n", 0.0)),
-                        float(section.get("joint_torque_limit_nm", 0.0)))
-
+    return with_options(
+        desc,
+        section.get("joint_mode", ""),
+        float(section.get("max_thrust_n", 0.0)),
+        float(section.get("joint_torque_limit_nm", 0.0)),
+    )

@@ -56,7 +56,7 @@ def link_wrenches(model: Model, data: Data, a: np.ndarray, current: np.ndarray |
             nu_r = nu
         else:
             nu_r = nu.copy()
-            nu_r[:, :3] -= (current @ data.R)  # Rᵢᵀ v_c for every link
+            nu_r[:, :3] -= current @ data.R  # Rᵢᵀ v_c for every link
         f -= drag_wrenches(nu_r, model.drag)
     if model.restoring_active:
         # world up in each link frame, ez = Rᵀ e_z: force (B − W) ez, moment cg × (−W ez)

@@ -188,8 +188,14 @@ def build(description: Description, hydro: Hydro | None = None) -> Model:
     drag = drag_coefficients(lengths, radii, hydro)
     # one operational frame at each link centre: pin.getFrameJacobian gives the body Jacobians of (2.1)
     frames = tuple(
-        model.addFrame(pin.Frame(f"link{i + 1}_centre", int(j), pin.SE3(np.eye(3), np.array([off, 0.0, 0.0])),
-                                 pin.FrameType.OP_FRAME))
+        model.addFrame(
+            pin.Frame(
+                f"link{i + 1}_centre",
+                int(j),
+                pin.SE3(np.eye(3), np.array([off, 0.0, 0.0])),
+                pin.FrameType.OP_FRAME,
+            )
+        )
         for i, (j, off) in enumerate(zip(joint_ids, offset, strict=True))
     )
     return Model(

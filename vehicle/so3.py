@@ -291,10 +291,12 @@ def norm4(x: float, y: float, z: float, w: float) -> float:
 
 def qmul(ax, ay, az, aw, bx, by, bz, bw) -> tuple[float, float, float, float]:
     """Hamilton product (ax, ay, az, aw) ⊗ (bx, by, bz, bw)."""
-    return (aw * bx + bw * ax + ay * bz - az * by,
-            aw * by + bw * ay + az * bx - ax * bz,
-            aw * bz + bw * az + ax * by - ay * bx,
-            aw * bw - ax * bx - ay * by - az * bz)
+    return (
+        aw * bx + bw * ax + ay * bz - az * by,
+        aw * by + bw * ay + az * bx - ax * bz,
+        aw * bz + bw * az + ax * by - ay * bx,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
 
 
 def qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:

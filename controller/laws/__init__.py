@@ -1,7 +1,7 @@
 """Control laws (thesis Ch. 3-7) behind one interface: see controller/laws/base.py for the contract.
 
-    law = controller.laws.make(name, preset_or_params, n=14, model=None)
-    law.reset(); out = law.update(t, dt, err)   # LawOutput(tau, sigma, k1, k2)
+law = controller.laws.make(name, preset_or_params, n=14, model=None)
+law.reset(); out = law.update(t, dt, err)   # LawOutput(tau, sigma, k1, k2)
 """
 
 from __future__ import annotations

@@ -177,8 +177,10 @@ def upper_bound(name: str, value, start_name: str, start: np.ndarray, n: int) ->
     bound = gain_vector(name, value, n)
     if np.any(bound < start):
         bad = np.flatnonzero(bound < start).tolist()
-        raise ValueError(f"{name}: must be >= {start_name} for every coordinate, below it at {bad}: "
-                         f"{bound[bad].tolist()} < {start[bad].tolist()}")
+        raise ValueError(
+            f"{name}: must be >= {start_name} for every coordinate, below it at {bad}: "
+            f"{bound[bad].tolist()} < {start[bad].tolist()}"
+        )
     return bound
 
 

@@ -67,8 +67,12 @@ class GstaAdaptive(Law):
             if p.omega2 is None or p.gamma2 is None:
                 raise ValueError("eps: give eps, or omega2 and gamma2 (Theorem 6.1)")
             self.eps = gain_vector(
-                "eps", theorem_6_1_eps(omega1, gamma1, gain_vector("omega2", p.omega2, n),
-                                       gain_vector("gamma2", p.gamma2, n)), n)
+                "eps",
+                theorem_6_1_eps(
+                    omega1, gamma1, gain_vector("omega2", p.omega2, n), gain_vector("gamma2", p.gamma2, n)
+                ),
+                n,
+            )
         else:
             self.eps = gain_vector("eps", p.eps, n)
         self.lam = gain_vector("lam", p.lam, n)

@@ -50,8 +50,9 @@ class StaAdaptive(Law):
         self.rate = gain_vector("omega1", p.omega1, n) * np.sqrt(gain_vector("gamma1", p.gamma1, n) / 2.0)
         self.alpha_m = gain_vector("alpha_m", p.alpha_m, n, allow_zero=True)
         self.alpha0 = gain_vector("alpha0", p.alpha0, n, allow_zero=True)
-        self.alpha_max = (None if p.alpha_max is None
-                          else upper_bound("alpha_max", p.alpha_max, "alpha0", self.alpha0, n))
+        self.alpha_max = (
+            None if p.alpha_max is None else upper_bound("alpha_max", p.alpha_max, "alpha0", self.alpha0, n)
+        )
         super().__init__(params, n, model)
 
     def _reset(self) -> None:
