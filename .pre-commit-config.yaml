@@ -9,6 +9,11 @@ repos:
         entry: .venv/bin/ruff check
         language: system
         types: [python]
+      - id: ruff-format
+        name: ruff format --check
+        entry: .venv/bin/ruff format --check
+        language: system
+        types: [python]
       - id: mypy
         name: mypy (bus, vehicle, controller; pyproject [tool.mypy])
         entry: .venv/bin/mypy

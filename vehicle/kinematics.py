@@ -60,7 +60,7 @@ def update(model: Model, data: Data, xp: np.ndarray, vp: np.ndarray | None = Non
         R = H[:, :3, :3]
         data.R, data.p = R, H[:, :3, 3] + R[:, :, 0] * model.centre_offset_col
     else:
-        data.R = data.p = None
+        data.R = data.p = None  # type: ignore[assignment]  # not computed this pass (poses=False)
     if vp is None:
         return None
     data.nu = J @ vp

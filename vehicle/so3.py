@@ -215,7 +215,7 @@ def quaternion_from_euler(euler: np.ndarray) -> np.ndarray:
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """quaternion_from_euler with the angles as three arguments [rad]."""
-    return quaternion_from_euler((roll, pitch, yaw))
+    return quaternion_from_euler(np.array((roll, pitch, yaw)))
 
 
 def euler_from_quaternion(p: np.ndarray) -> np.ndarray:
@@ -279,13 +279,13 @@ def norm3(x: float, y: float, z: float) -> float:
     """‖(x, y, z)‖ exactly as ``np.linalg.norm`` computes it (module docstring)."""
     if x == 0.0 and y == 0.0 and z == 0.0:
         return 0.0
-    _PACK3(_B3, 0, x, y, z)
+    _PACK3(_B3, 0, x, y, z)  # type: ignore[arg-type]  # a float64 array is a writable buffer
     return math.sqrt(_DOT3(_B3))
 
 
 def norm4(x: float, y: float, z: float, w: float) -> float:
     """‖(x, y, z, w)‖ exactly as ``np.linalg.norm`` computes it."""
-    _PACK4(_B4, 0, x, y, z, w)
+    _PACK4(_B4, 0, x, y, z, w)  # type: ignore[arg-type]  # a float64 array is a writable buffer
     return math.sqrt(_DOT4(_B4))
 
 
