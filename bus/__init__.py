@@ -1,4 +1,4 @@
-"""The bus: message types, codec, keys, Zenoh session config, clocks, node runner (DESIGN §8).
+"""The bus: message types, codec, keys, Zenoh session config, clocks, node runner.
 
 Importing `bus` (or `bus.messages`, `bus.codec`, `bus.keys`, `bus.clock`) does not import Zenoh;
 `bus.session`, `bus.node` and `bus.lifecycle` do, and their names are loaded here on first use.

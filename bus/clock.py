@@ -1,4 +1,4 @@
-"""Clocks: one interface, two sources (DESIGN §8). Pure logic, no Zenoh.
+"""Clocks: one interface, two sources. Pure logic, no Zenoh.
 
 A node's code is the same under both: the runner asks the clock for the next tick, calls ``on_tick(tick, t,
 inputs)`` with ``t = tick * period`` and stamps messages with `Clock.stamp_ns`.

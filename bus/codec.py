@@ -1,4 +1,4 @@
-"""The one codec of the bus: messages <-> JSON bytes (DESIGN §8).
+"""The one codec of the bus: messages <-> JSON bytes.
 
 - `encode(msg)` is deterministic (fields in declaration order, map keys sorted, shortest round-trip floats),
   so the same message always gives the same bytes. It refuses non-finite numbers (NaN/inf must never travel)

@@ -1,4 +1,4 @@
-"""The receive side of a node: Zenoh's own FIFO channels, read on the node's thread (DESIGN §11).
+"""The receive side of a node: Zenoh's own FIFO channels, read on the node's thread.
 
 Each data subscription is ``declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))``: Zenoh's
 network thread pushes the sample into a Rust channel and runs no Python code (no GIL, no extra thread); the

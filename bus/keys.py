@@ -1,4 +1,4 @@
-"""The key space: ``aiauv/<run>/<source>/<topic>`` and liveliness ``aiauv/<run>/alive/<node>`` (DESIGN §8).
+"""The key space: ``aiauv/<run>/<source>/<topic>`` and liveliness ``aiauv/<run>/alive/<node>``.
 
 The run id is one key chunk, so two runs on one machine never see each other: every subscription of the rig is
 under ``aiauv/<run>/``, and a run id cannot contain ``/`` or a wildcard.

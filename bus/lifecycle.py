@@ -10,7 +10,7 @@
   Zenoh FIFO channels, never dropped (for the recorder, the monitor, `python -m bus.echo`).
 
 Zenoh callbacks (liveliness only) run on Zenoh's threads: they only update a set, never block or call Zenoh
-(DESIGN §11).
+.
 """
 
 from __future__ import annotations

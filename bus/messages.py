@@ -1,4 +1,4 @@
-"""Every message on the bus: msgspec Structs, their JSON schemas, and the topic registry (DESIGN §8).
+"""Every message on the bus: msgspec Structs, their JSON schemas, and the topic registry.
 
 This module is the authority for the wire format (docs/ARCHITECTURE.md "Message fields" is the plan it
 implements; docs/bus.md is generated from it by ``python -m bus.docgen``).

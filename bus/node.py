@@ -1,4 +1,4 @@
-"""The node runner (dora-rs-like: a node is a loop over events; DESIGN §8, docs/ARCHITECTURE.md lockstep).
+"""The node runner (dora-rs-like: a node is a loop over events, docs/ARCHITECTURE.md lockstep).
 
 A node's logic is a plain object that declares, up front:
 
@@ -141,7 +141,7 @@ class Runner:
 
     # --- setup -----------------------------------------------------------------------------------------
     def open(self) -> None:
-        """Session, subscriptions, publishers, then the liveliness token (in that order: DESIGN §8). Data
+        """Session, subscriptions, publishers, then the liveliness token (in that order). Data
         topics arrive through Zenoh FIFO channels read on this thread, ops/events through a callback
         (`bus.inbox.Inbox`)."""
         self.session = open_session(self.bus, self.name)

@@ -1,4 +1,4 @@
-"""Zenoh session configuration (DESIGN §8, §11): peer mode, multicast scouting off, explicit endpoints.
+"""Zenoh session configuration: peer mode, multicast scouting off, explicit endpoints.
 
 `BusConfig` is the scenario's ``[bus]`` section. Defaults keep everything on 127.0.0.1; every endpoint can be
 overridden by the scenario or, last and strongest, by the environment (so one process can be moved to another

@@ -1,4 +1,4 @@
-"""Controller library and node (thesis Ch. 3-7, DESIGN §7).
+"""Controller library and node (thesis Ch. 3-7).
 
 Pure logic (no Zenoh): references, surfaces, laws (controller.laws), HOSMO, presets, and
 

@@ -17,7 +17,7 @@ Observer: ``controller.observer`` = "ekf" (the 2020 rig's) or "hosmo" ((3.10)-(3
 docs/controllers.md "The HOSMO as the controller's observer"); both take the same inputs.
 Start-up: until the first robot/sensors message and valid mocap frame the estimator has no state, and the
 node publishes zero thrust and zero joint torque. Observer "truth" (the thesis's simulations with true
-velocities) subscribes to ``plant/truth``: a simulation-only mode that the lab rig cannot have (DESIGN §1).
+velocities) subscribes to ``plant/truth``: a simulation-only mode that the lab rig cannot have.
 Position-mode joints (2016): ``joint_reference`` carries the reference joint angles q_d (Section 2.3.1).
 """
 

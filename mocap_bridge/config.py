@@ -1,4 +1,4 @@
-"""MocapConfig: the scenario's `[mocap]` section (DESIGN §6; thesis 2.3.2, 2.4.2).
+"""MocapConfig: the scenario's `[mocap]` section (thesis 2.3.2, 2.4.2).
 
 Every number is a parameter. The defaults are the `lab` profile, our reconstruction of the Qualisys set-up:
 100 Hz, 20 ms latency (Qualisys' own ≈ 6 ms at 160 Hz plus the UDP/LabVIEW hops) with up to 3 ms jitter,

@@ -1,4 +1,4 @@
-"""The Qualisys measurement model: late, noisy, sometimes missing, sometimes wrong (DESIGN §6; thesis 2.3.2).
+"""The Qualisys measurement model: late, noisy, sometimes missing, sometimes wrong (thesis 2.3.2).
 
 `MocapModel(config, seed)` is fed the plant's truth (time, base-link pose, link centres) with `add_truth` and
 asked with `frame(t)` for the frame delivered at each of its frame instants t:

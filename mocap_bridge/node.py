@@ -1,4 +1,4 @@
-"""The mocap bridge process: `plant/truth` → `mocap/pose` through `model.MocapModel` (DESIGN §6).
+"""The mocap bridge process: `plant/truth` → `mocap/pose` through `model.MocapModel`.
 
 ``python -m mocap_bridge --scenario RESOLVED.json --run-id ID`` reads ``[mocap]`` (rate_hz is filled from
 ``[rates] mocap_hz`` by ops), ``[rates]`` (controller_hz = the tick, truth_hz), ``[scenario]`` (mode,

@@ -1,1 +1,1 @@
-"""Operator tools: CLI, launcher, scenarios, recorder, monitor, analysis (DESIGN §9-10)."""
+"""Operator tools: CLI, launcher, scenarios, recorder, monitor, analysis."""

@@ -1,4 +1,4 @@
-"""Metrics of a run from its MCAP log alone (DESIGN §9; thesis Tables 5.2-5.10, 6.5-6.8, 7.6-7.13).
+"""Metrics of a run from its MCAP log alone (thesis Tables 5.2-5.10, 6.5-6.8, 7.6-7.13).
 
 Definitions, stated once (docs/analysis.md repeats them):
 
@@ -698,7 +698,7 @@ def _inputs(desired: list[dict]) -> dict:
 
 
 def _timing(tel: list[dict]) -> dict:
-    """Controller compute time, deadline misses, skipped ticks, input ages and stale inputs (DESIGN §7)."""
+    """Controller compute time, deadline misses, skipped ticks, input ages and stale inputs."""
     if not tel:
         return {}
     ages: dict[str, list[int]] = {}

@@ -1,4 +1,4 @@
-"""Rerun monitoring of a run: live from the bus (`attach`) or from a finished MCAP (`replay`) (DESIGN §9).
+"""Rerun monitoring of a run: live from the bus (`attach`) or from a finished MCAP (`replay`).
 
 `Monitor` is the pure part (no Zenoh): it takes messages (key suffix, JSON payload) and logs them to a
 `rerun.RecordingStream` on two timelines, ``sim_time`` (the message's stamp less the clock's offset) and
@@ -478,7 +478,7 @@ def attach(
     """Follow a live run (``aiauv/<run_id>/**``) until its ``stop`` event, `duration_s` of wall time, or
     `stop` is set. Uses the bus's passive subscription; the Zenoh callback only queues. The token
     ``alive/monitor`` is declared once subscribed (so a start barrier that waits for it guarantees the monitor
-    misses nothing, as for the recorder: DESIGN §8) and undeclared when it stops listening.
+    misses nothing, as for the recorder) and undeclared when it stops listening.
 
     With `live_timeout_s` (`ops monitor` from outside): ValueError when no node of the run holds a liveliness
     token within that time (a mistyped or finished run), and the monitor stops once every node's token is gone

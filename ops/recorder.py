@@ -1,4 +1,4 @@
-"""The recorder: every message of one run into one MCAP file (DESIGN §9, issue 4).
+"""The recorder: every message of one run into one MCAP file (issue 4).
 
 `McapLog` is the pure part (no Zenoh): one channel per key ``aiauv/<run>/<suffix>``, named ``/<suffix>``
 (`topic_of`: the run id is not in the topic names, so one Foxglove layout fits every run; it is in the

@@ -1,4 +1,4 @@
-"""Scenario files: load a TOML scenario, validate every key before anything starts, resolve it (DESIGN §10).
+"""Scenario files: load a TOML scenario, validate every key before anything starts, resolve it.
 
 A scenario (``ops/scenarios/*.toml``) has these top-level sections, each validated by its owner:
 

@@ -123,7 +123,7 @@ class VehicleSection:
 
 @dataclass(frozen=True)
 class Rates:
-    """``[rates]``: the lockstep tick is the controller period; every other rate divides it (DESIGN §8)."""
+    """``[rates]``: the lockstep tick is the controller period; every other rate divides it."""
 
     controller_hz: float = field(100.0, min=1.0, max=2000.0, doc="tick rate (controller, driver)")
     sensors_hz: float = field(100.0, min=0.1, max=2000.0, doc="robot/sensors (Eelume Suite)")

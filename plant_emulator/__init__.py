@@ -1,4 +1,4 @@
-"""Plant emulator: the robot and the water (thesis Ch. 2, DESIGN §4-5).
+"""Plant emulator: the robot and the water (thesis Ch. 2).
 
 `Plant(description, config)` steps the vehicle's dynamics (vehicle/) with the actuators of `actuators.py`;
 `PlantConfig` holds the switches, the water, the integrator and the `ideal` / `lab` profiles. Pure logic: the

@@ -1,4 +1,4 @@
-"""Actuator models of the plant: thrusters and joints as the lab had them (DESIGN §5, thesis 2.3.1, 2.4.2).
+"""Actuator models of the plant: thrusters and joints as the lab had them (thesis 2.3.1, 2.4.2).
 
 Thruster (2020): the driver sends a command u in [-100, 100] that sets the motor current i = 0.23·u A
 (±23 A, thesis 2.4.2). Thrust follows the current through the plant's *true* map, which is not the driver's
@@ -52,7 +52,7 @@ def _positive_step(dt: float) -> float:
 
 @dataclass(frozen=True)
 class ThrusterParams:
-    """One thruster's true characteristic (DESIGN §5). Immutable; shared by every thruster of a bank."""
+    """One thruster's true characteristic. Immutable; shared by every thruster of a bank."""
 
     max_thrust_n: float = 60.0  # forward thrust at full command (2020 ≈ 60 N, 2016 ≈ 50 N; thesis 2.2)
     amps_per_command: float = 0.23  # motor current per command unit: ±100 ↔ ±23 A (thesis 2.4.2)
@@ -84,7 +84,7 @@ class ThrusterParams:
 
     @classmethod
     def lab(cls, **overrides) -> ThrusterParams:
-        """The lab thruster: dead zone, weaker reverse, saturation, 0.1 s lag (our reconstruction, DESIGN §5).
+        """The lab thruster: dead zone, weaker reverse, saturation, 0.1 s lag (our reconstruction).
 
         The 2016 variant is ``ThrusterParams.lab(max_thrust_n=50.0)``."""
         return cls(**{**dataclasses.asdict(cls()), "ideal": False, **overrides})
@@ -164,7 +164,7 @@ class ThrusterBank:
 
 @dataclass(frozen=True)
 class JointParams:
-    """2020 torque-controlled joint: limit, dead zone, pure delay (DESIGN §5, thesis 2.2.2, 6.3.2)."""
+    """2020 torque-controlled joint: limit, dead zone, pure delay (thesis 2.2.2, 6.3.2)."""
 
     torque_limit_nm: float = 16.0
     dead_zone_nm: float = 0.0  # |τ| below this gives nothing; above, τ − sign(τ)·dead_zone (continuous)

@@ -1,4 +1,4 @@
-"""PlantConfig: the plant's switches, water, integrator, actuator parameters and two profiles (DESIGN §5).
+"""PlantConfig: the plant's switches, water, integrator, actuator parameters and two profiles.
 
 - `ideal` (the thesis's simulations): neutral buoyancy, centre of gravity at the centre of buoyancy,
   instantaneous linear thrusters, joints that apply exactly the (limited) torque they are given.

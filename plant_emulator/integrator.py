@@ -1,4 +1,4 @@
-"""Fixed-step integrators on the configuration manifold (DESIGN §4, "Integration").
+"""Fixed-step integrators on the configuration manifold ("Integration").
 
 The state is (x, v): x the free-flyer configuration (position, unit quaternion, joint angles), v the velocity
 in the body frame (2.3). `acc(t, x, v)` returns v̇; `integrate(x, dx)` is x ⊕ dx (pin.integrate: the base

@@ -1,4 +1,4 @@
-"""The plant: the robot and the water, stepped in fixed time (DESIGN §4-5). Pure logic, no Zenoh.
+"""The plant: the robot and the water, stepped in fixed time. Pure logic, no Zenoh.
 
     plant = Plant(vehicle.eelume_2020(), PlantConfig.profile("lab"))
     plant.reset(position=(0, 0, -1), q=c_shape)

@@ -1,4 +1,4 @@
-"""plant_emulator.integrator: order of accuracy, and the plant's accuracy contract (DESIGN §4)."""
+"""plant_emulator.integrator: order of accuracy, and the plant's accuracy contract."""
 
 import math
 

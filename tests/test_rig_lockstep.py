@@ -95,7 +95,7 @@ def test_every_topic_at_its_rate_without_gaps(run):
 
 def test_the_loop_closes_tick_by_tick(run):
     """desired k -> driver command k -> the thrust the plant produced over step k (truth k+1): the ideal
-    thrusters are f = u/100 F_max (DESIGN §5) and the driver's map is u = 100 f / F_max (Section 2.4.2)."""
+    thrusters are f = u/100 F_max and the driver's map is u = 100 f / F_max (Section 2.4.2)."""
     log = run.log
     f_max = np.array([th.max_thrust_n for th in vehicle.eelume_2020().thrusters])
     desired = np.array([m.thrust for m in log.decoded("controller/desired")])

@@ -33,7 +33,7 @@ def test_rigid_terms_equal_pinocchio(base):
 
 
 def test_added_mass_of_the_straight_robot():
-    """Straight robot: surge mass = Σm + α C_a Σ ρπr²L; heave = Σm + C_a Σ ρπr²L (DESIGN §4)."""
+    """Straight robot: surge mass = Σm + α C_a Σ ρπr²L; heave = Σm + C_a Σ ρπr²L."""
     desc = vehicle.eelume_2020(base_link=1)
     model = vehicle.build(desc)
     M = vehicle.mass_matrix(model, vehicle.Data(model), vehicle.neutral())

@@ -1,4 +1,4 @@
-"""vehicle.hydro: the per-link drag laws (Table 2.1, DESIGN §4) against closed forms and physics."""
+"""vehicle.hydro: the per-link drag laws (Table 2.1) against closed forms and physics."""
 
 import numpy as np
 import pinocchio as pin

@@ -1,4 +1,4 @@
-"""The driver layer in front of the robot (pure logic; thesis 2.4.2, DESIGN §1).
+"""The driver layer in front of the robot (pure logic; thesis 2.4.2).
 
 `Driver` turns the controller's desired thrust [N], joint torques [Nm] and joint references [rad] into what
 the robot is sent:

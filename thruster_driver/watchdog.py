@@ -1,4 +1,4 @@
-"""The driver's command watchdog (pure logic, DESIGN §1): stale desired commands → zero thrust.
+"""The driver's command watchdog (pure logic): stale desired commands → zero thrust.
 
 Given the age of the latest good desired command and a timeout, `Watchdog.check` says whether thrust must be
 zeroed. It starts tripped (nothing received yet), trips when the age exceeds the timeout, and re-arms as

@@ -1,4 +1,4 @@
-"""Dynamics terms of (2.1), M(q)ζ̇ + C(q,ζ)ζ + D(q,ζ)ζ + g(q,R) = τ, built link by link (DESIGN §4).
+"""Dynamics terms of (2.1), M(q)ζ̇ + C(q,ζ)ζ + D(q,ζ)ζ + g(q,R) = τ, built link by link.
 
 With J_i the body Jacobian of link i's centre, I_i = M_RB,i + M_A,i its rigid-plus-added spatial inertia (link
 frame, centre), ν_i = J_i ζ and a_i = J̇_i ζ:
@@ -8,7 +8,7 @@ frame, centre), ν_i = J_i ζ and a_i = J̇_i ζ:
     ν ×* I ν  = [ω × h₁; v × h₁ + ω × h₂],  [h₁; h₂] = I ν      (Kirchhoff / Fossen's C(ν)ν)
 
 so h = C(ζ)ζ + D(ζ)ζ + g and M ζ̇ + h = τ. For the rigid part this is exactly Pinocchio's crba and
-nonLinearEffects (tests check it); doing it in one batched pass is what makes the plant fast (DESIGN §11).
+nonLinearEffects (tests check it); doing it in one batched pass is what makes the plant fast.
 The kinetic energy ½ζᵀMζ is conserved by the unforced equations because ν ×* is skew.
 Drag acts on the velocity relative to the water current (inertial frame, `current`), see `vehicle.hydro`.
 """

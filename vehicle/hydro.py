@@ -1,4 +1,4 @@
-"""Hydrodynamic parameters and per-link force laws (thesis Table 2.1, eq. (2.1); DESIGN §4).
+"""Hydrodynamic parameters and per-link force laws (thesis Table 2.1, eq. (2.1)).
 
 Everything here works on all 9 links at once (arrays of shape (9, ...)), in each link's body frame at its
 centre (its centre of buoyancy). Our reading of the per-link model of the thesis's reference [65] (the thesis
@@ -57,7 +57,7 @@ class Hydro:
 
 
 def added_mass_matrices(lengths, radii, hydro: Hydro) -> np.ndarray:
-    """(n, 6, 6) added mass of each link in its frame at its centre (DESIGN §4); zeros when switched off."""
+    """(n, 6, 6) added mass of each link in its frame at its centre; zeros when switched off."""
     length, r = np.asarray(lengths, float), np.asarray(radii, float)
     out = np.zeros((len(length), 6, 6))
     if not hydro.added_mass:
@@ -122,7 +122,7 @@ def drag_coefficients(lengths, radii, hydro: Hydro) -> DragCoefficients:
 
 def drag_wrenches(nu_r: np.ndarray, c: DragCoefficients) -> np.ndarray:
     """(n, 6) drag wrench [force; moment] on each link at its centre, body frame, for relative velocities
-    ν_r (n, 6) (DESIGN §4, module docstring). The drag power ν_rᵀ w is never positive."""
+    ν_r (n, 6) (module docstring). The drag power ν_rᵀ w is never positive."""
     s = nu_r[:, None, :] @ c.strip_s  # (n, 1, 2K): cross-flow at the strips, (v, w) + (r, q) × (x, −x)
     f = (np.abs(s) * s) @ c.strip_map  # (n, 1, 6): (f_y, m_z) and (f_z, m_y)
     return f[:, 0] - (c.linear + c.quadratic * np.abs(nu_r)) * nu_r  # + linear, quadratic surge and roll
