@@ -1,6 +1,6 @@
 """The CI entry points: the test command lives in .ci/test and README.md shows that very line; .ci/run runs
-it, then `ruff check` and `mypy`, and fails when any step fails (pytest's exit 5, no tests, included). The
-scripts run for real here, in a scratch tree whose .ci/test, ruff and mypy are stand-ins with chosen exit
+it, then `ruff check`, `ruff format --check` and `mypy`, and fails when any step fails (pytest's exit 5, no
+tests, included). The scripts run for real here, in a scratch tree whose .ci/test, ruff and mypy are stand-ins with chosen exit
 codes; the pre-commit config runs the same linter and type checker."""
 
 from __future__ import annotations
@@ -55,12 +55,14 @@ def test_ci_run_fails_when_any_step_fails_and_on_no_tests(tmp_path, test_rc, ruf
     if test_rc == 5:
         assert "no tests" in proc.stderr
     # every step ran, whatever the one before it said: one run shows every problem
-    calls = [ln.split()[0] for ln in (root / "calls").read_text().splitlines()]
-    assert calls == ["test", "ruff", "mypy"], calls
+    calls = [ln.strip() for ln in (root / "calls").read_text().splitlines()]
+    assert calls == ["test", "ruff check .", "ruff format --check .", "mypy"], calls
 
 
 def test_pre_commit_runs_the_same_linter_and_type_checker():
     config = (ROOT / ".pre-commit-config.yaml").read_text()
     assert "entry: .venv/bin/ruff check" in config and "entry: .venv/bin/mypy" in config
+    assert "entry: .venv/bin/ruff format --check" in config
     run = (ROOT / ".ci" / "run").read_text()
     assert ".venv/bin/ruff check ." in run and ".venv/bin/mypy" in run
+    assert ".venv/bin/ruff format --check ." in run
