@@ -35,7 +35,7 @@ def _driver(log, run_id, n, saturated_from=None):
             watchdog=False,
             desired_age_ns=0,
         )
-        log.write(keys.key(run_id, "driver/command"), codec.encode(cmd), log_ns=k)
+        log.write(keys.key(run_id, "driver/command"), codec.encode(cmd), recv_ns=k)
 
 
 def test_a_clean_run_is_completed(tmp_path):
@@ -60,14 +60,14 @@ def test_saturation_volume_exit_and_refused_inputs_make_it_degraded_with_first_i
             quaternion=[0.0, 0.0, 0.0, 1.0],
             reason="volume",
         )
-        log.write(keys.key("ana", "mocap/pose"), codec.encode(m), log_ns=k)
+        log.write(keys.key("ana", "mocap/pose"), codec.encode(m), recv_ns=k)
     perf = bm.OpsEvent(
         header=_hdr(0, 199, "controller"),
         kind="info",
         node="controller",
         text=json.dumps({"ticks": 200, "malformed": 3}),
     )
-    log.write(keys.key("ana", "ops/events"), codec.encode(perf), log_ns=199)
+    log.write(keys.key("ana", "ops/events"), codec.encode(perf), recv_ns=199)
     log.finish()
     h = an.health(an.read_mcap(tmp_path / "run.mcap"))
     kinds = {f["kind"]: f for f in h["findings"]}
@@ -88,7 +88,7 @@ def test_divergence_is_found_at_its_first_instant(tmp_path):
         for m in src.get(suffix):
             if suffix == "plant/truth" and m["tick"] >= 130:
                 m["position"][1] += 2.5  # 2.5 m off the reference from 1.3 s on
-            log.write(keys.key("ana", suffix), json.dumps(m).encode(), log_ns=m["tick"])
+            log.write(keys.key("ana", suffix), json.dumps(m).encode(), recv_ns=m["tick"])
     log.finish()
     h = an.health(an.read_mcap(tmp_path / "b.mcap"))
     (f,) = [f for f in h["findings"] if f["kind"] == "diverged"]
@@ -99,6 +99,9 @@ def test_divergence_is_found_at_its_first_instant(tmp_path):
 def test_a_real_run_with_refused_inputs_is_degraded_and_strict_exits_1(tmp_path):
     import zenoh
 
+    from dataclasses import replace
+
+    from bus.access import credentials_path
     from bus.config import from_mapping
     from bus.session import BusConfig, open_session
 
@@ -130,6 +133,8 @@ def test_a_real_run_with_refused_inputs_is_degraded_and_strict_exits_1(tmp_path)
             time.sleep(0.05)
         run_dir = next(tmp_path.glob("*/bus.json")).parent
         bus = from_mapping(BusConfig, json.loads((run_dir / "bus.json").read_text()), "bus")
+        # the controller's own credentials (bus.access): its key, malformed payloads
+        bus = replace(bus, credentials=str(credentials_path(run_dir, "controller")))
         with open_session(bus) as session:
             key = keys.key(run_dir.name, "controller/desired")
             time.sleep(1.0)  # a new session learns the subscribers' interests before its puts reach them

@@ -65,7 +65,8 @@ def test_a_damaged_chunk_is_skipped_and_reading_goes_on_after_it(log_bytes, tmp_
     lost = [r for r in mcapfile._chunk_records(chunk) if type(r).__name__ == "Message"]
     assert lost and len(found.messages) == len(intact.messages) - len(lost)
     assert all(d.start_ns <= m.log_time <= d.end_ns for m in lost)  # the range reported is the one lost
-    assert max(m.log_time for _, m in found.messages) == N_TICKS - 1  # read on to the last tick
+    last = max(m.log_time for _, m in intact.messages)
+    assert max(m.log_time for _, m in found.messages) == last  # read on to the last tick
     # the analysis reads it too and says what it lost, the recorder's reader likewise
     log = an.read_mcap(path)
     assert log.damage and log.damage[0]["reason"].startswith("chunk:")
@@ -80,7 +81,8 @@ def test_a_damaged_length_field_is_resynchronised_on_the_next_chunk(log_bytes):
     found = mcapfile.scan_bytes(bytes(data))
     assert len(found.damage) == 1 and found.damage[0].offset == off
     assert found.damage[0].length == chunks[4][0] - off  # skipped exactly to the next chunk
-    assert max(m.log_time for _, m in found.messages) == N_TICKS - 1
+    last = max(m.log_time for _, m in mcapfile.scan_bytes(log_bytes).messages)
+    assert max(m.log_time for _, m in found.messages) == last  # read on to the last tick
 
 
 def test_a_truncated_log_is_torn_not_damaged(log_bytes):
@@ -128,7 +130,7 @@ def test_headerless_messages_among_good_ones_are_counted_and_left_out(tmp_path):
 
     log = write_run(tmp_path / "run.mcap", n=20, finish=False)
     for bad in (b'{"tick": 3}', b"not json", b'{"header": {"seq": "x", "stamp_ns": 1}}'):
-        log.write(keys.key("ana", "plant/truth"), bad, log_ns=99)
+        log.write(keys.key("ana", "plant/truth"), bad, recv_ns=99)
     log.finish()
     read = an.read_mcap(tmp_path / "run.mcap")
     assert read.decode_errors == 3 and len(read.get("plant/truth")) == 20
