@@ -66,7 +66,10 @@ def test_thrust_goes_to_zero_when_driver_commands_stop(tmp_path):
     before = thrust[(t > -1.5) & (t < 0.0)]
     during = thrust[(t > 1.0) & (t < 1.9)]  # well after the 0.5 s timeout, before the 2 s pause ends
     after = thrust[t > 3.0]
-    assert before.max() > 0.1 and after.max() > 0.1
+    assert before.max() > 0.1
+    # resumed, the driver sees a desired command 2 s old: its watchdog trips and latches (disarmed until
+    # `ops arm`), so the thrust stays zero after the pause too
+    assert after.size and after.max() < 1e-3 * before.max()
     assert during.max() < 1e-3 * before.max(), (during.max(), before.max())
     assert "no driver/command for" in plant_log and '"command_timeouts": 1' in plant_log
     t0, thrust0, _ = _run(tmp_path, 0)  # timeout off: the last command is applied through the pause

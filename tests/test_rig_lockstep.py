@@ -149,7 +149,7 @@ def inproc_payloads(resolved: dict, suffix: str) -> list:
 def test_the_rig_records_the_in_process_runs_bytes(run):
     """Same scenario, same nodes, no bus: every data topic of the Zenoh rig's log holds the in-process
     transport's bytes (tests/test_ops_inproc.py checks the lab profile with faults)."""
-    for suffix in set(TOPICS) - {"ops/events"}:
+    for suffix in set(TOPICS) - {"ops/events", "ops/control"}:  # wall-clock stamps
         assert without_wall_clock(run.log, suffix) == inproc_payloads(run.resolved, suffix), suffix
 
 

@@ -3,7 +3,9 @@ the launcher's `pause` fault) for 22 s - far longer than the transport's buffers
 (the chain then stalled after about 7 s: the plant's put waited for the stopped recorder) - and the run goes
 to its end: the real-time publishers put with congestion control DROP, so the stopped recorder loses messages
 instead of holding the chain. The log shows the hole (sequence gaps, the recorder's counts), and the run is
-degraded, not completed. Deadline misses against a baseline are a benchmark (benchmarks/bench_faults.py)."""
+degraded, not completed. Deadline misses against a baseline are a benchmark (benchmarks/bench_faults.py).
+On the peer mesh (`bus.access_control = false`): through the access-control router a stopped recorder still
+stalls the chain (docs/ARCHITECTURE.md, known limits)."""
 
 from __future__ import annotations
 
@@ -40,7 +42,9 @@ def test_a_stopped_recorder_loses_messages_not_the_loop(tmp_path):
             f"faults.events={pause}",
             "--set",
             "scenario.hang_timeout_s=3.0",
-        ],  # a loaded host's hiccups are not the point
+            "--set",
+            "bus.access_control=false",
+        ],  # a loaded host's hiccups are not the point; the peer mesh (docs/ARCHITECTURE.md known limits)
         capture_output=True,
         text=True,
         timeout=400,

@@ -106,8 +106,8 @@ def test_a_lockstep_pause_stops_sim_time_for_its_wall_duration(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]  # longer than the 5 s stall timeout: not a stall
     from ops.mcapfile import scan
 
-    clock = sorted(
-        m.log_time for ch, m in scan(run_dir / "run.mcap").messages if ch and ch.topic.endswith("/clock")
+    clock = sorted(  # the recorder's receive instants (publish_time; log_time is the sim stamp)
+        m.publish_time for ch, m in scan(run_dir / "run.mcap").messages if ch and ch.topic.endswith("/clock")
     )
     gaps = np.diff(clock) * 1e-9
     assert gaps.max() >= 6.0 * 0.9 and len(clock) == 401  # one wall gap of the pause; every tick there
