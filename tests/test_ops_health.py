@@ -97,9 +97,9 @@ def test_divergence_is_found_at_its_first_instant(tmp_path):
 
 @pytest.mark.slow
 def test_a_real_run_with_refused_inputs_is_degraded_and_strict_exits_1(tmp_path):
-    import zenoh
-
     from dataclasses import replace
+
+    import zenoh
 
     from bus.access import credentials_path
     from bus.config import from_mapping
