@@ -83,8 +83,12 @@ class Outlet:
         if tp is not None and tp is not expected:
             raise ValueError(f"topic {suffix!r} carries {expected.__name__}, not {tp.__name__}")
         self._types[suffix] = expected
-        self._pubs[suffix] = _publisher(self.session, keys.key(self.run_id, suffix), suffix in self.drop)
+        self._pubs[suffix] = self._publisher_for(suffix)
         self.seq[suffix] = 0
+
+    def _publisher_for(self, suffix: str):
+        """The object whose ``put(bytes)`` sends `suffix` (a Zenoh publisher here; ops.inproc: its wire)."""
+        return _publisher(self.session, keys.key(self.run_id, suffix), suffix in self.drop)
 
     def publish(self, suffix: str, msg: msgspec.Struct, stamp_ns: int) -> bytes:
         """Fill `msg.header` and put it on ``aiauv/<run>/<suffix>``; returns the bytes sent."""

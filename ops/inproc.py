@@ -51,7 +51,7 @@ import numpy as np
 
 from bus import keys
 from bus.lifecycle import Outlet
-from bus.messages import OpsEvent, type_for
+from bus.messages import OpsEvent
 from bus.node import Runner, Stall
 
 CHAIN = ("plant_emulator", "mocap_bridge", "controller", "thruster_driver")
@@ -137,15 +137,8 @@ class _Outlet(Outlet):
         self.wire = wire
         super().__init__(None, run_id, source, suffixes, check)
 
-    def declare(self, suffix: str, tp: type | None = None) -> None:
-        if suffix in self._pubs:
-            return
-        expected = type_for(suffix)
-        if tp is not None and tp is not expected:
-            raise ValueError(f"topic {suffix!r} carries {expected.__name__}, not {tp.__name__}")
-        self._types[suffix] = expected
-        self._pubs[suffix] = _Put(self.wire, suffix)
-        self.seq[suffix] = 0
+    def _publisher_for(self, suffix: str):
+        return _Put(self.wire, suffix)
 
     def publish(self, suffix: str, msg, stamp_ns: int) -> bytes:
         data = super().publish(suffix, msg, stamp_ns)
