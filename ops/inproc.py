@@ -348,10 +348,9 @@ def recorder(run_dir: Path, run_id: str, resolved: Mapping[str, Any]):
     writes (``recorder.run``: pid and the scenario's name, mode, seed, duration, command delay), the
     Foxglove channels and the resolved scenario attached."""
     from ops.launcher import MCAP_NAME
-    from ops.recorder import McapLog
+    from ops.recorder import McapLog, run_metadata
 
-    run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # as ops.recorder.main
-    meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
+    meta = run_metadata(resolved)
     from ops.foxglove import FoxgloveScene
     from ops.monitor_scene import geometry_from_scenario
 

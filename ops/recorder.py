@@ -50,7 +50,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -479,6 +479,15 @@ def read_attachment(path: str | Path, name: str) -> bytes | None:
     return None
 
 
+RUN_KEYS = ("name", "mode", "seed", "duration_s", "command_delay_ticks")
+"""The ``[scenario]`` keys the recorder notes in ``recorder.run`` (what the report names)."""
+
+
+def run_metadata(resolved: Mapping[str, Any]) -> dict[str, str]:
+    """``{"scenario.<key>": value}`` of a resolved scenario's `RUN_KEYS`, for the ``recorder.run`` metadata."""
+    return {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in RUN_KEYS}
+
+
 def _parse(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m ops.recorder", description=__doc__.splitlines()[0])
     p.add_argument("--run-id", required=True)
@@ -509,8 +518,7 @@ def main(argv: list[str] | None = None) -> int:
     scenario_bytes = Path(args.scenario).read_bytes() if args.scenario else None
     resolved = json.loads(scenario_bytes) if scenario_bytes else {}
     section = resolved.get("bus", {})
-    run_keys = ("name", "mode", "seed", "duration_s", "command_delay_ticks")  # what the report names
-    run_meta = {f"scenario.{k}": str(v) for k, v in resolved.get("scenario", {}).items() if k in run_keys}
+    run_meta = run_metadata(resolved)
     stop = threading.Event()
 
     def _on_signal(signum, _frame):
