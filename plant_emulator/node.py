@@ -289,20 +289,7 @@ class PlantNode:
         out: dict = {}
         s = self.plant.state
         if tick % self.truth_every == 0:
-            link_position, link_quaternion = self.plant.link_poses()
-            out["plant/truth"] = Truth(
-                tick=tick,
-                position=s.position.tolist(),
-                quaternion=s.quaternion.tolist(),
-                q=s.q.tolist(),
-                v=s.v.tolist(),
-                omega=s.omega.tolist(),
-                qdot=s.qdot.tolist(),
-                thrust=np.atleast_1d(s.thrust).tolist(),
-                joint_torque=s.joint_torque.tolist(),
-                link_position=link_position.tolist(),
-                link_quaternion=link_quaternion.tolist(),
-            )
+            out["plant/truth"] = truth_message(self.plant, tick)
         if tick % self.sensors_every == 0:
             sample_ns = sim_ns if self.lockstep else base_ns()
             noise = self.rng.standard_normal(3 + self.nq)
@@ -333,6 +320,27 @@ class PlantNode:
         out = {"clock": ClockTick(tick=tick, sim_ns=round(tick * self.period_s * 1e9))}
         self.plant.prepare()
         return out
+
+
+def truth_message(plant, tick: int, **fields) -> Truth:
+    """The ``plant/truth`` message of `plant`'s state at `tick` (every link's pose included); `fields`: e.g. a
+    ``header`` (the runner stamps it otherwise)."""
+    s = plant.state
+    link_position, link_quaternion = plant.link_poses()
+    return Truth(
+        tick=tick,
+        position=s.position.tolist(),
+        quaternion=s.quaternion.tolist(),
+        q=s.q.tolist(),
+        v=s.v.tolist(),
+        omega=s.omega.tolist(),
+        qdot=s.qdot.tolist(),
+        thrust=np.atleast_1d(s.thrust).tolist(),
+        joint_torque=s.joint_torque.tolist(),
+        link_position=link_position.tolist(),
+        link_quaternion=link_quaternion.tolist(),
+        **fields,
+    )
 
 
 def build(scenario: dict) -> tuple[PlantNode, dict]:

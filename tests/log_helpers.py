@@ -17,6 +17,7 @@ from bus import messages as bm
 from ops.foxglove import FoxgloveScene
 from ops.monitor_scene import Geometry
 from ops.recorder import McapLog
+from plant_emulator.node import truth_message
 
 PERIOD = 0.01
 
@@ -50,21 +51,7 @@ def write_plant_log(
     for k in range(n):
         s = plant.state
         stamp = round(k * PERIOD * 1e9)
-        lp, lq = plant.link_poses()
-        truth = bm.Truth(
-            header=bm.Header(seq=k, stamp_ns=stamp, source="plant"),
-            tick=k,
-            position=s.position.tolist(),
-            quaternion=s.quaternion.tolist(),
-            q=s.q.tolist(),
-            v=s.v.tolist(),
-            omega=s.omega.tolist(),
-            qdot=s.qdot.tolist(),
-            thrust=np.atleast_1d(s.thrust).tolist(),
-            joint_torque=s.joint_torque.tolist(),
-            link_position=lp.tolist(),
-            link_quaternion=lq.tolist(),
-        )
+        truth = truth_message(plant, k, header=bm.Header(seq=k, stamp_ns=stamp, source="plant"))
         tau = [float(k % 7), -1.0, 0.5, 0.1, -0.2, 0.3] + z8
         tel = bm.ControllerTelemetry(
             header=bm.Header(seq=k, stamp_ns=stamp, source="controller"),
